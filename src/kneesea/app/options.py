@@ -70,6 +70,7 @@ __all__ = [
     "RECORDING_FILE",
     "SAFETY_FACTOR",
     "SAMPLING_RATE_HZ",
+    "SCHEDULER",
     "SEGMENT_LENGTH",
     "SPRING_ELEMENTS",
     "SPRING_LENGTH_MM",
@@ -283,8 +284,24 @@ STALL_CYCLES = OptionKind(
     "missed cycles", _rule("kneesea.safety.limits", "SafetyLimits", "stall_missed_cycles")
 )
 """Missed cycles that trip the host watchdog: the rule of SafetyLimits."""
-WORKERS = OptionKind("worker processes", lambda: IntRange(1, 256))
-"""A number of worker processes."""
+
+
+def _workers() -> Rule:
+    from kneesea.cluster import MAX_WORKERS
+
+    return IntRange(1, MAX_WORKERS)
+
+
+def _scheduler() -> Rule:
+    from kneesea.cluster import SchedulerAddress
+
+    return SchedulerAddress()
+
+
+WORKERS = OptionKind("worker processes", _workers)
+"""A number of local Dask worker processes (``--workers N``): 1 to kneesea.cluster.MAX_WORKERS."""
+SCHEDULER = OptionKind("Dask scheduler address", _scheduler)
+"""A running Dask scheduler (``--scheduler ADDRESS``): the rule of kneesea.cluster.SchedulerAddress."""
 SAMPLING_RATE_HZ = OptionKind(
     "sampling rate (Hz)", lambda: Range(1e-3, 1e7, why="a sample per 1000 s to 10 MHz")
 )

@@ -40,7 +40,8 @@ def _paper_spring_for(thickness_mm: float, corner_mm: float) -> Any:
 def _run_sweep(out: Path, workers: int | None, scheduler: str | None, quiet: bool) -> Any:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from kneesea.spring.sweep import SweepStore, dask_client, paper_sweep_plan, run_sweep
+    from kneesea.cluster import dask_client
+    from kneesea.spring.sweep import SweepStore, paper_sweep_plan, run_sweep
 
     plan = paper_sweep_plan()
     store = SweepStore(out)
@@ -180,7 +181,10 @@ def register(app: typer.Typer) -> None:
             callback=K.WORKERS.callback,
         ),
         scheduler: str | None = typer.Option(
-            None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786."
+            None,
+            "--scheduler",
+            help="Dask scheduler address, e.g. tcp://host:8786.",
+            callback=K.SCHEDULER.callback,
         ),
         quiet: bool = typer.Option(False, "--quiet", help="No progress bar."),
     ) -> None:
@@ -213,7 +217,7 @@ def register(app: typer.Typer) -> None:
             0.03, "--tolerance", help="Relative stiffness band.", callback=K.TOLERANCE.callback
         ),
         workers: int | None = typer.Option(None, "--workers", callback=K.WORKERS.callback),
-        scheduler: str | None = typer.Option(None, "--scheduler"),
+        scheduler: str | None = typer.Option(None, "--scheduler", callback=K.SCHEDULER.callback),
         as_json: bool = typer.Option(False, "--json"),
     ) -> None:
         """Lowest-stress design near a target stiffness (runs the sweep first if needed)."""

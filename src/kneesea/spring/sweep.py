@@ -11,8 +11,8 @@ the same plan again on the same directory computes only the designs that are mis
 interrupted sweep resumes where it stopped. A plan that differs from the recorded one (other
 material, mesh or topology) is refused rather than mixed.
 
-The Dask client is injected (:func:`run_sweep` takes one); :func:`dask_client` makes a local
-cluster or connects to a scheduler address.
+The Dask client is injected (:func:`run_sweep` takes one); :func:`kneesea.cluster.dask_client`
+(re-exported here) makes a local cluster or connects to a scheduler address.
 
 Examples
 --------
@@ -23,19 +23,19 @@ Examples
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import hashlib
 import json
 import math
 import os
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from kneesea.cluster import SCHEDULER_TIMEOUT_S, dask_client
 from kneesea.model.files import read_text, write_text_atomic
-from kneesea.model.validation import NO_VALUE, InputError, one_line
+from kneesea.model.validation import NO_VALUE, InputError
 from kneesea.spring.analysis import CONVERGED_MESH, DESIGN_TORQUE_NM, analyse
 from kneesea.spring.geometry import DimensionScaling, SpringGeometry, table1_geometry
 from kneesea.spring.material import Material, aisi_6150
@@ -57,8 +57,6 @@ __all__ = [
 ]
 
 RESULTS_FILE = "results.jsonl"
-SCHEDULER_TIMEOUT_S = 10.0
-"""How long (s) :func:`dask_client` tries to reach a scheduler before it gives up."""
 PLAN_FILE = "plan.json"
 
 
@@ -377,46 +375,3 @@ def run_sweep(
     return SweepOutcome(
         results=results, computed=tuple(computed), reused=len(results) - len(computed)
     )
-
-
-@contextlib.contextmanager
-def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
-    """A Dask client: connected to ``scheduler`` if given, else on a local process cluster.
-
-    Parameters
-    ----------
-    workers
-        Worker processes of the local cluster (default: the machine's CPU count, at most 2
-        per core); ignored with ``scheduler``.
-    scheduler
-        Address of a running scheduler, e.g. ``tcp://10.0.0.5:8786``. Its workers need
-        kneesea installed.
-    """
-    import logging
-
-    from distributed import Client, LocalCluster
-
-    if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
-        except (OSError, ValueError, TimeoutError) as exc:  # a bad or unreachable address
-            raise InputError(
-                "--scheduler", scheduler, f"cannot be reached ({one_line(str(exc))})"
-            ) from None
-        with client:
-            yield client
-        return
-    n = workers if workers is not None else max(1, os.cpu_count() or 1)
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise InputError("--workers", workers, "must be a whole number >= 1")
-    with (
-        LocalCluster(
-            n_workers=n,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=":0",  # any free port: never clash with another cluster
-            silence_logs=logging.ERROR,
-        ) as cluster,
-        Client(cluster) as client,
-    ):
-        yield client

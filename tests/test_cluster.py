@@ -1,0 +1,139 @@
+"""kneesea.cluster: a local cluster, or a scheduler started as a separate process."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from kneesea.app import options as K
+from kneesea.app.cli import build_app
+from kneesea.cluster import SchedulerAddress, check_scheduler_address, dask_client
+from kneesea.model.validation import InputError
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+DASK = str(Path(sys.executable).with_name("dask"))
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.parametrize(
+    ("given", "address"),
+    [
+        ("tcp://127.0.0.1:8786", "tcp://127.0.0.1:8786"),
+        ("127.0.0.1:8786", "tcp://127.0.0.1:8786"),
+        ("tls://sched.lab:1", "tls://sched.lab:1"),
+        (" tcp://[::1]:65535 ", "tcp://[::1]:65535"),
+    ],
+)
+def test_scheduler_addresses_are_normalised(given, address):
+    assert check_scheduler_address(given) == address
+    assert K.SCHEDULER.check("--scheduler", given) == address
+
+
+@pytest.mark.parametrize(
+    "bad", ["", "localhost", "tcp://host", "tcp://host:0", "tcp://host:65536", "http://h:1", 8786]
+)
+def test_malformed_scheduler_address_is_one_line(bad):
+    with pytest.raises(InputError) as err:
+        K.SCHEDULER.check("--scheduler", bad)
+    line = str(err.value)
+    assert line.startswith("--scheduler = ") and "\n" not in line
+    assert SchedulerAddress().describe() in line
+
+
+@pytest.mark.parametrize("bad", [0, -1, 257, 1.5, True])
+def test_worker_count_outside_the_range_is_refused(bad):
+    with pytest.raises(InputError, match="--workers"):
+        K.WORKERS.check("--workers", bad)
+    with pytest.raises(InputError, match="--workers"), dask_client(workers=bad):
+        pass  # pragma: no cover
+
+
+def test_cli_refuses_a_bad_scheduler_with_exit_2(tmp_path):
+    result = CliRunner().invoke(
+        build_app(), ["spring", "sweep", "--out", str(tmp_path), "--scheduler", "nowhere"]
+    )
+    assert result.exit_code == 2
+    assert "--scheduler = 'nowhere' is not allowed" in result.output
+
+
+def test_unreachable_scheduler_is_refused_input(monkeypatch):
+    monkeypatch.setattr("kneesea.cluster.SCHEDULER_TIMEOUT_S", 0.5)
+    with (
+        pytest.raises(InputError, match="cannot be reached"),
+        dask_client(scheduler=f"127.0.0.1:{_free_port()}"),
+    ):
+        pass  # pragma: no cover
+
+
+def test_local_thread_cluster_computes():
+    with dask_client(workers=2, processes=False) as client:
+        assert sorted(client.gather(client.map(math.factorial, range(4)))) == [1, 1, 2, 6]
+        assert len(client.scheduler_info()["workers"]) == 2
+
+
+@pytest.fixture(scope="module")
+def remote_scheduler() -> Iterator[str]:
+    """``dask scheduler`` and one ``dask worker`` as separate processes on loopback."""
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = SRC  # the workers import this checkout of kneesea
+    common: dict = {"env": env, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen(
+        [DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        **common,
+    )
+    worker = subprocess.Popen(
+        [DASK, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+        **common,
+    )
+    try:
+        yield address
+    finally:
+        for p in (worker, scheduler):
+            p.terminate()
+        for p in (worker, scheduler):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:  # pragma: no cover
+                p.kill()
+
+
+def remote_client_waiting(address: str) -> Iterator[object]:
+    """dask_client(scheduler=address) once the separate worker has joined."""
+    with dask_client(scheduler=address) as client:
+        client.wait_for_workers(1, timeout=60)
+        yield client
+
+
+def test_a_scheduler_in_a_separate_process_runs_tasks(remote_scheduler):
+    deadline = time.monotonic() + 30.0
+    while True:  # the scheduler process needs a moment to listen
+        try:
+            gen = remote_client_waiting(remote_scheduler)
+            client = next(gen)
+            break
+        except InputError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
+    try:
+        assert client.gather(client.map(math.factorial, [3, 4])) == [6, 24]
+        pids = client.run(os.getpid)
+        assert os.getpid() not in pids.values()
+    finally:
+        gen.close()
