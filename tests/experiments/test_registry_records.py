@@ -197,4 +197,4 @@ def test_identified_records_carry_settings_and_interval_to_json_and_the_report(
     assert data["backlash.one_pulse"]["identification"] is None
     assert load_records(path) == recs
     html = render_report(recs, [], [])
-    assert "[6.31, 6.96]" in html and ">n.d.</span>" in html
+    assert "[6.3, 7.0]" in html and ">n.d.</span>" in html  # to the paper's 9.6

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import base64
 import io
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,9 +26,11 @@ __all__ = [
     "TimeSeriesPanel",
     "frf_figure",
     "new_figure",
+    "on_branch",
     "png_base64",
     "save_png",
     "time_series_figure",
+    "unwrapped_phase_deg",
 ]
 
 
@@ -83,22 +86,34 @@ def frf_figure(
     models
         (label, frequency_hz, complex response) of computed curves to overlay (dotted).
     """
-    fig = new_figure(7.0, 6.0)
+    from kneesea.identification import Estimator
+
+    fig = new_figure(8.2, 6.0)
     ax_m, ax_p, ax_c = fig.subplots(3, 1, sharex=True, height_ratios=(2.0, 1.3, 1.0))
     colours = [f"C{i}" for i in range(10)]
+    branch: float | None = None  # the first curve's mean phase: every curve on its branch
     for i, (label, frf) in enumerate(curves):
         c = colours[i % 10]
         f = frf.frequency_hz
         keep = f > 0
         if max_frequency_hz is not None:
             keep &= f <= max_frequency_hz
-        from kneesea.identification import Estimator
-
         ax_m.semilogx(f[keep], frf.magnitude_db(Estimator.H1)[keep], color=c, label=label)
-        ax_p.semilogx(f[keep], frf.phase_deg(Estimator.H1)[keep], color=c)
+        ph1 = unwrapped_phase_deg(np.exp(1j * np.radians(frf.phase_deg(Estimator.H1)[keep])))
+        if branch is None and ph1.size:
+            branch = float(np.mean(ph1))
+        ph1 = on_branch(ph1, branch)
+        ax_p.semilogx(f[keep], ph1, color=c)
         if show_h2:
+            ph2 = unwrapped_phase_deg(np.exp(1j * np.radians(frf.phase_deg(Estimator.H2)[keep])))
             ax_m.semilogx(f[keep], frf.magnitude_db(Estimator.H2)[keep], color=c, ls="--", lw=0.8)
-            ax_p.semilogx(f[keep], frf.phase_deg(Estimator.H2)[keep], color=c, ls="--", lw=0.8)
+            ax_p.semilogx(
+                f[keep],
+                on_branch(ph2, float(np.mean(ph1)) if ph1.size else None),
+                color=c,
+                ls="--",
+                lw=0.8,
+            )
         ax_c.semilogx(f[keep], frf.coherence[keep], color=c)
         if bandwidths is not None and i < len(bandwidths) and np.isfinite(bandwidths[i]):
             ax_m.axvline(bandwidths[i], color=c, ls=":", lw=1.0)
@@ -107,10 +122,10 @@ def frf_figure(
         ax_m.semilogx(
             f[keep], 20 * np.log10(np.abs(h[keep])), color="k", ls=":", lw=1.0, label=label
         )
-        ph = np.unwrap(np.angle(h[keep]))
-        if ph.size:
-            ph -= 2 * np.pi * np.floor((ph[0] + np.pi) / (2 * np.pi))
-        ax_p.semilogx(f[keep], np.degrees(ph), color="k", ls=":", lw=1.0)
+        ph = unwrapped_phase_deg(h[keep])
+        if branch is None and ph.size:
+            branch = float(np.mean(ph))
+        ax_p.semilogx(f[keep], on_branch(ph, branch), color="k", ls=":", lw=1.0)
     ax_m.set_ylabel(magnitude_label)
     ax_p.set_ylabel("phase (deg)")
     ax_c.set_ylabel("coherence")
@@ -121,12 +136,42 @@ def frf_figure(
     if title:
         ax_m.set_title(title)
     if curves or models:
+        # beside the axes, never over the data
         ax_m.legend(
             fontsize="small",
             title="H1 solid, H2 dashed" if show_h2 else None,
             title_fontsize="x-small",
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            borderaxespad=0.0,
         )
     return fig
+
+
+def unwrapped_phase_deg(h: np.ndarray) -> np.ndarray:
+    """The phase of a complex response (deg), unwrapped along frequency (no ±360° jumps).
+
+    >>> unwrapped_phase_deg(np.exp(1j * np.radians([170.0, 179.0, -178.0]))).round(1).tolist()
+    [170.0, 179.0, 182.0]
+    """
+    return np.degrees(np.unwrap(np.angle(np.asarray(h, dtype=complex))))
+
+
+def on_branch(phase_deg: np.ndarray, centre_deg: float | None) -> np.ndarray:
+    """``phase_deg`` shifted by a whole number of turns so its mean is nearest ``centre_deg``
+    (itself taken into (−180°, 180°]); unchanged centre when ``centre_deg`` is None.
+
+    >>> on_branch(np.array([-185.0, -175.0]), None).tolist()
+    [175.0, 185.0]
+    >>> on_branch(np.array([-185.0, -175.0]), 170.0).tolist()
+    [175.0, 185.0]
+    """
+    if phase_deg.size == 0:
+        return phase_deg
+    mean = float(np.mean(phase_deg))
+    centre = mean if centre_deg is None else centre_deg
+    centre = centre - 360.0 * math.ceil((centre - 180.0) / 360.0)
+    return phase_deg - 360.0 * round((mean - centre) / 360.0)
 
 
 class TimeSeriesPanel:

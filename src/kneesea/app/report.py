@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Sequence
+import re
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from kneesea.app.report_limits import Limit
 from kneesea.experiments.records import ResultRecord
 from kneesea.experiments.registry import RESULTS, LoopVariant
 
@@ -129,18 +131,41 @@ def table_rows(records: Sequence[ResultRecord]) -> list[TableRow]:
     return sorted(rows.values(), key=lambda row: order.get(row.base_id, len(order)))
 
 
-def _fmt(x: float | None, unit: str = "") -> str:
+def paper_precision(paper: float) -> tuple[int, int]:
+    """(decimal places, significant digits) of the paper's printed number.
+
+    >>> paper_precision(9.6), paper_precision(0.0044), paper_precision(82.0), paper_precision(3.0)
+    ((1, 2), (4, 2), (0, 2), (0, 1))
+    """
+    text = f"{abs(paper):.12g}"
+    if "e" in text:  # pragma: no cover - the paper prints no such number
+        return 3, 3
+    decimals = len(text.partition(".")[2])
+    return decimals, max(1, len(text.replace(".", "").lstrip("0")))
+
+
+def format_value(x: float | None, paper: float | None) -> str:
+    """``x`` printed to the paper's precision: its decimal places, and at least its significant
+    digits (a value much smaller than the paper's keeps that many); 3 digits where the paper
+    prints no number.
+
+    >>> format_value(6.6084, 9.6), format_value(12.34, 9.6), format_value(0.534, 9.6)
+    ('6.6', '12.3', '0.53')
+    >>> format_value(103.4, 82.0), format_value(0.1052, 0.137), format_value(-0.99, 3.0)
+    ('103', '0.105', '−1.0')
+    >>> format_value(None, 1.0), format_value(0.01234, None)
+    ('—', '0.0123')
+    """
     if x is None or not math.isfinite(x):
         return "—"
-    a = abs(x)
-    if a == 0:
-        s = "0"
-    elif a >= 100:
-        s = f"{x:.0f}"
-    elif a >= 1:
-        s = f"{x:.3g}"
-    else:
-        s = f"{x:.2g}"
+    if paper is None or paper == 0 or not math.isfinite(paper):
+        return f"{x:.3g}".replace("-", "−")
+    decimals, sig = paper_precision(paper)
+    if x != 0:
+        decimals = max(decimals, sig - 1 - math.floor(math.log10(abs(x))))
+    s = f"{x:.{decimals}f}"
+    if float(s) == 0:
+        s = s.lstrip("-")
     return s.replace("-", "−")
 
 
@@ -157,9 +182,71 @@ def _interval(r: ResultRecord | None) -> str:
     lo, hi = ident.interval
     if not math.isfinite(lo):
         return ""
-    top = "∞" if hi == math.inf else _fmt(hi)
     title = html.escape(ident.describe())
-    return f'<br><span class="note" title="{title}">[{_fmt(lo)}, {top}]</span>'
+    return f'<br><span class="note" title="{title}">{format_interval(lo, hi, r.paper)}</span>'
+
+
+def format_interval(lo: float, hi: float, paper: float | None) -> str:
+    """``[lo, hi]`` to the paper's precision, with up to two more digits where the ends would
+    print alike.
+
+    >>> format_interval(2.77, 3.10, 3.0), format_interval(5.83, 6.61, 6.8)
+    ('[2.8, 3.1]', '[5.8, 6.6]')
+    >>> format_interval(0.5, math.inf, 0.4)
+    '[0.5, ∞]'
+    """
+    if hi == math.inf:
+        return f"[{format_value(lo, paper)}, ∞]"
+    for extra in range(3):
+        p = None if paper is None else paper / 10.0**extra
+        a, b = format_value(lo, p), format_value(hi, p)
+        if a != b:
+            break
+    return f"[{a}, {b}]"
+
+
+def _value(r: ResultRecord | None) -> str:
+    """The value to the paper's precision, its full precision in the tooltip."""
+    if r is None or r.kneesea is None:
+        return "—"
+    return f'<span title="{r.kneesea:.6g}">{format_value(r.kneesea, r.paper)}</span>'
+
+
+def _limits_html(factors: Sequence[Limit]) -> str:
+    """The measures that limit a number: binding ones in bold, each with its meaning."""
+    parts = []
+    for f in factors:
+        t = html.escape(f.text())
+        tip = html.escape(f.describe())
+        parts.append(
+            f'<b title="{tip}">{t}</b>' if f.binding else f'<span title="{tip}">{t}</span>'
+        )
+    return ", ".join(parts)
+
+
+_SENTENCE_END = re.compile(
+    r"(?<=[a-z%)])(?<!Fig)(?<!Figs)(?<!eq)(?<!Eq)(?<!e\.g)(?<!i\.e)\. (?=[A-Z0-9(])"
+)
+
+
+def _first_sentence(text: str, limit: int = 48) -> str:
+    head = _SENTENCE_END.split(text, maxsplit=1)[0].rstrip(".")
+    if len(head) > limit:
+        head = head[:limit].rsplit(" ", 1)[0] + " …"
+    return head
+
+
+def _folded(summary: Sequence[str], parts: Sequence[str]) -> str:
+    """Explanations folded behind their first sentences (HTML ``<details>``), so the table
+    reads at a glance; the full text on a click.
+
+    >>> _folded(["as built: Within 2 % of the paper. 95 % interval"], ["full"])
+    '<details><summary>as built: Within 2 % of the paper</summary>full</details>'
+    """
+    if not parts:
+        return ""
+    head = " · ".join(_first_sentence(t) for t in summary if t) or "the paper's note"
+    return f"<details><summary>{html.escape(head)}</summary>{'<br>'.join(parts)}</details>"
 
 
 def _rel(r: ResultRecord | None) -> str:
@@ -186,14 +273,19 @@ td.id{font-family:ui-monospace,monospace;font-size:.92em;white-space:nowrap}
 figure{margin:1.5em 0;page-break-inside:avoid}figure img{max-width:100%;border:1px solid #eee}
 figcaption{font-size:.9em;color:#444}.note{color:#666;font-size:.9em}
 code{background:#f5f5f5;padding:0 3px}
+td.lim{font-size:.9em;color:#444;white-space:nowrap}
+details summary{cursor:pointer;color:#444}details[open] summary{color:#222}
 """
 
 
-def _table_html(rows: Sequence[TableRow]) -> str:
+_SHORT = {LoopVariant.AS_DESIGNED: "designed", LoopVariant.AS_BUILT: "built"}
+
+
+def _table_html(rows: Sequence[TableRow], limits: Mapping[str, Sequence[Limit]]) -> str:
     head = (
         "<tr><th>id</th><th>quantity</th><th>unit</th><th>paper</th>"
         "<th>kneesea<br>as designed</th><th>Δ</th><th>kneesea<br>as built</th><th>Δ</th>"
-        "<th>explanation</th></tr>"
+        "<th>what limits it</th><th>explanation</th></tr>"
     )
     body: list[str] = []
     for row in rows:
@@ -203,29 +295,35 @@ def _table_html(rows: Sequence[TableRow]) -> str:
             + (f'<br><span class="note">{html.escape(row.source)}</span>' if row.source else "")
             + "</td>",
             f"<td>{html.escape(row.unit)}</td>",
-            f'<td class="num">{_fmt(row.paper)}</td>',
+            f'<td class="num">{format_value(row.paper, row.paper)}</td>',
         ]
         explanations: list[str] = []
+        summary: list[str] = []
+        limit_cells: list[str] = []
         if row.paper_note:
             explanations.append(f'<span class="note">Paper: {html.escape(row.paper_note)}</span>')
         if row.single is not None:
             r = row.single
-            cells.append(f'<td class="num" colspan="3">{_fmt(r.kneesea)}{_interval(r)}</td>')
+            cells.append(f'<td class="num" colspan="3">{_value(r)}{_interval(r)}</td>')
             cells.append(f'<td class="num">{_rel(r)}</td>')
+            limit_cells.append(_limits_html(limits.get(r.id, ())))
             if r.explanation:
                 explanations.append(html.escape(r.explanation))
+                summary.append(r.explanation)
         else:
             for v in (LoopVariant.AS_DESIGNED, LoopVariant.AS_BUILT):
                 rv = row.by_variant.get(v)
-                cells.append(
-                    f'<td class="num">{_fmt(None if rv is None else rv.kneesea)}{_interval(rv)}</td>'
-                )
+                cells.append(f'<td class="num">{_value(rv)}{_interval(rv)}</td>')
                 cells.append(f'<td class="num">{_rel(rv)}</td>')
+                if rv is not None and limits.get(rv.id):
+                    limit_cells.append(f"<i>{_SHORT[v]}:</i> {_limits_html(limits[rv.id])}")
                 if rv is not None and rv.explanation:
                     explanations.append(
-                        f"<b>{html.escape(v.value)}:</b> {html.escape(rv.explanation)}"
+                        f"<b>{html.escape(v.label)}:</b> {html.escape(rv.explanation)}"
                     )
-        cells.append("<td>" + "<br>".join(explanations) + "</td>")
+                    summary.append(f"{_SHORT[v]}: {rv.explanation}")
+        cells.append('<td class="lim">' + "<br>".join(c for c in limit_cells if c) + "</td>")
+        cells.append("<td>" + _folded(summary, explanations) + "</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table>\n<thead>{head}</thead>\n<tbody>\n" + "\n".join(body) + "\n</tbody></table>"
 
@@ -258,6 +356,7 @@ def render_report(
     title: str = DEFAULT_TITLE,
     preamble: Sequence[str] = (),
     footer: str = "",
+    limits: Mapping[str, Sequence[Limit]] | None = None,
 ) -> str:
     """The report as one HTML string (no external resources).
 
@@ -273,6 +372,9 @@ def render_report(
         Paragraphs under the title (e.g. the variant verdict).
     footer
         A last line (e.g. versions and the command that produced it).
+    limits
+        Record id → what limits the number
+        (:func:`kneesea.app.report_limits.limiting_factors`); none shown if omitted.
     """
     toc = "".join(
         f'<li><a href="#{html.escape(f.key)}">{html.escape(f.title)}</a></li>' for f in figures
@@ -294,8 +396,13 @@ def render_report(
         "[low, high] under a number read off an identified frequency response: its 95 % "
         "confidence interval from the coherence and the number of averages (estimator settings "
         "in its tooltip and in results.json); n.d.: not determined (the reason is in the "
-        "explanation).</p>\n"
-        f"{_table_html(table_rows(records))}\n"
+        "explanation). Numbers are printed to the paper's precision (the full value in the "
+        "tooltip). What limits it: measures computed from the run that produced the number — "
+        "the fraction of time at the drive's current limit, the coherence where it was read, "
+        "the FRF bin over the number, the number over the Nyquist frequency and over the top of "
+        "the excited band, the encoder step; bold where binding (thresholds in the tooltips). "
+        "Click an explanation to unfold it.</p>\n"
+        f"{_table_html(table_rows(records), limits or {})}\n"
         + "\n".join(_section_html(s) for s in sections)
         + (f"\n<h2>Figures</h2>\n<ul>{toc}</ul>\n{figs}\n" if figures else "")
         + (f'<p class="note">{html.escape(footer)}</p>' if footer else "")
@@ -312,9 +419,12 @@ def write_report(
     title: str = DEFAULT_TITLE,
     preamble: Sequence[str] = (),
     footer: str = "",
+    limits: Mapping[str, Sequence[Limit]] | None = None,
 ) -> Path:
     """:func:`render_report` written to ``path`` (UTF-8, atomically)."""
     from kneesea.model.files import write_text_atomic
 
-    text = render_report(records, figures, sections, title=title, preamble=preamble, footer=footer)
+    text = render_report(
+        records, figures, sections, title=title, preamble=preamble, footer=footer, limits=limits
+    )
     return write_text_atomic(path, text, what="HTML report")

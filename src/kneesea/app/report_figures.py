@@ -107,7 +107,7 @@ def fig7(outcomes: Outcomes) -> list[ReportFigure]:
         xs = np.linspace(-0.03, 0.03, 601)
         ax.plot(xs, est.torque(xs), "k-", lw=1.0, label="compensated estimate")
         ax.axvspan(-est.knee_rad, est.knee_rad, color="0.92", lw=0)
-        ax.set_title("(d) spring 1: backlash compensation (lines to ±0.01 rad)")
+        ax.set_title("(d) spring 1: backlash compensation\n(lines to the regression at ±0.01 rad)")
         ax.set_xlabel("deflection (rad)")
         ax.set_ylabel("torque (N m)")
         ax.grid(True, lw=0.3)
@@ -146,8 +146,12 @@ def fig13(outcomes: Outcomes) -> list[ReportFigure]:
         ax_k.loglog(w, s["control_sensitivity_bound"], color=c, ls="--", lw=0.8)
     if not drawn:
         return []
-    for ax, t in ((ax_s, "S vs γ/|W_e| (dashed)"), (ax_k, "KS vs γ/|W_u| (dashed)")):
-        ax.set_xlabel("frequency (rad/s)")
+    for ax, t, ylabel in (
+        (ax_s, "S vs γ/|W_e| (dashed)", "σ(S), γ/|W_e| (−)"),
+        (ax_k, "KS vs γ/|W_u| (dashed)", "σ(KS), γ/|W_u| ((rad/s)/(N m))"),
+    ):
+        ax.set_xlabel("frequency ω (rad/s)")
+        ax.set_ylabel(ylabel)
         ax.set_title(t)
         ax.grid(True, which="both", lw=0.3)
         ax.legend(fontsize="small")

@@ -102,6 +102,7 @@ def reproduce(
 
     from kneesea.app.report import write_report
     from kneesea.app.report_figures import build_figures
+    from kneesea.app.report_limits import limiting_factors
     from kneesea.app.report_text import report_preamble, report_sections
     from kneesea.experiments.config import flatten
     from kneesea.experiments.designs import make_designs
@@ -167,6 +168,7 @@ def reproduce(
             report_sections(records, outcomes, config, designs),
             preamble=report_preamble(records, quick=quick),
             footer=_footer(quick, overrides or {}, elapsed, workers),
+            limits=limiting_factors(outcomes, records, config),
         )
         bar.update(rep, advance=1)
     return ReproduceSummary(out_dir, records, outcomes, time.perf_counter() - t0)
@@ -198,7 +200,7 @@ def _footer(quick: bool, overrides: dict[str, Any], seconds: float, workers: int
 def _print_table(records: list[ResultRecord]) -> None:
     from rich.table import Table
 
-    from kneesea.app.report import table_rows
+    from kneesea.app.report import format_value, table_rows
     from kneesea.app.terminal import output_console
     from kneesea.experiments.compare import score_variants, verdict
     from kneesea.experiments.registry import LoopVariant
@@ -207,21 +209,23 @@ def _print_table(records: list[ResultRecord]) -> None:
     for col in ("id", "unit", "paper", "as designed", "as built"):
         table.add_column(col, justify="right" if col != "id" else "left")
 
-    def f(x: float | None) -> str:
-        return "—" if x is None else f"{x:.3g}"
+    def f(x: float | None, paper: float | None) -> str:
+        return format_value(x, paper)
 
     for row in table_rows(records):
         if row.single is not None:
-            table.add_row(row.base_id, row.unit, f(row.paper), f(row.single.kneesea), "")
+            table.add_row(
+                row.base_id, row.unit, f(row.paper, row.paper), f(row.single.kneesea, row.paper), ""
+            )
         else:
             a = row.by_variant.get(LoopVariant.AS_DESIGNED)
             b = row.by_variant.get(LoopVariant.AS_BUILT)
             table.add_row(
                 row.base_id,
                 row.unit,
-                f(row.paper),
-                f(a.kneesea if a else None),
-                f(b.kneesea if b else None),
+                f(row.paper, row.paper),
+                f(a.kneesea if a else None, row.paper),
+                f(b.kneesea if b else None, row.paper),
             )
     console = output_console()
     console.print(table)
