@@ -117,7 +117,9 @@ def test_every_documented_command_and_option_exists(line: str) -> None:
 def test_the_command_table_of_the_readme_names_real_commands() -> None:
     text = README.read_text(encoding="utf-8")
     section = text[text.index("## Commands") : text.index("## `kneesea design`")]
-    for cell in re.findall(r"\| `(kneesea [^`]+)`", section):
+    cells = re.findall(r"\| `(kneesea [^`]+)`", section)
+    assert len(cells) >= 7, section  # the table is found and read (7 rows when written)
+    for cell in cells:
         for part in cell.split("`, `"):
             words = part.split()[1:]
             head = words[0]

@@ -95,14 +95,17 @@ def test_stiffness_control_matches_the_linear_impedance_loop(
 ) -> None:
     d = designs[(3, LoopVariant.AS_BUILT)]
     o = run_stiffness_control(quick, 3, LoopVariant.AS_BUILT, d)
-    for kv, pred in zip((10, 30, 60), o.data["predicted_bandwidth_hz"], strict=True):
+    preds = dict(zip((10, 30, 60), o.data["predicted_bandwidth_hz"], strict=True))
+    for kv in (10, 30):
         got = o.values[f"stiffness_bandwidth.spring3.kv{kv}.as_built"]
-        if got is None:  # the quick records may not resolve the lowest departure
-            continue
-        assert got == pytest.approx(pred, rel=0.2), kv
+        assert got == pytest.approx(preds[kv], rel=0.2), kv
+    # k_v = 60 departs near the operator's 8 Hz band edge: the quick record does not resolve
+    # the crossing, and says so (NOT_DETERMINED_QUICK in test_reproduce_cli.py lists it).
+    rid = "stiffness_bandwidth.spring3.kv60.as_built"
+    assert o.values[rid] is None
+    assert "within the 95 % random error of |H| up to the last usable bin" in o.explanations[rid]
     # Larger k_v, larger bandwidth (section 4.4.2).
-    preds = o.data["predicted_bandwidth_hz"]
-    assert preds[0] < preds[1] < preds[2]
+    assert preds[10] < preds[30] < preds[60]
 
 
 def test_intrinsic_damping_formula_and_linear_response(

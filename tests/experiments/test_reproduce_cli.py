@@ -14,6 +14,34 @@ from kneesea.app.cli import build_app
 from kneesea.app.reproduce_cmd import parse_set
 from kneesea.experiments.registry import RESULTS
 
+# The ids that ``reproduce --quick`` legitimately leaves without a number, with the reason the
+# report gives (any one of the listed phrases). The quick records are short, so:
+_INCOHERENT = ("whose coherence is below",)  # the 3 dB crossing lies in bins of low coherence
+_BAND_EDGE = (  # k_v = 60 departs near or above the operator's 8 Hz band edge
+    "up to the operator's 8 Hz band edge",
+    "within the 95 % random error of |H| up to the last usable bin",
+)
+NOT_DETERMINED_QUICK: dict[str, tuple[str, ...]] = {
+    # The as-designed loop (the sampled H-infinity design, rad/s converted to rpm) drives the
+    # current into its limit around the crossing: the response there is not linear.
+    **{f"torque_bandwidth.spring{n}.as_designed": _INCOHERENT for n in (1, 2, 3)},
+    **{
+        f"damping_bandwidth.spring{n}.bv{bv}.as_designed": _INCOHERENT
+        for n in (1, 2, 3)
+        for bv in (10, 15)
+    },
+    **{
+        f"stiffness_bandwidth.spring{n}.kv60.{v}": _BAND_EDGE
+        for n in (1, 2, 3)
+        for v in ("as_designed", "as_built")
+    },
+}
+
+
+def test_the_not_determined_list_names_registry_ids() -> None:
+    assert set(NOT_DETERMINED_QUICK) <= {s.id for s in RESULTS}
+    assert len(NOT_DETERMINED_QUICK) == 15
+
 
 @pytest.mark.slow
 def test_reproduce_quick_writes_every_id_the_report_and_the_data(tmp_path: Path) -> None:
@@ -30,10 +58,14 @@ def test_reproduce_quick_writes_every_id_the_report_and_the_data(tmp_path: Path)
         assert set(d) >= {"interval", "identification"}
         v = d["kneesea"]
         assert (v is None and d["explanation"].strip()) or math.isfinite(v), d
-    # Every experiment produced numbers (a failing experiment would leave all its ids null;
-    # a bandwidth that is not determined still has its identification record).
-    produced = [d for d in records if d["kneesea"] is not None or d["identification"]]
-    assert len(produced) >= 0.85 * len(records)
+    # Every id has its number, except the listed ones, each for its stated reason; a value
+    # that is not determined still has its identification record.
+    missing = {d["id"] for d in records if d["kneesea"] is None}
+    assert missing == set(NOT_DETERMINED_QUICK)
+    for rid, reasons in NOT_DETERMINED_QUICK.items():
+        text = by_id[rid]["explanation"]
+        assert any(reason in text for reason in reasons), (rid, text)
+        assert by_id[rid]["identification"], rid
     assert not any("The experiment failed" in d["explanation"] for d in records)
     html = (out / "index.html").read_text(encoding="utf-8")
     assert html.count('src="data:image/png;base64,') >= 15

@@ -51,6 +51,7 @@ FIELDS = _ranged_fields(default_config())
 
 
 def test_the_paper_hardware_lies_well_inside_every_range() -> None:
+    assert len(FIELDS) >= 50  # the walk finds the ranged fields (53 when this was written)
     for key, obj, name, rule in FIELDS:
         v = getattr(obj, name)
         assert rule.low <= v <= rule.high, key

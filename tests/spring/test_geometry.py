@@ -24,6 +24,7 @@ from kneesea.spring.outline import (
     circle_line_fillet,
     first_defect,
 )
+from kneesea.spring.sweep import paper_sweep_plan
 
 
 def test_table1_values_in_metres():
@@ -101,9 +102,21 @@ def test_corner_radius_scaling_rules(rule, expected_d1):
 
 
 def test_the_whole_paper_range_is_valid():
+    """Section 3.1's sweep, R4 = 2.5 … 3.5 mm: every geometry builds (construction checks it),
+    keeps R4 and the straight lengths, and is a closed outline of three windows with no gap
+    narrower than the minimum, every bend at R4."""
     g = table1_geometry()
-    for i in range(21):
-        g.with_corner_radius((2.5 + 0.05 * i) * 1e-3)
+    radii = paper_sweep_plan(g).corner_radii_m
+    assert len(radii) == 21 and (radii[0], radii[-1]) == pytest.approx((2.5e-3, 3.5e-3))
+    for r4 in radii:
+        h = g.with_corner_radius(r4)
+        assert h.corner_radius_m == r4
+        assert h.d1_m == pytest.approx(g.d1_m + 2 * (r4 - g.corner_radius_m), abs=1e-15)
+        assert len(h.outline.holes) == 3
+        assert all(w.closure_gap_m() < 1e-12 for w in h.outline.holes)
+        assert first_defect(h.outline, h.min_gap_m) is None
+        bends = [s for w in h.outline.holes for s in w.segments if s.feature is Feature.BEND_INNER]
+        assert bends and all(s.radius_m == pytest.approx(r4) for s in bends), r4
 
 
 @pytest.mark.parametrize(
