@@ -27,12 +27,12 @@ from kneesea.experiments.common import (
 )
 from kneesea.experiments.config import ExperimentConfig
 from kneesea.experiments.designs import make_design
-from kneesea.experiments.impedance_test import operator_run
+from kneesea.experiments.impedance_control import operator_run
 from kneesea.experiments.outcome import TaskOutcome
 from kneesea.experiments.records import load_records, write_records
 from kneesea.experiments.registry import LoopVariant
 from kneesea.experiments.runner import records_from_outcomes
-from kneesea.experiments.torque_test import run_torque_bandwidth
+from kneesea.experiments.torque_bandwidth import run_torque_bandwidth
 from kneesea.identification import BandwidthResult, IdentificationSettings, identify
 from kneesea.sim.scenario import SimulationResult
 

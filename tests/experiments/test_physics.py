@@ -15,7 +15,7 @@ import pytest
 
 from kneesea.experiments.config import ExperimentConfig, apply_overrides
 from kneesea.experiments.designs import make_designs
-from kneesea.experiments.impedance_test import run_stiffness_control
+from kneesea.experiments.impedance_control import run_stiffness_control
 from kneesea.experiments.loops import (
     LoopDesign,
     linear_impedance_response,
@@ -23,9 +23,12 @@ from kneesea.experiments.loops import (
     predicted_stiffness_departure_hz,
 )
 from kneesea.experiments.registry import LoopVariant
-from kneesea.experiments.spring_test import one_pulse_backlash, run_spring_characterisation
-from kneesea.experiments.torque_test import chirp_response, large_torque_limit_hz
-from kneesea.experiments.walking_test import run_zero_torque_walking
+from kneesea.experiments.spring_characterisation import (
+    one_pulse_backlash,
+    run_spring_characterisation,
+)
+from kneesea.experiments.torque_bandwidth import chirp_response, large_torque_limit_hz
+from kneesea.experiments.walking import run_zero_torque_walking
 from kneesea.sim import SimOptions
 
 

@@ -64,7 +64,7 @@ def run_task(
     t0 = time.perf_counter()
     e = task.experiment
     if e is ExperimentId.SPRING_CHARACTERISATION:
-        from kneesea.experiments.spring_test import run_spring_characterisation
+        from kneesea.experiments.spring_characterisation import run_spring_characterisation
 
         assert task.spring is not None
         out = run_spring_characterisation(config, task.spring)
@@ -81,19 +81,19 @@ def run_task(
         if design is None or task.variant is None or task.spring is None:
             raise ValueError(f"task {task.key} needs a torque-loop design")
         if e is ExperimentId.TORQUE_BANDWIDTH:
-            from kneesea.experiments.torque_test import run_torque_bandwidth
+            from kneesea.experiments.torque_bandwidth import run_torque_bandwidth
 
             out = run_torque_bandwidth(config, task.spring, task.variant, design)
         elif e is ExperimentId.DAMPING_CONTROL:
-            from kneesea.experiments.impedance_test import run_damping_control
+            from kneesea.experiments.impedance_control import run_damping_control
 
             out = run_damping_control(config, task.spring, task.variant, design)
         elif e is ExperimentId.STIFFNESS_CONTROL:
-            from kneesea.experiments.impedance_test import run_stiffness_control
+            from kneesea.experiments.impedance_control import run_stiffness_control
 
             out = run_stiffness_control(config, task.spring, task.variant, design)
         else:
-            from kneesea.experiments import walking_test as w
+            from kneesea.experiments import walking as w
 
             fn = {
                 ExperimentId.ZERO_TORQUE_WALKING: w.run_zero_torque_walking,

@@ -43,6 +43,8 @@ from kneesea.sim.signals import sample_signal
 
 __all__ = ["OrthosisPlant", "PlantReadout"]
 
+_EMPTY = np.zeros(0)
+
 
 @dataclass(frozen=True)
 class PlantReadout:
@@ -90,6 +92,15 @@ class OrthosisPlant:
     seed
         Seeds the encoders' count phases (uniform in [0, 1) count); ``None``: half a count,
         i.e. the counters round to nearest at the zero angle.
+    period_s
+        The driver's period (s), if it has one: the fine step is then a whole fraction of it
+        (:func:`~kneesea.sim.physics.fine_step_s`, as :func:`kneesea.sim.simulate` chooses it),
+        and plain arrays in the load's signals are sampled at ``1/period_s``; ``None``: the
+        fine step is ``options.max_step_s`` and plain arrays are refused.
+
+    Times at which the load's signals are sampled are ``h × j`` for the fine step ``h`` and
+    the whole step index ``j`` (as in :func:`kneesea.sim.simulate`) as long as every advance
+    was a whole number of fine steps.
     """
 
     def __init__(
@@ -99,13 +110,18 @@ class OrthosisPlant:
         *,
         options: SimOptions | None = None,
         seed: int | None = None,
+        period_s: float | None = None,
     ) -> None:
         self._sea = sea
         self._load = load
         self._options = options if options is not None else SimOptions()
-        h = fine_step_s(None, sea, self._options)
+        h = fine_step_s(period_s, sea, self._options)
+        self._array_rate_hz = None if period_s is None else 1.0 / period_s
         self._model = build_plant_model(sea, load, self._options, h)
+        self._params, self._flags = self._model.params, self._model.flags
         self._models: dict[int, PlantModel] = {}
+        self._steps = 0
+        self._aligned = True
         self._x, self._aux = initial_state(load)
         self._time_s = 0.0
         self._setpoint = 0.0
@@ -119,7 +135,12 @@ class OrthosisPlant:
             self._phase = (float(ph[0]), float(ph[1]))
         if isinstance(load, (HumanLeg, OperatorDriven)):
             th0 = float(
-                sample_signal(load.trajectory, np.zeros(1, dtype=np.float64), "load.trajectory")[0]
+                sample_signal(
+                    load.trajectory,
+                    np.zeros(1, dtype=np.float64),
+                    "load.trajectory",
+                    array_rate_hz=self._array_rate_hz,
+                )[0]
             )
             self._x[K.X_LOAD] = th0
             self._x[K.X_WHEEL] = th0
@@ -204,6 +225,7 @@ class OrthosisPlant:
         rest = d - n_full * h
         if n_full:
             self._run(self._model, n_full)
+            self._steps += n_full
         if rest > 1e-12 * max(1.0, d):
             if self._model.pi[K.F_SAMPLED]:
                 raise ValueError(
@@ -211,6 +233,7 @@ class OrthosisPlant:
                     f"be a whole number of fine steps ({h:g} s); got {d:g} s"
                 )
             self._run(self._model_for(rest), 1)
+            self._aligned = False
 
     def warm_up(self) -> None:
         """Compile the plant's kernels now (a zero-step run and a readout); state unchanged.
@@ -223,27 +246,34 @@ class OrthosisPlant:
 
     def _run(self, model: PlantModel, n: int) -> None:
         h = model.step_s
-        empty = np.zeros(0)
+        empty = _EMPTY
         prescribed = th = thd = tau = empty
         t0 = self._time_s
         load = self._load
+        rate = self._array_rate_hz
+        if isinstance(load, (OperatorDriven, HumanLeg)):
+            if self._aligned and model is self._model:
+                tb = h * np.arange(self._steps, self._steps + n + 1, dtype=np.float64)
+            else:
+                tb = t0 + h * np.arange(n + 1, dtype=np.float64)
         if isinstance(load, OperatorDriven):
-            tb = t0 + h * np.arange(n + 1, dtype=np.float64)
-            prescribed = sample_signal(load.trajectory, tb, "load.trajectory")
+            prescribed = sample_signal(load.trajectory, tb, "load.trajectory", rate)
         elif isinstance(load, HumanLeg):
-            tb = t0 + h * np.arange(n + 1, dtype=np.float64)
-            thb = sample_signal(load.trajectory, tb, "load.trajectory")
-            tau_b = sample_signal(load.active_torque, tb, "load.active_torque")
+            thb = sample_signal(load.trajectory, tb, "load.trajectory", rate)
+            tau_b = sample_signal(load.active_torque, tb, "load.active_torque", rate)
             th = 0.5 * (thb[1:] + thb[:-1])
             thd = np.diff(thb) / h
             tau = 0.5 * (tau_b[1:] + tau_b[:-1])
         elif not model.dynamic_load:
             prescribed = np.full(n + 1, self._x[K.X_LOAD])
+        params, flags = (
+            (self._params, self._flags) if model is self._model else (model.params, model.flags)
+        )
         bad, done = K.plant_advance(
             self._x,
             self._aux,
-            model.params,
-            model.flags,
+            params,
+            flags,
             model.mats,
             n,
             self._setpoint,
@@ -254,7 +284,9 @@ class OrthosisPlant:
             thd,
             tau,
         )
-        self._time_s = t0 + done * h
+        self._time_s = (
+            h * (self._steps + done) if self._aligned and model is self._model else t0 + done * h
+        )
         if bad >= 0:
             raise SimulationDivergedError(
                 time_s=self._time_s, state=K.STATE_NAMES[bad], value=float(self._x[bad])
@@ -271,11 +303,7 @@ class OrthosisPlant:
         cpr_l = self._sea.output_encoder.counts_per_rev
         cm = math.floor(theta_m * cpr_m / (2.0 * math.pi) + self._phase[0])
         cl = math.floor(theta_l * cpr_l / (2.0 * math.pi) + self._phase[1])
-        tau = float(
-            K.spring_torque(
-                float(x[K.X_WHEEL] - x[K.X_LOAD]), self._model.params, self._model.flags
-            )
-        )
+        tau = float(K.spring_torque(float(x[K.X_WHEEL] - x[K.X_LOAD]), self._params, self._flags))
         return PlantReadout(
             time_s=self._time_s,
             motor_position_counts=int(cm),
