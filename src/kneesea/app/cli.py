@@ -9,7 +9,15 @@ from __future__ import annotations
 import typer
 
 from kneesea import __version__
-from kneesea.app import design_cmd, identify_cmd, reproduce_cmd, run_cmd, spring_cmd, synth_cmd
+from kneesea.app import (
+    compare_cmd,
+    design_cmd,
+    identify_cmd,
+    reproduce_cmd,
+    run_cmd,
+    spring_cmd,
+    synth_cmd,
+)
 from kneesea.app.errors import KneeseaGroup
 
 __all__ = ["build_app", "main"]
@@ -48,6 +56,7 @@ def build_app() -> typer.Typer:
     synth_cmd.register(app)
     run_cmd.register(app)
     spring_cmd.register(app)
+    compare_cmd.register(app)
     return app
 
 

@@ -348,6 +348,28 @@ def _section_html(s: ReportSection) -> str:
     return "\n".join(parts)
 
 
+def _paper_table(
+    records: Sequence[ResultRecord], limits: Mapping[str, Sequence[Limit]] | None
+) -> str:
+    """The table of the paper's numbers (omitted from a report without records, e.g. the
+    controller comparison's)."""
+    return (
+        "<h2>The paper's numbers beside kneesea's</h2>\n"
+        '<p class="note">Δ = (kneesea − paper)/paper; green within 25 %, amber within 50 %. '
+        "Values for both loop variants where the experiment runs through the torque loop. "
+        "[low, high] under a number read off an identified frequency response: its 95 % "
+        "confidence interval from the coherence and the number of averages (estimator settings "
+        "in its tooltip and in results.json); n.d.: not determined (the reason is in the "
+        "explanation). Numbers are printed to the paper's precision (the full value in the "
+        "tooltip). What limits it: measures computed from the run that produced the number — "
+        "the fraction of time at the drive's current limit, the coherence where it was read, "
+        "the FRF bin over the number, the number over the Nyquist frequency and over the top of "
+        "the excited band, the encoder step; bold where binding (thresholds in the tooltips). "
+        "Click an explanation to unfold it.</p>\n"
+        f"{_table_html(table_rows(records), limits or {})}\n"
+    )
+
+
 def render_report(
     records: Sequence[ResultRecord],
     figures: Sequence[ReportFigure],
@@ -390,19 +412,7 @@ def render_report(
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
         f"<h1>{html.escape(title)}</h1>\n{pre}\n"
-        "<h2>The paper's numbers beside kneesea's</h2>\n"
-        '<p class="note">Δ = (kneesea − paper)/paper; green within 25 %, amber within 50 %. '
-        "Values for both loop variants where the experiment runs through the torque loop. "
-        "[low, high] under a number read off an identified frequency response: its 95 % "
-        "confidence interval from the coherence and the number of averages (estimator settings "
-        "in its tooltip and in results.json); n.d.: not determined (the reason is in the "
-        "explanation). Numbers are printed to the paper's precision (the full value in the "
-        "tooltip). What limits it: measures computed from the run that produced the number — "
-        "the fraction of time at the drive's current limit, the coherence where it was read, "
-        "the FRF bin over the number, the number over the Nyquist frequency and over the top of "
-        "the excited band, the encoder step; bold where binding (thresholds in the tooltips). "
-        "Click an explanation to unfold it.</p>\n"
-        f"{_table_html(table_rows(records), limits or {})}\n"
+        + (_paper_table(records, limits) if records else "")
         + "\n".join(_section_html(s) for s in sections)
         + (f"\n<h2>Figures</h2>\n<ul>{toc}</ul>\n{figs}\n" if figures else "")
         + (f'<p class="note">{html.escape(footer)}</p>' if footer else "")
