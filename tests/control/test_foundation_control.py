@@ -82,7 +82,9 @@ def test_torque_loop_proportional_controller():
     from kneesea.control.torque_loop import TorqueLoop
 
     k = DiscreteStateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[10.0]], 0.005)
-    loop = TorqueLoop(k, LinearSpring(stiffness_nm_per_rad=100.0), 150.0, 50.0)
+    loop = TorqueLoop.from_error_controller(
+        k, LinearSpring(stiffness_nm_per_rad=100.0), 150.0, 50.0
+    )
     st = loop.initial_state()
     st, out = loop.step(st, 2.0, motor_angle_rad=150 * 0.01, output_angle_rad=0.0)
     assert out.torque_measured_nm == pytest.approx(1.0)

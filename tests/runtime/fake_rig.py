@@ -64,7 +64,7 @@ def simple_torque_loop(rate_hz: float = 200.0, kp: float = 50.0) -> TorqueLoop:
     """A proportional torque controller (rad/s per N m) with the paper's 50 Hz filter."""
     dt = 1.0 / rate_hz
     ctrl = DiscreteStateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[kp]], dt)
-    return TorqueLoop(
+    return TorqueLoop.from_error_controller(
         controller=ctrl,
         estimator=LinearSpring(stiffness_nm_per_rad=105.0),
         gear_ratio=150.0,

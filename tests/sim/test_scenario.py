@@ -93,7 +93,7 @@ def test_pickle_and_process_pool():
 
 def test_kernel_controller_equals_torque_loop_step():
     """Replay the recorded encoder counts through TorqueLoop.step in Python: the commands,
-    measured and filtered torques equal the kernel's to round-off."""
+    measured and filtered torques are the kernel's, bit for bit (one implementation)."""
     sc = _torque_scenario()
     r = simulate(sc)
     tl = sc.program.torque_loop
@@ -110,9 +110,9 @@ def test_kernel_controller_equals_torque_loop_step():
             out.torque_filtered_nm,
             out.torque_measured_nm,
         )
-    np.testing.assert_allclose(meas, r.torque_measured_nm, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(filt, r.torque_filtered_nm, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(cmd, r.motor_velocity_command_rad_s, rtol=1e-10, atol=1e-9)
+    np.testing.assert_array_equal(meas, r.torque_measured_nm)
+    np.testing.assert_array_equal(filt, r.torque_filtered_nm)
+    np.testing.assert_array_equal(cmd, r.motor_velocity_command_rad_s)
     assert np.ptp(cmd) > 100  # it was a real run
 
 

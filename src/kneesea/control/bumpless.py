@@ -52,4 +52,4 @@ def torque_loop_state_at(
     delta = motor_angle_rad / loop.gear_ratio - output_angle_rad
     tau = float(loop.estimator.torque(delta))
     xf = loop.torque_filter.steady_state(np.array([tau]))
-    return TorqueLoopState(state.controller, xf)
+    return TorqueLoopState(state.controller, tuple(float(v) for v in xf))

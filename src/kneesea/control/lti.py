@@ -18,14 +18,18 @@ An integrator x⁺ = x + T u, y = x, at 200 Hz:
 
 from __future__ import annotations
 
+from collections.abc import MutableSequence, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["DiscreteStateSpace", "series"]
+__all__ = ["DiscreteStateSpace", "FlatStateSpace", "series", "step_flat"]
 
 FloatArray = NDArray[np.float64]
+Vector = Sequence[float] | FloatArray
+"""Numbers in a row: tuples or lists in the runtime, arrays in the compiled kernel."""
+MutableVector = MutableSequence[float] | FloatArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,6 +88,25 @@ class DiscreteStateSpace:
         """Number of outputs."""
         return int(self.c.shape[0])
 
+    def flat(self) -> FlatStateSpace:
+        """The single-output system in the flat row-major form :func:`step_flat` runs.
+
+        Raises
+        ------
+        ValueError
+            If the system has more than one output.
+        """
+        if self.n_outputs != 1:
+            raise ValueError(f"flat form needs one output; this system has {self.n_outputs}")
+        return FlatStateSpace(
+            n_states=self.n_states,
+            n_inputs=self.n_inputs,
+            a=tuple(float(v) for v in self.a.ravel()),
+            b=tuple(float(v) for v in self.b.ravel()),
+            c=tuple(float(v) for v in self.c.ravel()),
+            d=tuple(float(v) for v in self.d.ravel()),
+        )
+
     def initial_state(self) -> FloatArray:
         """The zero state."""
         return np.zeros(self.n_states)
@@ -137,6 +160,69 @@ class DiscreteStateSpace:
     def is_stable(self, margin: float = 1e-9) -> bool:
         """True when every pole lies strictly inside the unit circle."""
         return bool(np.all(np.abs(self.poles()) < 1.0 - margin))
+
+
+@dataclass(frozen=True)
+class FlatStateSpace:
+    """A single-output :class:`DiscreteStateSpace` as flat row-major tuples of floats.
+
+    The form in which both engines step a controller or filter with :func:`step_flat`: the
+    runtime with these tuples, the compiled kernel with the same numbers as arrays
+    (:meth:`arrays`). ``a`` holds n·n entries, ``b`` n·m, ``c`` n and ``d`` m.
+    """
+
+    n_states: int
+    n_inputs: int
+    a: tuple[float, ...]
+    b: tuple[float, ...]
+    c: tuple[float, ...]
+    d: tuple[float, ...]
+
+    def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(a, b, c, d) as contiguous 1-D float arrays (for the compiled kernel)."""
+        return (
+            np.array(self.a, dtype=np.float64),
+            np.array(self.b, dtype=np.float64),
+            np.array(self.c, dtype=np.float64),
+            np.array(self.d, dtype=np.float64),
+        )
+
+
+def step_flat(
+    a: Vector,
+    b: Vector,
+    c: Vector,
+    d: Vector,
+    n: int,
+    m: int,
+    x: Vector,
+    u: Vector,
+    x_next: MutableVector,
+) -> float:
+    """One sample of a single-output system in flat form: returns y = D u + C x, writes
+    x_next = B u + A x.
+
+    This is the one implementation of a controller or filter step: the runtime calls it with
+    tuples and lists, the compiled kernel (:mod:`kneesea.sim.kernel`) compiles this very
+    function and calls it with arrays. The sums run inputs first, then states, left to right,
+    so a zero entry adds an exact zero (the error form below runs bit for bit as the SISO
+    controller it came from). ``m`` ≥ 1.
+    """
+    y = d[0] * u[0]
+    for j in range(1, m):
+        y += d[j] * u[j]
+    for i in range(n):
+        y += c[i] * x[i]
+    for i in range(n):
+        row = i * m
+        acc = b[row] * u[0]
+        for j in range(1, m):
+            acc += b[row + j] * u[j]
+        row = i * n
+        for j in range(n):
+            acc += a[row + j] * x[j]
+        x_next[i] = acc
+    return y
 
 
 def series(first: DiscreteStateSpace, second: DiscreteStateSpace) -> DiscreteStateSpace:

@@ -17,20 +17,25 @@ Examples
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 from typing import Protocol, overload
 
 import numpy as np
 from numpy.typing import NDArray
 
+from kneesea.control.lti import Vector
 from kneesea.model.params import si
 from kneesea.model.validation import Finite, NonNegative, Positive, Validated
 
 __all__ = [
     "BacklashCompensatedSpring",
     "LinearSpring",
+    "PiecewiseLinear",
     "TorqueEstimator",
     "deflection_rad",
+    "piecewise_linear",
 ]
 
 
@@ -39,12 +44,79 @@ def deflection_rad(motor_angle_rad: float, output_angle_rad: float, gear_ratio: 
     return motor_angle_rad / gear_ratio - output_angle_rad
 
 
+def piecewise_linear(lower: Vector, slope: Vector, offset: Vector, x: float) -> float:
+    """slope[i] x + offset[i] for the last segment i whose lower bound is ≤ x.
+
+    The one evaluation of every torque estimator: the estimators' :meth:`torque`, the runtime
+    and the compiled kernel (which compiles this function) all run it. ``lower`` ascends and
+    ``lower[0]`` is −∞.
+    """
+    i = len(lower) - 1
+    while i > 0 and x < lower[i]:
+        i -= 1
+    return slope[i] * x + offset[i]
+
+
+@dataclass(frozen=True)
+class PiecewiseLinear:
+    """A torque estimator as the table both engines run (:func:`piecewise_linear`).
+
+    Attributes
+    ----------
+    lower
+        Lower bound of each segment's deflection (rad), ascending, the first −∞; a segment
+        holds from its bound (inclusive) to the next one (exclusive).
+    slope, offset
+        τ = slope δ + offset on each segment (N m/rad, N m).
+    """
+
+    lower: tuple[float, ...]
+    slope: tuple[float, ...]
+    offset: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        n = len(self.lower)
+        if n == 0 or len(self.slope) != n or len(self.offset) != n:
+            raise ValueError("PiecewiseLinear: lower, slope and offset need the same length >= 1")
+        if self.lower[0] != -math.inf or any(
+            b <= a for a, b in zip(self.lower, self.lower[1:], strict=False)
+        ):
+            raise ValueError("PiecewiseLinear.lower must start at -inf and strictly ascend")
+
+    def torque(self, deflection: float) -> float:
+        """Torque (N m) at a deflection (rad)."""
+        return piecewise_linear(self.lower, self.slope, self.offset, deflection)
+
+    def torque_array(self, deflection: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Vectorised :meth:`torque` (same segments, same arithmetic)."""
+        d = np.asarray(deflection, dtype=float)
+        i = np.searchsorted(np.asarray(self.lower), d, side="right") - 1
+        i = np.where(np.isnan(d), len(self.lower) - 1, np.maximum(i, 0))
+        return np.asarray(self.slope)[i] * d + np.asarray(self.offset)[i]
+
+
 class TorqueEstimator(Protocol):
-    """Maps a deflection estimate (rad) to a load-torque estimate (N m)."""
+    """Maps a deflection estimate (rad) to a load-torque estimate (N m).
+
+    Adding an estimator is one edit: a class whose :meth:`table` gives its piecewise-linear
+    map; the runtime and the compiled kernel run that table.
+    """
 
     def torque(self, deflection: float) -> float:
         """Load torque (N m) for a deflection (rad)."""
         ...
+
+    def table(self) -> PiecewiseLinear:
+        """The map as segments (what both engines run)."""
+        ...
+
+
+def _evaluate(
+    table: PiecewiseLinear, deflection: float | NDArray[np.float64]
+) -> float | NDArray[np.float64]:
+    if isinstance(deflection, np.ndarray) and deflection.ndim > 0:
+        return table.torque_array(deflection)
+    return table.torque(float(deflection))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -53,13 +125,21 @@ class LinearSpring(Validated):
 
     stiffness_nm_per_rad: float = si("spring stiffness (N m/rad)", Positive())
 
+    @functools.cached_property
+    def _table(self) -> PiecewiseLinear:
+        return PiecewiseLinear((-math.inf,), (self.stiffness_nm_per_rad,), (0.0,))
+
+    def table(self) -> PiecewiseLinear:
+        """One segment: τ = k_s δ."""
+        return self._table
+
     @overload
     def torque(self, deflection: float) -> float: ...
     @overload
     def torque(self, deflection: NDArray[np.float64]) -> NDArray[np.float64]: ...
     def torque(self, deflection: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
         """Load torque (N m) for a deflection (rad)."""
-        return self.stiffness_nm_per_rad * deflection
+        return _evaluate(self._table, deflection)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -133,25 +213,29 @@ class BacklashCompensatedSpring(Validated):
             self.torque_at_knee_compression / self.knee_rad,
         )
 
+    @functools.cached_property
+    def _table(self) -> PiecewiseLinear:
+        k = self.knee_rad
+        return PiecewiseLinear(
+            lower=(-math.inf, math.nextafter(-k, math.inf), 0.0, k),
+            slope=(
+                self.extension_slope_nm_per_rad,
+                -self.torque_at_knee_extension / k,
+                self.torque_at_knee_compression / k,
+                self.compression_slope_nm_per_rad,
+            ),
+            offset=(self.extension_offset_nm, 0.0, 0.0, self.compression_offset_nm),
+        )
+
+    def table(self) -> PiecewiseLinear:
+        """Four segments: extension line (δ ≤ −knee), the two compensation lines through the
+        origin (−knee < δ < 0, 0 ≤ δ < knee), compression line (δ ≥ knee)."""
+        return self._table
+
     @overload
     def torque(self, deflection: float) -> float: ...
     @overload
     def torque(self, deflection: NDArray[np.float64]) -> NDArray[np.float64]: ...
     def torque(self, deflection: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
         """Load torque estimate (N m) for a deflection (rad); vectorised over arrays."""
-        d = np.asarray(deflection, dtype=float)
-        k = self.knee_rad
-        out = np.where(
-            d >= k,
-            self.compression_slope_nm_per_rad * d + self.compression_offset_nm,
-            np.where(
-                d <= -k,
-                self.extension_slope_nm_per_rad * d + self.extension_offset_nm,
-                np.where(
-                    d >= 0.0,
-                    d * (self.torque_at_knee_compression / k),
-                    d * (-self.torque_at_knee_extension / k),
-                ),
-            ),
-        )
-        return float(out) if out.ndim == 0 else out
+        return _evaluate(self._table, deflection)

@@ -84,6 +84,16 @@ class LoopDesign:
         return predicted_intrinsic_damping(self.torque_loop, self.velocity_unit_gain)
 
 
+def _error_controller(loop: TorqueLoop) -> DiscreteStateSpace:
+    k = loop.error_controller()
+    if k is None:
+        raise ValueError(
+            "this linear analysis is of an error-form controller K(e); the torque loop's "
+            "controller also uses the angles or weighs τ_d and τ_f differently"
+        )
+    return k
+
+
 def predicted_intrinsic_damping(
     loop: TorqueLoop, velocity_unit_gain: float, f_hz: float = 1.0
 ) -> float:
@@ -92,7 +102,7 @@ def predicted_intrinsic_damping(
     Evaluated at ``f_hz`` (1 Hz by default: the band of the paper's impedance experiments;
     the published design's K is nearly real there, so b_int is flat from 0.1 to 5 Hz).
     """
-    k = loop.controller
+    k = _error_controller(loop)
     h = complex(k.frequency_response([f_hz])[0, 0, 0])
     if h == 0:
         return math.inf
@@ -135,7 +145,7 @@ def linear_impedance_response(
     f = np.asarray(f_hz, dtype=float)
     w = 2 * np.pi * f
     blocks = sampled_plant_blocks(params, loop)
-    k = design.torque_loop.controller.frequency_response(f)[:, 0, 0]
+    k = _error_controller(design.torque_loop).frequency_response(f)[:, 0, 0]
     g = response_function(blocks.plant)(w)[:, 0, 0]
     dl = response_function(blocks.delay)(w)[:, 0, 0]
     flt = response_function(blocks.torque_filter)(w)[:, 0, 0]

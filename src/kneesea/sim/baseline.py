@@ -103,7 +103,7 @@ def pi_torque_loop(
         if with_filter
         else None
     )
-    return TorqueLoop(
+    return TorqueLoop.from_error_controller(
         controller=pi_torque_controller(
             sea, loop, crossover_hz=crossover_hz, integral_ratio=integral_ratio
         ),
@@ -167,6 +167,10 @@ def _dss_tf(sys: DiscreteStateSpace) -> control.TransferFunction:
     return control.ss2tf(control.ss(sys.a, sys.b, sys.c, sys.d, sys.dt))
 
 
+def _input_column(sys: DiscreteStateSpace, i: int) -> DiscreteStateSpace:
+    return DiscreteStateSpace(sys.a, sys.b[:, i : i + 1], sys.c, sys.d[:, i : i + 1], sys.dt)
+
+
 def linear_closed_loop(
     sea: SEAParams,
     loop: ControlLoopParams,
@@ -184,7 +188,6 @@ def linear_closed_loop(
     g = sea_model(sea).motor_velocity_to_torque
     p = control.sample_system(control.ss(g), dt, method="zoh")
     p = control.ss2tf(p) * loop.velocity_unit.loop_gain
-    k = _dss_tf(torque_loop.controller)
     f = _dss_tf(torque_loop.torque_filter) if torque_loop.torque_filter is not None else 1
     est = torque_loop.estimator
     ks = sea.spring.model_stiffness_nm_per_rad
@@ -196,9 +199,18 @@ def linear_closed_loop(
     else:
         gain = 0.5 * (est.extension_slope_nm_per_rad + est.compression_slope_nm_per_rad) / ks
     delay = control.tf([1.0], [1.0] + [0.0] * loop.delay_samples, dt)
-    forward = k * delay * p
-    open_loop = forward * f * gain
-    closed = control.feedback(forward, f * gain)
+    k_err = torque_loop.error_controller()
+    if k_err is not None:
+        forward = _dss_tf(k_err) * delay * p
+        open_loop = forward * f * gain
+        closed = control.feedback(forward, f * gain)
+    else:
+        # the general controller u = K_r τ_d + K_f τ_f + K_l θ_l + K_w θ_ww; the output is
+        # fixed (θ_l = 0), so θ_ww = τ_l/k_s
+        kr, kf, kw = (_dss_tf(_input_column(torque_loop.controller, i)) for i in (0, 1, 3))
+        back = -(kf * f * gain + kw * (1.0 / ks))
+        open_loop = delay * p * back
+        closed = kr * control.feedback(delay * p, back)
     closed = control.minreal(closed, verbose=False)
     stable = bool(np.all(np.abs(closed.poles()) < 1.0 - 1e-12))
     bw = float("nan")

@@ -19,10 +19,19 @@ spring region, is redone in ``transition_substeps`` sub-steps.
 from __future__ import annotations
 
 import math
+import os
+import sys
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 from numpy.typing import NDArray
+
+from kneesea.control.lti import step_flat
+from kneesea.control.torque_estimation import piecewise_linear
+from kneesea.control.torque_loop import torque_loop_cycle
 
 Arr = NDArray[np.float64]
 IArr = NDArray[np.int64]
@@ -553,6 +562,15 @@ def plant_advance(
 
 
 # ---- PC side --------------------------------------------------------------------------------
+# The controller section runs the control objects' own code: the functions below are those of
+# kneesea.control, compiled here (numba.extending.register_jitable), on the numbers the
+# objects export (TorqueLoop.kernel_tables, the estimators' table(), the velocity filter's
+# flat form). There is no second implementation of the estimator, the filters, the
+# controller or the clamp in this file.
+register_jitable(piecewise_linear)
+register_jitable(step_flat)
+register_jitable(torque_loop_cycle)
+
 PROG_VELOCITY, PROG_TORQUE, PROG_IMPEDANCE, PROG_POSITION, PROG_POWER_OFF = range(5)
 # controller scalars cf
 (
@@ -566,19 +584,12 @@ PROG_VELOCITY, PROG_TORQUE, PROG_IMPEDANCE, PROG_POSITION, PROG_POWER_OFF = rang
     C_QUANT,
     C_DAMPING,
     C_POS_GAIN,
-    C_EST_KIND,
-    C_EST_KC,
-    C_EST_CC,
-    C_EST_KE,
-    C_EST_CE,
-    C_EST_KNEE,
     C_DELAY,
-    C_HAS_FILTER,
     C_HAS_VFILTER,
     C_N_SUB,
     C_DT,
-) = range(21)
-N_CF = 21
+) = range(14)
+N_CF = 14
 # output columns (order of kneesea.sim.result.COLUMNS)
 (
     O_TIME,
@@ -611,39 +622,6 @@ N_FINE_OUT = 6
 
 
 @njit(cache=True, inline="always")
-def estimate_torque(delta: float, cf: Arr) -> float:
-    """The estimator of the torque loop (LinearSpring or BacklashCompensatedSpring)."""
-    if cf[C_EST_KIND] == 0.0:
-        return cf[C_EST_KC] * delta
-    k = cf[C_EST_KNEE]
-    kc, cc, ke, ce = cf[C_EST_KC], cf[C_EST_CC], cf[C_EST_KE], cf[C_EST_CE]
-    if delta >= k:
-        return kc * delta + cc
-    if delta <= -k:
-        return ke * delta + ce
-    if delta >= 0.0:
-        return delta * ((kc * k + cc) / k)
-    return delta * (-(-ke * k + ce) / k)
-
-
-@njit(cache=True, inline="always")
-def dss_step(a: Arr, b: Arr, c: Arr, d: Arr, xs: Arr, u: float, tmp: Arr) -> float:
-    """y = C x + D u; x ← A x + B u for a SISO DiscreteStateSpace (in place)."""
-    n = xs.size
-    y = d[0, 0] * u
-    for i in range(n):
-        y += c[0, i] * xs[i]
-    for i in range(n):
-        acc = b[i, 0] * u
-        for j in range(n):
-            acc += a[i, j] * xs[j]
-        tmp[i] = acc
-    for i in range(n):
-        xs[i] = tmp[i]
-    return y
-
-
-@njit(cache=True, inline="always")
 def _counts(angle: float, cpr: float, phase: float) -> float:
     return math.floor(angle * cpr / (2.0 * math.pi) + phase)
 
@@ -669,6 +647,9 @@ def run_closed_loop(
     vb: Arr,
     vc: Arr,
     vd: Arr,
+    est_lower: Arr,
+    est_slope: Arr,
+    est_offset: Arr,
     ref0: Arr,
     ref1: Arr,
     stiff: Arr,
@@ -681,8 +662,10 @@ def run_closed_loop(
 ) -> tuple[int, int, int]:
     """Run the PC loop and the plant for ``out.shape[0]`` controller samples.
 
-    Returns (status, sample, state): status 0 when done, 1 when the state ``state`` diverged
-    in controller period ``sample``.
+    ``ka``…``kd``, ``fa``…``fd``: the torque loop's controller and filter in the flat form of
+    :class:`kneesea.control.torque_loop.TorqueLoopTables`; ``va``…``vd``: the velocity
+    filter's flat form; ``est_*``: the estimator's segments. Returns (status, sample, state):
+    status 0 when done, 1 when the state ``state`` diverged in controller period ``sample``.
     """
     n_samples = out.shape[0]
     n_sub = int(cf[C_N_SUB])
@@ -695,16 +678,15 @@ def run_closed_loop(
     cpr_m, cpr_l = cf[C_CPR_M], cf[C_CPR_L]
     phase_m, phase_l = cf[C_PHASE_M], cf[C_PHASE_L]
     quant = cf[C_QUANT] != 0.0
-    has_filter = cf[C_HAS_FILTER] != 0.0
     has_vfilter = cf[C_HAS_VFILTER] != 0.0
     damping = cf[C_DAMPING]
     pos_gain = cf[C_POS_GAIN]
     delay = int(cf[C_DELAY])
     buf = np.zeros(delay + 1)
-    xc = np.zeros(ka.shape[0])
-    xf = np.zeros(fa.shape[0])
-    xv = np.zeros(va.shape[0])
-    tmp = np.zeros(max(ka.shape[0], fa.shape[0], va.shape[0]) + 1)
+    nk, nf, nv = kc.size, fc.size, vc.size
+    xc, xc_next = np.zeros(nk), np.zeros(nk)
+    xf, xf_next = np.zeros(nf), np.zeros(nf)
+    xv, xv_next = np.zeros(nv), np.zeros(nv)
     power = prog != PROG_POWER_OFF
     record_fine = fine.shape[0] > 0
     dynamic = F[F_DYNAMIC_LOAD] != 0
@@ -729,7 +711,7 @@ def run_closed_loop(
             meas_m = theta_m
             meas_l = theta_l
         delta_meas = meas_m / gear - meas_l
-        tau_meas = estimate_torque(delta_meas, cf)
+        tau_meas = piecewise_linear(est_lower, est_slope, est_offset, delta_meas)
         tau_ref = np.nan
         tau_filt = np.nan
         omega_filt = np.nan
@@ -749,12 +731,15 @@ def run_closed_loop(
                 theta_ref = ref0[k]
                 omega_filt = 0.0
                 if has_vfilter:
-                    omega_filt = dss_step(va, vb, vc, vd, xv, meas_l, tmp)
+                    omega_filt = step_flat(va, vb, vc, vd, nv, 1, xv, (meas_l,), xv_next)
+                    xv, xv_next = xv_next, xv
                 tau_ref = stiff[k] * (theta_ref - meas_l) + damping * (ref1[k] - omega_filt)
-            tau_filt = dss_step(fa, fb, fc, fd, xf, tau_meas, tmp) if has_filter else tau_meas
-            err = tau_ref - tau_filt
-            raw = dss_step(ka, kb, kc, kd, xc, err, tmp)
-            cmd = min(max(raw, -clamp), clamp)
+            cmd, _raw, tau_meas, tau_filt, delta_meas = torque_loop_cycle(
+                ka, kb, kc, kd, nk, fa, fb, fc, fd, nf, est_lower, est_slope, est_offset,
+                gear, clamp, xc, xf, xc_next, xf_next, tau_ref, meas_m, meas_l,
+            )  # fmt: skip
+            xc, xc_next = xc_next, xc
+            xf, xf_next = xf_next, xf
         # ---- transport delay and the drive's unit reading
         for j in range(delay):
             buf[j] = buf[j + 1]
@@ -838,3 +823,28 @@ def run_closed_loop(
             return 1, k, bad
     _store_aux(s, q, i_held, z_s, tick, clamped, i2t_tick, cut, cur, x, aux)
     return 0, n_samples, -1
+
+
+def _depend_on_sources(dispatcher: Any, *modules: ModuleType) -> None:
+    """Make ``dispatcher``'s on-disk cache stale when a module it compiles in changes.
+
+    numba stamps a cached function with its own file only; :func:`run_closed_loop` also
+    compiles the functions of :mod:`kneesea.control` it calls, so their files join the stamp
+    (else an edit there would run the old machine code).
+    """
+    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
+    if cache_file is None or not hasattr(cache_file, "_source_stamp"):
+        return
+    stamps = []
+    for m in modules:
+        st = os.stat(str(m.__file__))
+        stamps.append((st.st_mtime, st.st_size))
+    cache_file._source_stamp = (cache_file._source_stamp, tuple(stamps))
+
+
+_depend_on_sources(
+    run_closed_loop,
+    sys.modules[step_flat.__module__],
+    sys.modules[piecewise_linear.__module__],
+    sys.modules[torque_loop_cycle.__module__],
+)

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 
 from kneesea.control.filters import velocity_filter as make_velocity_filter
 from kneesea.control.lti import DiscreteStateSpace
-from kneesea.control.torque_estimation import BacklashCompensatedSpring, LinearSpring
+from kneesea.control.torque_estimation import LinearSpring, PiecewiseLinear
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.model.params import ControlLoopParams, SEAParams
 from kneesea.model.validation import ParameterError, check_positive
@@ -141,36 +141,18 @@ class Scenario:
         return max(1, math.ceil(self.duration_s * self.loop.rate_hz - 1e-9))
 
 
-def _estimator_coefficients(est: LinearSpring | BacklashCompensatedSpring) -> tuple[float, ...]:
-    if isinstance(est, LinearSpring):
-        return (0.0, est.stiffness_nm_per_rad, 0.0, 0.0, 0.0, 1.0)
-    if isinstance(est, BacklashCompensatedSpring):
-        return (
-            1.0,
-            est.compression_slope_nm_per_rad,
-            est.compression_offset_nm,
-            est.extension_slope_nm_per_rad,
-            est.extension_offset_nm,
-            est.knee_rad,
-        )
-    raise ValueError(f"estimator {est!r} is not a LinearSpring or BacklashCompensatedSpring")
-
-
-def _siso(sys: DiscreteStateSpace | None) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def _flat(sys: DiscreteStateSpace | None) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The flat arrays of ``sys`` (a system with no state and no input when ``None``)."""
     if sys is None:
-        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))
-    return (
-        np.ascontiguousarray(sys.a, dtype=float),
-        np.ascontiguousarray(sys.b, dtype=float).reshape(sys.n_states, 1),
-        np.ascontiguousarray(sys.c, dtype=float).reshape(1, sys.n_states),
-        np.ascontiguousarray(sys.d, dtype=float).reshape(1, 1),
-    )
+        return np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(1)
+    return sys.flat().arrays()
 
 
 def _program_arrays(
     sc: Scenario, t: FloatArray
-) -> tuple[int, TorqueLoop | None, DiscreteStateSpace | None, FloatArray, FloatArray, FloatArray, tuple[float, ...], float, float, float]:  # fmt: skip
-    """(kind, torque loop, velocity filter, ref0, ref1, stiffness, estimator, clamp, damping, gain)."""
+) -> tuple[int, TorqueLoop | None, DiscreteStateSpace | None, FloatArray, FloatArray, FloatArray, PiecewiseLinear, float, float, float]:  # fmt: skip
+    """(kind, torque loop, velocity filter, ref0, ref1, stiffness, estimator table, clamp,
+    damping, gain)."""
     p = sc.program
     rate = sc.loop.rate_hz
     zeros = np.zeros(t.size)
@@ -183,7 +165,7 @@ def _program_arrays(
         tl = p.torque_loop
         return (
             K.PROG_TORQUE, tl, None, ref(p.torque_reference, "torque_reference"), zeros, zeros,
-            _estimator_coefficients(tl.estimator), tl.max_motor_velocity_rad_s, 0.0, 0.0,
+            tl.estimator.table(), tl.max_motor_velocity_rad_s, 0.0, 0.0,
         )  # fmt: skip
     if isinstance(p, ImpedanceControl):
         tl = p.torque_loop
@@ -207,23 +189,23 @@ def _program_arrays(
         return (
             K.PROG_IMPEDANCE, tl, vf, ref(p.angle_reference, "angle_reference"),
             ref(p.velocity_reference, "velocity_reference"), stiff,
-            _estimator_coefficients(tl.estimator), tl.max_motor_velocity_rad_s,
+            tl.estimator.table(), tl.max_motor_velocity_rad_s,
             p.law.damping_nm_s_per_rad, 0.0,
         )  # fmt: skip
     est = getattr(p, "estimator", None) or model_spring
     if isinstance(p, MotorPositionControl):
         return (
             K.PROG_POSITION, None, None, ref(p.wheel_angle_reference, "wheel_angle_reference"),
-            zeros, zeros, _estimator_coefficients(est), p.max_motor_velocity_rad_s, 0.0,
+            zeros, zeros, est.table(), p.max_motor_velocity_rad_s, 0.0,
             p.gain_per_s,
         )  # fmt: skip
     if isinstance(p, VelocityCommand):
         return (
             K.PROG_VELOCITY, None, None,
             ref(p.motor_velocity_reference, "motor_velocity_reference"), zeros, zeros,
-            _estimator_coefficients(est), math.inf, 0.0, 0.0,
+            est.table(), math.inf, 0.0, 0.0,
         )  # fmt: skip
-    return (K.PROG_POWER_OFF, None, None, zeros, zeros, zeros, _estimator_coefficients(est),
+    return (K.PROG_POWER_OFF, None, None, zeros, zeros, zeros, est.table(),
             math.inf, 0.0, 0.0)  # fmt: skip
 
 
@@ -295,20 +277,26 @@ def simulate(scenario: Scenario) -> SimulationResult:
     cf[K.C_QUANT] = 1.0 if opts.quantisation else 0.0
     cf[K.C_DAMPING] = damping
     cf[K.C_POS_GAIN] = gain
-    cf[K.C_EST_KIND : K.C_EST_KNEE + 1] = est
     cf[K.C_DELAY] = loop.delay_samples
-    cf[K.C_HAS_FILTER] = 1.0 if (tl is not None and tl.torque_filter is not None) else 0.0
     cf[K.C_HAS_VFILTER] = 1.0 if vf is not None else 0.0
     cf[K.C_N_SUB] = n_sub
     cf[K.C_DT] = period
-    ka, kb, kc, kd = _siso(tl.controller if tl is not None else None)
-    fa, fb, fc, fd = _siso(tl.torque_filter if tl is not None else None)
-    va, vb, vc, vd = _siso(vf)
+    if tl is not None:
+        tables = tl.kernel_tables()
+        ka, kb, kc, kd = tables.controller.arrays()
+        fa, fb, fc, fd = tables.torque_filter.arrays()
+    else:
+        ka, kb, kc, kd = _flat(None)
+        fa, fb, fc, fd = _flat(None)
+    va, vb, vc, vd = _flat(vf)
+    est_lower, est_slope, est_offset = (
+        np.array(v, dtype=np.float64) for v in (est.lower, est.slope, est.offset)
+    )
     out = np.empty((n, K.N_OUT))
     fine = np.empty((n * n_sub if opts.record_fine else 0, K.N_FINE_OUT))
     status, k_bad, state = K.run_closed_loop(
         x, aux, model.params, model.flags, model.mats, kind, cf,
-        ka, kb, kc, kd, fa, fb, fc, fd, va, vb, vc, vd,
+        ka, kb, kc, kd, fa, fb, fc, fd, va, vb, vc, vd, est_lower, est_slope, est_offset,
         ref0, ref1, stiff, pres, th_h, thd_h, tau_h, out, fine,
     )  # fmt: skip
     if status != 0:

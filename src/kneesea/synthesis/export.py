@@ -16,7 +16,7 @@ Examples
 >>> from kneesea.synthesis.design import synthesize_sampled
 >>> loop = build_torque_loop(synthesize_sampled(spring=3))
 >>> round(loop.dt, 4), loop.controller.n_inputs, round(loop.max_motor_velocity_rad_s, 1)
-(0.005, 1, 858.7)
+(0.005, 4, 858.7)
 """
 
 from __future__ import annotations
@@ -114,7 +114,7 @@ def build_torque_loop(
         if estimator is not None
         else LinearSpring(stiffness_nm_per_rad=design.plant_params.spring_stiffness_nm_per_rad)
     )
-    return TorqueLoop(
+    return TorqueLoop.from_error_controller(
         controller=controller_state_space(design, lp, method=method, prewarp_hz=prewarp_hz),
         estimator=est,
         gear_ratio=gear_ratio,
