@@ -27,13 +27,7 @@ from kneesea.synthesis.analysis import (
     require_stable_sampled,
 )
 from kneesea.synthesis.baselines import tune_pi
-from kneesea.synthesis.design import (
-    ControllerDesign,
-    DesignKind,
-    MixedSensitivityResult,
-    synthesize,
-    synthesize_sampled,
-)
+from kneesea.synthesis.design import synthesize, synthesize_sampled
 from kneesea.synthesis.discretise import DiscretisationMethod, discretise
 from kneesea.synthesis.export import (
     build_torque_loop,
@@ -48,6 +42,7 @@ from kneesea.synthesis.hinf import (
 )
 from kneesea.synthesis.io import DesignFileError, load_design, save_design
 from kneesea.synthesis.mixsens import ExogenousInputs
+from kneesea.synthesis.results import ControllerDesign, DesignKind, MixedSensitivityResult
 from kneesea.synthesis.weights import (
     PAPER_READING,
     ControlWeight,

@@ -30,7 +30,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -42,10 +41,8 @@ from kneesea.model.validation import NO_VALUE, InputError, Range, Validated
 from kneesea.synthesis.discretise import DiscretisationMethod
 from kneesea.synthesis.loop import sampled_plant_blocks
 from kneesea.synthesis.norms import response_function
+from kneesea.synthesis.results import ControllerDesign
 from kneesea.units import VelocityUnitReading
-
-if TYPE_CHECKING:
-    from kneesea.synthesis.design import ControllerDesign
 
 __all__ = [
     "PAPER_MEASURED_BANDWIDTH_HZ",
@@ -448,7 +445,7 @@ def analyse_sampled(
     Parameters
     ----------
     design
-        Any :class:`~kneesea.synthesis.design.ControllerDesign`.
+        Any :class:`~kneesea.synthesis.results.ControllerDesign`.
     loop
         The PC loop; default: the loop the design was made for, else the paper's 200 Hz loop.
     variant

@@ -25,15 +25,10 @@ import math
 
 from kneesea.model.params import ControlLoopParams, SEALinearParams, paper_control_loop
 from kneesea.synthesis.analysis import MarginTargets, analyse_sampled_controller
-from kneesea.synthesis.design import (
-    ControllerDesign,
-    DesignKind,
-    PIGains,
-    pi_state_space,
-    plant_parameters,
-)
+from kneesea.synthesis.design import plant_parameters
 from kneesea.synthesis.discretise import DiscretisationMethod, discretise
 from kneesea.synthesis.hinf import SynthesisError
+from kneesea.synthesis.results import ControllerDesign, DesignKind, PIGains, pi_state_space
 
 __all__ = ["INTEGRAL_CORNER_RATIO", "pi_gains", "plant_midband_gain", "tune_pi"]
 

@@ -29,8 +29,8 @@ from kneesea.control.torque_estimation import BacklashCompensatedSpring, LinearS
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.model.params import ControlLoopParams, SEAParams, maxon_re40, paper_sea
 from kneesea.synthesis.analysis import require_stable_sampled
-from kneesea.synthesis.design import ControllerDesign
 from kneesea.synthesis.discretise import DiscretisationMethod
+from kneesea.synthesis.results import ControllerDesign
 
 __all__ = ["build_torque_loop", "controller_state_space", "paper_torque_estimator"]
 

@@ -32,14 +32,14 @@ import control
 from kneesea.model.files import read_text, write_text_atomic
 from kneesea.model.params import ControlLoopParams, SEALinearParams
 from kneesea.model.validation import NO_VALUE, InputError, ParameterError
-from kneesea.synthesis.design import (
+from kneesea.synthesis.mixsens import ExogenousInputs
+from kneesea.synthesis.results import (
     ControllerDesign,
     DesignKind,
     MixedSensitivityResult,
     PIGains,
     ReductionReport,
 )
-from kneesea.synthesis.mixsens import ExogenousInputs
 from kneesea.synthesis.weights import (
     ControlWeight,
     MixedSensitivityWeights,

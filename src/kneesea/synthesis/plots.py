@@ -29,9 +29,9 @@ from numpy.typing import NDArray
 from kneesea.model.files import save_figure
 from kneesea.model.params import ControlLoopParams
 from kneesea.synthesis.analysis import analyse_sampled
-from kneesea.synthesis.design import ControllerDesign
 from kneesea.synthesis.loop import sampled_plant_blocks
 from kneesea.synthesis.norms import response_function
+from kneesea.synthesis.results import ControllerDesign
 from kneesea.units import VelocityUnitReading
 
 __all__ = [

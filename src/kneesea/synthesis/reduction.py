@@ -29,9 +29,9 @@ import numpy as np
 import control
 from kneesea.model.params import ControlLoopParams
 from kneesea.synthesis.analysis import MarginTargets, analyse_sampled
-from kneesea.synthesis.design import ControllerDesign, ReductionReport
 from kneesea.synthesis.hinf import NumericalSynthesisError
 from kneesea.synthesis.norms import bilinear_to_continuous, bilinear_to_discrete, hinf_norm
+from kneesea.synthesis.results import ControllerDesign, ReductionReport
 
 __all__ = ["ReductionMethod", "reduce_controller", "reduce_design"]
 
