@@ -33,6 +33,7 @@ from run import record
 import control
 from kneesea.control.torque_estimation import BacklashCompensatedSpring
 from kneesea.model.params import paper_control_loop, paper_sea
+from kneesea.model.signals import ChirpSpec
 from kneesea.sim.baseline import pi_torque_loop
 from kneesea.sim.loads import FixedOutput
 from kneesea.sim.options import CurrentLimitModel, DampingModel, SimOptions
@@ -40,7 +41,6 @@ from kneesea.sim.plant import OrthosisPlant
 from kneesea.sim.programs import TorqueControl
 from kneesea.sim.reference_io import closed_loop_io_system
 from kneesea.sim.scenario import Scenario, simulate
-from kneesea.sim.signals import Chirp
 
 __all__ = ["run"]
 
@@ -61,7 +61,7 @@ def _scenario(options: SimOptions) -> Scenario:
         load=FixedOutput(),
         program=TorqueControl(
             torque_loop=pi_torque_loop(sea, loop, estimator=est),
-            torque_reference=Chirp.paper(5.0),
+            torque_reference=ChirpSpec.paper(5.0),
         ),
         duration_s=80.0,
         options=options,
@@ -124,7 +124,7 @@ def run() -> list[dict]:
     sea, loop = device.sea, device.loop
     io = closed_loop_io_system(sea, loop)
     t = np.arange(0.0, ANCHOR_S, 1.0 / loop.rate_hz)
-    u = Chirp.paper(5.0)(t)
+    u = ChirpSpec.paper(5.0)(t)
     t0 = time.perf_counter()
     control.input_output_response(io, t, u)
     anchor = (time.perf_counter() - t0) * (80.0 / ANCHOR_S)

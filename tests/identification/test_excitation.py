@@ -9,7 +9,7 @@ import pytest
 from scipy import signal
 
 from kneesea.identification import ChirpShape, ChirpSpec, MultisineSpec, RandomSpec
-from kneesea.identification.excitation import schroeder_phases
+from kneesea.model.signals import schroeder_phases
 from kneesea.model.validation import ParameterError
 
 FS = 200.0

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from kneesea.model.params import GRAVITY_M_S2, LegParams, paper_control_loop, paper_sea
+from kneesea.model.signals import ChirpSpec
 from kneesea.sim import (
     FixedOutput,
     FreeLeg,
@@ -18,7 +19,7 @@ from kneesea.sim import (
 from kneesea.sim.baseline import pi_torque_loop
 from kneesea.sim.programs import MotorPositionControl, PowerOff, TorqueControl, VelocityCommand
 from kneesea.sim.scenario import Scenario, simulate
-from kneesea.sim.signals import Chirp, Steps
+from kneesea.sim.signals import Steps
 
 SEA = paper_sea(3)
 LOOP = paper_control_loop()
@@ -211,7 +212,9 @@ def _chirp_torque(opts, duration=20.0):
         load=FixedOutput(),
         program=TorqueControl(
             torque_loop=pi_torque_loop(SEA, LOOP),
-            torque_reference=Chirp(amplitude=5.0, f_max_hz=20.0, sweep_s=20.0),
+            torque_reference=ChirpSpec(
+                amplitude=5.0, peak_frequency_hz=20.0, period_s=20.0, repeats=1
+            ),
         ),
         duration_s=duration,
         options=opts,

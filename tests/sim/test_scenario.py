@@ -13,13 +13,14 @@ from kneesea.control.filters import velocity_filter
 from kneesea.control.impedance import ImpedanceLaw
 from kneesea.control.torque_estimation import BacklashCompensatedSpring
 from kneesea.model.params import LegParams, paper_control_loop, paper_sea
+from kneesea.model.signals import ChirpSpec
 from kneesea.model.validation import ParameterError
 from kneesea.sim import FixedOutput, HumanLeg, HumanParams, OperatorDriven, SimOptions
 from kneesea.sim.baseline import pi_torque_loop
 from kneesea.sim.programs import ImpedanceControl, TorqueControl, VelocityCommand
 from kneesea.sim.result import COLUMNS, SimulationResult
 from kneesea.sim.scenario import Scenario, simulate
-from kneesea.sim.signals import Chirp, SampledSignal, Sine
+from kneesea.sim.signals import SampledSignal, Sine
 from kneesea.units import VelocityUnitReading
 
 SEA = paper_sea(3)
@@ -34,7 +35,9 @@ def _torque_scenario(**kw):
         load=FixedOutput(),
         program=TorqueControl(
             torque_loop=pi_torque_loop(SEA, LOOP, estimator=EST),
-            torque_reference=Chirp(amplitude=5.0, f_max_hz=20.0, sweep_s=4.0),
+            torque_reference=ChirpSpec(
+                amplitude=5.0, peak_frequency_hz=20.0, period_s=4.0, repeats=1
+            ),
         ),
         duration_s=4.0,
         seed=3,

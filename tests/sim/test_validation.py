@@ -18,13 +18,13 @@ import pytest
 import control
 from kneesea.model.params import ControlLoopParams, paper_control_loop, paper_sea
 from kneesea.model.sea import sea_model
+from kneesea.model.signals import Multisine
 from kneesea.sim.baseline import linear_closed_loop, pi_torque_loop
 from kneesea.sim.frf import sine_fit_response
 from kneesea.sim.loads import FixedOutput, OperatorDriven
 from kneesea.sim.options import SimOptions
 from kneesea.sim.programs import TorqueControl, VelocityCommand
 from kneesea.sim.scenario import Scenario, simulate
-from kneesea.sim.signals import Multisine
 
 FREQS = (0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 14.0, 17.0, 20.0)
 SETTLE_S = 2.0

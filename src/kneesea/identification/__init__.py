@@ -1,5 +1,8 @@
 """Identification: excitation signals, FRF estimators (H1, H2, coherence), bandwidths, fits.
 
+The excitation specs are defined in :mod:`kneesea.model.signals` (the simulator drives its
+references with the same objects) and re-exported here.
+
 Numerical only (numpy/scipy): no CAN, threads or clocks. It works on any recording — a
 simulated experiment or a real log (``kneesea identify``). See ``docs/identification.md``.
 """
@@ -11,15 +14,6 @@ from kneesea.identification.bandwidth import (
     BandwidthStatus,
     bandwidth,
     frf_bandwidth,
-)
-from kneesea.identification.excitation import (
-    ChirpShape,
-    ChirpSpec,
-    Excitation,
-    ExcitationSpec,
-    MultisineSpec,
-    RandomSpec,
-    schroeder_phases,
 )
 from kneesea.identification.frf import (
     Detrend,
@@ -48,6 +42,15 @@ from kneesea.identification.regression import (
     LineFit,
     fit_intrinsic_damping,
     fit_line,
+)
+from kneesea.model.signals import (  # the excitation specs live below sim and here
+    ChirpShape,
+    ChirpSpec,
+    Excitation,
+    ExcitationSpec,
+    MultisineSpec,
+    RandomSpec,
+    schroeder_phases,
 )
 
 __all__ = [

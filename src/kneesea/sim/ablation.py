@@ -29,13 +29,13 @@ import numpy as np
 
 from kneesea.control.torque_estimation import BacklashCompensatedSpring
 from kneesea.model.params import ControlLoopParams, SEAParams, paper_control_loop, paper_sea
+from kneesea.model.signals import ChirpSpec
 from kneesea.sim.baseline import bandwidth_from_response, linear_closed_loop, pi_torque_loop
 from kneesea.sim.frf import h1_response
 from kneesea.sim.loads import FixedOutput
 from kneesea.sim.options import CurrentLimitModel, DampingModel, SimOptions
 from kneesea.sim.programs import TorqueControl
 from kneesea.sim.scenario import Scenario, simulate
-from kneesea.sim.signals import Chirp
 
 if TYPE_CHECKING:  # pragma: no cover
     import pandas as pd
@@ -260,10 +260,10 @@ def ablation_table(
     unknown = [r for r in rows if r not in _VARIANTS]
     if unknown:
         raise ValueError(f"unknown ablation rows {unknown}; allowed: {ABLATION_ROWS}")
-    chirp = Chirp(
+    chirp = ChirpSpec(
         amplitude=amplitude_nm,
-        f_max_hz=20.0,
-        sweep_s=20.0,
+        peak_frequency_hz=20.0,
+        period_s=20.0,
         repeats=max(1, round(duration_s / 20.0)),
     )
     lin = SimOptions.linear()

@@ -8,7 +8,9 @@ A *signal* is one of
   between samples it is interpolated linearly, after its end it holds its last value;
 * a callable ``f(t_s: ndarray) -> ndarray`` evaluated at the times needed. For a scenario
   that must be pickled (process pools) use a module-level function or one of the frozen
-  callables here (:class:`Sine`, :class:`Chirp`, :class:`Steps`).
+  callables: :class:`Sine` and :class:`Steps` here, the chirp and multisine of
+  :mod:`kneesea.model.signals` (:class:`~kneesea.model.signals.ChirpSpec`,
+  :class:`~kneesea.model.signals.Multisine`), which the identification renders too.
 
 Examples
 --------
@@ -16,8 +18,9 @@ Examples
 >>> s = Sine(amplitude=2.0, frequency_hz=1.0)
 >>> np.round(s(np.array([0.0, 0.25])), 6)
 array([0., 2.])
->>> c = Chirp.paper(amplitude=5.0)
->>> c.duration_s, c.f_max_hz
+>>> from kneesea.model.signals import ChirpSpec
+>>> c = ChirpSpec.paper(amplitude=5.0)
+>>> c.duration_s, c.peak_frequency_hz
 (80.0, 20.0)
 >>> sample_signal(SampledSignal(np.array([0.0, 1.0]), rate_hz=10.0), np.array([0.05, 1.0]), "x")
 array([0.5, 1. ])
@@ -26,7 +29,7 @@ array([0.5, 1. ])
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,8 +38,6 @@ from kneesea.model.params import si
 from kneesea.model.validation import Finite, NonNegative, Positive, Validated
 
 __all__ = [
-    "Chirp",
-    "Multisine",
     "SampledSignal",
     "Signal",
     "Sine",
@@ -156,56 +157,6 @@ class Sine(Validated):
         )
 
 
-@dataclass(frozen=True, kw_only=True)
-class Chirp(Validated):
-    """Linear chirp from 0 to ``f_max_hz`` and back to 0 in ``sweep_s``, repeated.
-
-    The instantaneous frequency is a triangle wave in time; the phase is its integral, so the
-    signal is smooth. :meth:`paper` gives section 4.3.1's excitation: 0 → 20 → 0 Hz in 20 s,
-    four times (80 s).
-    """
-
-    amplitude: float = si("amplitude (signal unit)", Finite())
-    f_max_hz: float = si("highest frequency (Hz)", Positive())
-    sweep_s: float = si("duration of one 0 -> f_max -> 0 sweep (s)", Positive())
-    repeats: int = field(default=1, metadata={"rule": None, "doc": "number of sweeps"})
-
-    def __post_init__(self) -> None:
-        super().__post_init__()
-        from kneesea.model.validation import check_int_range
-
-        check_int_range("Chirp", "repeats", self.repeats, 1, 10_000)
-
-    @classmethod
-    def paper(cls, amplitude: float = 5.0) -> Chirp:
-        """The chirp of section 4.3.1 (0 → 20 → 0 Hz in 20 s, four times)."""
-        return cls(amplitude=amplitude, f_max_hz=20.0, sweep_s=20.0, repeats=4)
-
-    @property
-    def duration_s(self) -> float:
-        """Total duration (s)."""
-        return self.sweep_s * self.repeats
-
-    def frequency_hz(self, t_s: FloatArray) -> FloatArray:
-        """Instantaneous frequency (Hz) at ``t_s``."""
-        half = 0.5 * self.sweep_s
-        tau = np.mod(np.asarray(t_s, dtype=float), self.sweep_s)
-        return self.f_max_hz * np.where(tau < half, tau / half, (self.sweep_s - tau) / half)
-
-    def __call__(self, t_s: FloatArray) -> FloatArray:
-        t = np.asarray(t_s, dtype=float)
-        half = 0.5 * self.sweep_s
-        k = self.f_max_hz / half  # Hz/s
-        n = np.floor(t / self.sweep_s)
-        tau = t - n * self.sweep_s
-        sweep_phase = k * half**2  # cycles per full sweep (up and down)
-        up = 0.5 * k * tau**2
-        down = sweep_phase - 0.5 * k * (self.sweep_s - tau) ** 2
-        cycles = n * sweep_phase + np.where(tau < half, up, down)
-        out = self.amplitude * np.sin(2.0 * np.pi * cycles)
-        return np.where(t < self.duration_s, out, 0.0)
-
-
 @dataclass(frozen=True, eq=False)
 class Steps:
     """A staircase: ``levels[k]`` from ``k · step_s`` on (the last level is held).
@@ -230,7 +181,7 @@ class Steps:
         """0, s, 2s … n s, … 0, −s … −n s, … 0: loading and unloading in both directions."""
         up = np.arange(0, n_up + 1) * step_rad
         seq = np.concatenate([up, up[-2::-1], -up[1:], -up[-2::-1]])
-        return cls(seq, step_s)
+        return cls(np.asarray(seq, dtype=np.float64), step_s)
 
     @property
     def duration_s(self) -> float:
@@ -240,40 +191,3 @@ class Steps:
     def __call__(self, t_s: FloatArray) -> FloatArray:
         k = np.floor(np.asarray(t_s, dtype=float) / self.step_s + 1e-9).astype(int)
         return self.levels[np.clip(k, 0, self.levels.size - 1)]
-
-
-@dataclass(frozen=True, eq=False)
-class Multisine:
-    """Σ_k amplitude · cos(2π f_k t + φ_k), with Schroeder phases φ_k = −π k(k−1)/K (low crest
-    factor). Cosines start the integrating paths of the SEA without a DC offset.
-
-    Attributes
-    ----------
-    frequencies_hz
-        The frequencies f_k (Hz), > 0.
-    amplitude
-        Amplitude of each component (signal unit).
-    """
-
-    frequencies_hz: tuple[float, ...]
-    amplitude: float
-
-    def __post_init__(self) -> None:
-        f = tuple(float(v) for v in self.frequencies_hz)
-        if not f or not all(np.isfinite(v) and v > 0 for v in f):
-            raise ValueError(f"Multisine.frequencies_hz = {self.frequencies_hz!r} must be > 0")
-        object.__setattr__(self, "frequencies_hz", f)
-        Finite().check("Multisine", "amplitude", self.amplitude)
-
-    @property
-    def phases_rad(self) -> FloatArray:
-        """Schroeder phases (rad)."""
-        k = np.arange(1, len(self.frequencies_hz) + 1, dtype=float)
-        return -np.pi * k * (k - 1.0) / k.size
-
-    def __call__(self, t_s: FloatArray) -> FloatArray:
-        t = np.asarray(t_s, dtype=float)
-        out = np.zeros(t.shape)
-        for f, ph in zip(self.frequencies_hz, self.phases_rad, strict=True):
-            out += np.cos(2.0 * np.pi * f * t + ph)
-        return self.amplitude * out

@@ -1,20 +1,25 @@
-"""Excitation signals for frequency-response identification, as frozen validated specs.
+"""The excitation signals of kneesea — chirp, multisine, band-limited noise — in one place.
+
+The simulator drives its references with them (a spec is a picklable callable of time, see
+:mod:`kneesea.sim.signals`) and the identification renders them at a rate; both import them
+from here, so each signal has one implementation.
 
 A spec is a small, frozen, validated description of a signal (amplitude, band, duration); its
 :meth:`samples` method renders it at a sampling rate into an :class:`Excitation` — time,
 values and their analytic time derivative — so the same spec drives a simulation, a real
 experiment, and the documentation of either.
 
-Three families:
-
 * :class:`ChirpSpec` — the paper's excitation (section 4.3.1): a linear sweep "from 0 to 20 Hz
   and back to 0 Hz in 20 s", repeated four times, 80 s in total, 5 N m amplitude.
   **Reading of "in 20 s"**: one up-and-down sweep takes 20 s (10 s up, 10 s down). This is the
   only reading consistent with the paper's own total: four repeats "totaling a sampling
   period of 80 s". (The alternative, 20 s for each half, would give 160 s.)
-  :meth:`ChirpSpec.paper` builds exactly this; every field can be changed.
-* :class:`MultisineSpec` — a periodic sum of harmonics of 1/period with Schroeder phases
-  (low crest factor), scaled to a given peak value.
+  :meth:`ChirpSpec.paper` builds exactly this; every field can be changed. Called with times
+  it is the signal itself (the offset before 0 and after its duration).
+* :class:`Multisine` — Σ_k a · cos(2π f_k t + φ_k) at given frequencies with Schroeder's
+  phases (:func:`schroeder_phases`, low crest factor); a callable of time.
+* :class:`MultisineSpec` — the periodic multisine of identification: every harmonic of
+  1/period in a band (a :class:`Multisine`), scaled to a given peak value.
 * :class:`RandomSpec` — band-limited Gaussian noise (seeded; the spectrum of white noise
   through a zero-phase Butterworth band-pass, synthesised periodic in the record length),
   scaled to a given rms value.
@@ -29,6 +34,8 @@ Examples
 ((16000,), 5.0)
 >>> [round(float(chirp.frequency_hz(t)), 1) for t in (0.0, 5.0, 10.0, 15.0, 20.0)]
 [0.0, 10.0, 20.0, 10.0, 0.0]
+>>> bool(np.array_equal(chirp(x.time_s), x.values)), float(chirp(np.array([90.0]))[0])
+(True, 0.0)
 """
 
 from __future__ import annotations
@@ -56,6 +63,7 @@ __all__ = [
     "ChirpSpec",
     "Excitation",
     "ExcitationSpec",
+    "Multisine",
     "MultisineSpec",
     "RandomSpec",
     "schroeder_phases",
@@ -237,6 +245,12 @@ class ChirpSpec(Validated):
             within = np.where(tau <= ts, up, down)
         return np.asarray(k * per_period + within)
 
+    def __call__(self, t_s: ArrayLike) -> FloatArray:
+        """The signal at times ``t_s`` (s); the offset alone before 0 and from the end on."""
+        t = np.asarray(t_s, dtype=float)
+        values = self.offset + self.amplitude * np.sin(2.0 * np.pi * self._phase_cycles(t))
+        return np.asarray(np.where((t >= 0.0) & (t < self.duration_s), values, self.offset))
+
     def samples(self, rate_hz: float) -> Excitation:
         """Render at ``rate_hz`` (Hz), which must exceed twice the peak frequency."""
         owner = type(self).__name__
@@ -258,9 +272,57 @@ def schroeder_phases(n_harmonics: int) -> FloatArray:
     return np.asarray(-np.pi * k * (k - 1) / n_harmonics, dtype=float)
 
 
+@dataclass(frozen=True, eq=False)
+class Multisine:
+    """Σ_k amplitude · cos(2π f_k t + φ_k) with Schroeder's phases φ_k = −π k(k−1)/K.
+
+    A picklable callable of time (s). Cosines start the integrating paths of the SEA without
+    a DC offset.
+
+    Attributes
+    ----------
+    frequencies_hz
+        The frequencies f_k (Hz), > 0.
+    amplitude
+        Amplitude of each component (signal unit).
+    """
+
+    frequencies_hz: tuple[float, ...]
+    amplitude: float
+
+    def __post_init__(self) -> None:
+        f = tuple(float(v) for v in self.frequencies_hz)
+        if not f or not all(np.isfinite(v) and v > 0 for v in f):
+            raise ParameterError(
+                "Multisine", "frequencies_hz", self.frequencies_hz, "must be > 0 and finite"
+            )
+        object.__setattr__(self, "frequencies_hz", f)
+        Finite().check("Multisine", "amplitude", self.amplitude)
+
+    @property
+    def phases_rad(self) -> FloatArray:
+        """Schroeder phases (rad)."""
+        return schroeder_phases(len(self.frequencies_hz))
+
+    def __call__(self, t_s: ArrayLike) -> FloatArray:
+        t = np.asarray(t_s, dtype=float)
+        out = np.zeros(t.shape)
+        for f, ph in zip(self.frequencies_hz, self.phases_rad, strict=True):
+            out += np.cos(2.0 * np.pi * f * t + ph)
+        return self.amplitude * out
+
+    def derivative(self, t_s: ArrayLike) -> FloatArray:
+        """The time derivative (signal unit/s) at ``t_s`` (s)."""
+        t = np.asarray(t_s, dtype=float)
+        out = np.zeros(t.shape)
+        for f, ph in zip(self.frequencies_hz, self.phases_rad, strict=True):
+            out -= 2.0 * np.pi * f * np.sin(2.0 * np.pi * f * t + ph)
+        return self.amplitude * out
+
+
 @dataclass(frozen=True, kw_only=True)
 class MultisineSpec(Validated):
-    """A periodic multisine: every harmonic of 1/period in a band, Schroeder phases.
+    """A periodic multisine: every harmonic of 1/period in a band, a :class:`Multisine`.
 
     With a segment length of one period and a rectangular window, Welch's estimate of a
     steady-state response has no leakage.
@@ -325,8 +387,7 @@ class MultisineSpec(Validated):
         owner = type(self).__name__
         rate = _check_rate(owner, rate_hz, self.max_frequency_hz)
         t = _time(owner, self.duration_s, rate)
-        w = 2.0 * np.pi * self.frequencies_hz
-        phi = schroeder_phases(w.size)
+        lines = Multisine(tuple(self.frequencies_hz), 1.0)
         # The sum is periodic in period_s (every line is a harmonic): render one period, tile.
         n_period = round(self.period_s * rate)
         if abs(n_period - self.period_s * rate) > 1e-6:
@@ -337,9 +398,8 @@ class MultisineSpec(Validated):
                 f"must be a whole number of samples at {rate:g} Hz (period_s * rate_hz is "
                 f"{self.period_s * rate:g})",
             )
-        arg = np.outer(t[:n_period], w) + phi
-        one = np.sin(arg).sum(axis=1)
-        one_deriv = (np.cos(arg) * w).sum(axis=1)
+        one = lines(t[:n_period])
+        one_deriv = lines.derivative(t[:n_period])
         scale = self.amplitude / float(np.max(np.abs(one)))
         reps = -(-t.size // n_period)
         values = scale * np.tile(one, reps)[: t.size]
