@@ -373,6 +373,7 @@ def execute_run(
         WatchdogThread,
     )
     from kneesea.runtime.clock import Clock
+    from kneesea.runtime.realtime import DEFAULT_PRIORITY, NODE_PRIORITY, realtime
 
     sea_spring = opts.spring
     from kneesea.model.params import paper_sea
@@ -401,6 +402,7 @@ def execute_run(
                 human_stiffness_nm_per_rad=opts.human_stiffness_nm_per_rad,
                 cycle_s=opts.cycle_s,
                 cycle_mode=opts.cycle_mode,
+                realtime_priority=NODE_PRIORITY,
             )
         else:
             session = open_sim_session(
@@ -497,7 +499,12 @@ def execute_run(
         switch = sys.getswitchinterval()
         sys.setswitchinterval(5e-4)
         try:
-            result = runtime.run(opts.duration_s, mode=mode, calibrate=True)
+            # SCHED_FIFO where permitted (kneesea.runtime.realtime), for the loop and every
+            # thread that serves it; said on the console either way.
+            with realtime(None if lock_step else DEFAULT_PRIORITY) as rt_status:
+                if not lock_step:
+                    echo(rt_status.line())
+                result = runtime.run(opts.duration_s, mode=mode, calibrate=True)
         finally:
             sys.setswitchinterval(switch)
             gc.unfreeze()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import json
 import multiprocessing
+import multiprocessing.connection
 import os
 import random
 import threading
@@ -44,12 +45,34 @@ class NodeProcessSpec:
     group: str
     port: int
     seed: int | None
+    realtime_priority: int | None = None
+    """``SCHED_FIFO`` priority of the node's threads (None: ordinary scheduling)."""
+
+
+def _exit_with_parent() -> None:  # pragma: no cover - child
+    """End this process as soon as the parent's does (however it ends, even ``kill -9``).
+
+    The pipe to the parent would tell too, but only to a ``recv`` that is waiting; the
+    parent's sentinel (readable once it is gone) is watched from the first moment of the
+    child, through the start-up, on a thread of its own. There is nothing to save: the
+    node's state is simulated and its bus is the parent's.
+    """
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        multiprocessing.connection.wait([parent.sentinel])
+        os._exit(0)
+
+    threading.Thread(target=watch, name="kneesea-sim-parent-watch", daemon=True).start()
 
 
 def _child(conn: Connection, spec: NodeProcessSpec) -> None:  # pragma: no cover - child
+    _exit_with_parent()
     os.environ["CAN_CONFIG"] = json.dumps({"port": spec.port})
     from kneesea.model.params import paper_sea
-    from kneesea.sim.epos_faults import SimFault
+    from kneesea.runtime.realtime import realtime
     from kneesea.sim.epos_node import SimulatedEpos, SimulatedEposConfig, TimingMode
     from kneesea.sim.loads import HumanLeg, HumanParams
     from kneesea.sim.plant import OrthosisPlant
@@ -76,7 +99,14 @@ def _child(conn: Connection, spec: NodeProcessSpec) -> None:  # pragma: no cover
     )
     node = SimulatedEpos(plant, cfg, interface="udp_multicast", channel=spec.group, seed=spec.seed)
     node.start()
-    conn.send(("ready", time.monotonic() - node.time_s))
+    with realtime(spec.realtime_priority):  # after the start-up (compiling, building) work
+        conn.send(("ready", time.monotonic() - node.time_s))
+        _serve(conn, node, walk)
+
+
+def _serve(conn: Connection, node: Any, walk: Walk) -> None:  # pragma: no cover - child
+    from kneesea.sim.epos_faults import SimFault
+
     while True:
         try:
             cmd, args, kwargs = conn.recv()
@@ -210,10 +240,14 @@ def open_sim_process_session(
     seed: int | None = 0,
     start_timeout_s: float = 60.0,
     cycle_mode: CycleMode = CycleMode.WAIT_FOR_FEEDBACK,
+    realtime_priority: int | None = None,
 ) -> SimSession:
     """Plant and simulated EPOS in a child process; the driver here, connected (disabled).
 
-    Real time only (the child runs on its monotonic clock).
+    Real time only (the child runs on its monotonic clock). ``realtime_priority``: the
+    child's threads ask for ``SCHED_FIFO`` at this priority once started
+    (:func:`kneesea.runtime.realtime.realtime`; None: ordinary scheduling). The child ends
+    with this process, however this one ends.
     """
     import canopen
 
@@ -231,6 +265,7 @@ def open_sim_process_session(
         group,
         port,
         seed,
+        realtime_priority,
     )
     ctx = multiprocessing.get_context("spawn")
     parent, child = ctx.Pipe()

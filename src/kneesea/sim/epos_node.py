@@ -133,6 +133,20 @@ _INT32 = 1 << 32
 _INT16_MAX = (1 << 15) - 1
 
 
+_INPUT_ENTRIES = frozenset(
+    {
+        (CONTROLWORD.index, 0),
+        (VELOCITY_MODE_SETTING.index, 0),
+        (MODES_OF_OPERATION.index, 0),
+        (MAX_PROFILE_VELOCITY.index, 0),
+        (QUICK_STOP_DECELERATION.index, 0),
+    }
+)
+"""Objects whose write changes what drives the plant."""
+_RAMP_STATES = frozenset({DeviceState.QUICK_STOP_ACTIVE, DeviceState.FAULT_REACTION_ACTIVE_ENABLED})
+"""Device states in which the node ramps the motor down (in ``max_step_s`` steps)."""
+
+
 def _wrap_i32(value: int) -> int:
     return ((value + (1 << 31)) % _INT32) - (1 << 31)
 
@@ -188,6 +202,7 @@ class SimulatedEpos:
         self._seq = itertools.count()
         self._emcy_log: list[tuple[float, int]] = []
         self._frames_dropped = 0
+        self._in_sync = False
         # A plant with a fixed fine step (OrthosisPlant.step_s) is advanced in whole steps.
         step = getattr(plant, "step_s", None)
         self._plant_step_s: float | None = float(step) if step else None
@@ -432,11 +447,20 @@ class SimulatedEpos:
     # ------------------------------------------------------------------ timing
 
     def _run(self) -> None:
-        while not self._stop_event.wait(self._config.tick_s):
+        # While SYNCs come, each SYNC advances the plant to its own arrival (the sample needs
+        # it there), so this thread stays out of the way: it advances the plant only once no
+        # SYNC has done so for longer than a SYNC period and a tick (a stalled or dead host),
+        # so that node time, heartbeats and timeouts go on. Advancing here as well would make
+        # a SYNC that arrives meanwhile wait for the lock, then split the work with it.
+        cfg = self._config
+        idle_s = cfg.sync_period_s + cfg.tick_s
+        while not self._stop_event.wait(cfg.tick_s):
             with self._lock:
                 if self._network is None:
                     return
-                self._advance_to(self._clock() - self._clock_offset_s)
+                now = self._clock() - self._clock_offset_s
+                if now - self._plant.time_s > idle_s:
+                    self._advance_to(now)
 
     def _advance_to(self, t_s: float) -> None:
         remaining = t_s - self._plant.time_s
@@ -448,6 +472,12 @@ class SimulatedEpos:
     def _run_for(self, duration_s: float) -> None:
         remaining = duration_s
         max_step = self._chunk_s
+        if self._config.timing is TimingMode.REAL_TIME and self._state not in _RAMP_STATES:
+            # No ramp to follow: the plant's inputs are constant until the next frame, so one
+            # plant call covers the whole interval (its fixed cost, not the integration,
+            # dominates a SYNC's answer time). Events (heartbeats, timeouts) are then checked
+            # at its end, as they are at each tick of the real-time thread anyway.
+            max_step = max(max_step, remaining)
         while remaining > 1e-12:
             dt = max_step if remaining > max_step * (1.0 + 1e-9) else remaining
             self._step(dt)
@@ -463,7 +493,7 @@ class SimulatedEpos:
                 self._ramp_rad_s = rpm_to_rad_s(rpm)
             else:
                 self._ramp_rad_s = 0.0  # other modes are not simulated: hold still
-        elif state in (DeviceState.QUICK_STOP_ACTIVE, DeviceState.FAULT_REACTION_ACTIVE_ENABLED):
+        elif state in _RAMP_STATES:
             decel = rpm_to_rad_s(self._quick_stop_decel_rpm_s) * dt
             v = self._ramp_rad_s
             self._ramp_rad_s = 0.0 if abs(v) <= decel else v - decel * (1.0 if v > 0 else -1.0)
@@ -608,7 +638,7 @@ class SimulatedEpos:
             if self._config.timing is TimingMode.LOCK_STEP:
                 self._run_for(self._config.sync_period_s)
             else:
-                self._advance_to(self._clock() - self._clock_offset_s)
+                self._catch_up()
             if self._nmt_state() is not NmtState.OPERATIONAL:
                 return
             self._refresh_pdos()
@@ -627,11 +657,17 @@ class SimulatedEpos:
                         self._send(config.cob_id, build_payload(node, config))
             finally:
                 self._sampling = False
+            # The set-points received since the last SYNC act from this SYNC's instant (plant
+            # time stays there: no catch-up over the time the answer took).
             pending, self._pending_sync = self._pending_sync, {}
-            for cob, data in pending.items():
-                rpdo = self._rpdo_by_cob.get(cob)
-                if rpdo is not None:
-                    self._write_rpdo(rpdo, data)
+            self._in_sync = True
+            try:
+                for cob, data in pending.items():
+                    rpdo = self._rpdo_by_cob.get(cob)
+                    if rpdo is not None:
+                        self._write_rpdo(rpdo, data)
+            finally:
+                self._in_sync = False
 
     def _on_sync_isolated(self) -> None:
         """Lock-step: SYNC is the simulation's clock, so time goes on while the node is cut off."""
@@ -692,10 +728,18 @@ class SimulatedEpos:
         )
         return _wrap_i32(-counts if self._output_inverted else counts)
 
+    def _catch_up(self) -> None:
+        """Real time: advance the plant to now (before a read or a change of its inputs)."""
+        if (
+            self._config.timing is TimingMode.REAL_TIME
+            and self._network is not None
+            and not self._in_sync
+        ):
+            self._advance_to(self._clock() - self._clock_offset_s)
+
     def _current_motor_sample(self) -> tuple[int, int, int]:
         if not self._sampling:
-            if self._config.timing is TimingMode.REAL_TIME and self._network is not None:
-                self._advance_to(self._clock() - self._clock_offset_s)
+            self._catch_up()
             self._motor_sample = self._measure_motor()
         return self._motor_sample
 
@@ -720,8 +764,7 @@ class SimulatedEpos:
                     return rpm
                 return ma
             if key == (DIGITAL_POSITION_VALUE.index, DIGITAL_POSITION_VALUE.subindex):
-                if self._config.timing is TimingMode.REAL_TIME and self._network is not None:
-                    self._advance_to(self._clock() - self._clock_offset_s)
+                self._catch_up()
                 return self._measure_output()
             if key == (MODES_OF_OPERATION_DISPLAY.index, 0):
                 return self._mode
@@ -753,6 +796,8 @@ class SimulatedEpos:
             if 0x1400 <= index <= 0x1BFF:
                 self._pdo_dirty = True
             entry = (index, subindex)
+            if entry in _INPUT_ENTRIES:
+                self._catch_up()  # the old input holds until now, the new one from now
             if entry == (CONTROLWORD.index, 0):
                 assert isinstance(value, int)
                 command = decode_controlword(value, self._controlword)

@@ -1,0 +1,71 @@
+"""Real-time scheduling where permitted (kneesea.runtime.realtime): granted, refused, restored."""
+
+from __future__ import annotations
+
+import os
+import resource
+import threading
+
+import pytest
+
+from kneesea.runtime import realtime as rt
+from kneesea.runtime.realtime import RealtimeStatus, realtime
+
+linux = pytest.mark.skipif(not hasattr(os, "SCHED_FIFO"), reason="needs SCHED_FIFO (Linux)")
+
+
+def _policy() -> tuple[int, int]:
+    return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+
+
+def test_none_leaves_the_scheduling_alone():
+    before = _policy() if hasattr(os, "sched_getscheduler") else None
+    with realtime(None) as status:
+        assert status == RealtimeStatus(False, 0, 0, "not requested")
+        if before is not None:
+            assert _policy() == before
+    assert "not used (not requested)" in status.line()
+
+
+@pytest.mark.parametrize("priority", [0, 100, -3])
+def test_a_priority_outside_1_to_99_is_refused(priority):
+    with pytest.raises(ValueError, match="1 to 99"), realtime(priority):
+        pass
+
+
+@linux
+def test_refused_by_the_os_it_says_why_and_changes_nothing(monkeypatch):
+    def refuse(*args: object) -> None:
+        raise PermissionError(1, "Operation not permitted")
+
+    before = _policy()
+    limits = resource.getrlimit(resource.RLIMIT_RTTIME)
+    monkeypatch.setattr(rt.os, "sched_setscheduler", refuse)
+    with realtime(10) as status:
+        assert not status.granted and status.priority == 0
+        assert status.reason == "not permitted: needs root or CAP_SYS_NICE"
+        assert _policy() == before
+    assert resource.getrlimit(resource.RLIMIT_RTTIME) == limits
+    assert status.line() == (
+        "real-time scheduling: not used (not permitted: needs root or CAP_SYS_NICE)"
+    )
+
+
+@linux
+def test_granted_every_thread_runs_fifo_inside_and_ordinary_after():
+    before = _policy()
+    limits = resource.getrlimit(resource.RLIMIT_RTTIME)
+    seen: list[int] = []
+    with realtime(7) as status:
+        if not status.granted:
+            pytest.skip(f"this machine refuses SCHED_FIFO: {status.reason}")
+        assert status.priority == 7 and status.threads >= 1
+        assert _policy() == (os.SCHED_FIFO, 7)
+        assert resource.getrlimit(resource.RLIMIT_RTTIME)[0] == round(rt.RT_CPU_BUDGET_S * 1e6)
+        t = threading.Thread(target=lambda: seen.append(os.sched_getscheduler(0)))
+        t.start()
+        t.join()
+        assert status.line() == "real-time scheduling: SCHED_FIFO priority 7"
+    assert seen == [os.SCHED_FIFO]  # a thread started inside inherits the policy
+    assert _policy() == before
+    assert resource.getrlimit(resource.RLIMIT_RTTIME) == limits
