@@ -11,11 +11,11 @@ from kneesea.control.lti import DiscreteStateSpace, step_flat
 from kneesea.control.torque_estimation import BacklashCompensatedSpring, LinearSpring
 from kneesea.control.torque_loop import CONTROLLER_INPUTS, TorqueLoop, error_form
 from kneesea.model.params import paper_control_loop, paper_sea
+from kneesea.model.signals import ChirpSpec
 from kneesea.sim.baseline import linear_closed_loop, pi_torque_controller, pi_torque_loop
 from kneesea.sim.loads import FixedOutput
 from kneesea.sim.programs import TorqueControl
 from kneesea.sim.scenario import Scenario, simulate
-from kneesea.sim.signals import Chirp
 
 SEA = paper_sea(3)
 LOOP = paper_control_loop()
@@ -132,7 +132,10 @@ def _chirp(tl):
         loop=LOOP,
         load=FixedOutput(),
         program=TorqueControl(
-            torque_loop=tl, torque_reference=Chirp(amplitude=4.0, f_max_hz=20.0, sweep_s=3.0)
+            torque_loop=tl,
+            torque_reference=ChirpSpec(
+                amplitude=4.0, peak_frequency_hz=20.0, period_s=3.0, repeats=1
+            ),
         ),
         duration_s=3.0,
         seed=5,

@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from kneesea.control.filters import butterworth_lowpass
 from kneesea.control.lti import DiscreteStateSpace
+from kneesea.control.torque_loop import error_form
 from kneesea.model.params import ControlLoopParams, SEALinearParams
 from kneesea.synthesis.analysis import LoopAnalysis, _assemble
 from kneesea.units import VelocityUnitReading
@@ -75,20 +76,6 @@ _X_THETA_L = 3
 """Index of θ_l in the plant's (and the interconnection's) state."""
 # plant outputs
 Y_TAU, Y_THETA_WW, Y_THETA_L = 0, 1, 2
-
-
-def error_form(k: DiscreteStateSpace) -> DiscreteStateSpace:
-    """The error-form controller K(e), e = τ_d − τ_f, as a 4-input controller of contract 1.
-
-    B = [B, −B, 0, 0], D = [D, −D, 0, 0].
-    """
-    if k.n_inputs != 1 or k.n_outputs != 1:
-        raise ValueError("error_form: K must be SISO (torque error -> velocity command)")
-    z_b = np.zeros((k.n_states, 2))
-    z_d = np.zeros((1, 2))
-    return DiscreteStateSpace(
-        k.a, np.hstack([k.b, -k.b, z_b]), k.c, np.hstack([k.d, -k.d, z_d]), k.dt
-    )
 
 
 @dataclass(frozen=True, eq=False)
