@@ -38,6 +38,7 @@ from kneesea.synthesis.results import (
     DesignKind,
     MixedSensitivityResult,
     PIGains,
+    ReductionMethod,
     ReductionReport,
 )
 from kneesea.synthesis.weights import (
@@ -132,6 +133,7 @@ def design_to_dict(design: ControllerDesign) -> dict[str, Any]:
         if red is None
         else {
             **dataclasses.asdict(red),
+            "method": red.method.value,
             "hankel_singular_values": list(red.hankel_singular_values),
         },
         "library_versions": dict(design.library_versions),
@@ -271,7 +273,7 @@ def design_from_dict(data: Any, source: str = "<design>") -> ControllerDesign:
         red = None
         if red_d is not None:
             red = ReductionReport(
-                method=r.text(red_d, "method", "reduction"),
+                method=r.enum(ReductionMethod, red_d, "method", "reduction"),
                 original_order=int(r.num(red_d, "original_order", "reduction")),
                 order=int(r.num(red_d, "order", "reduction")),
                 hankel_singular_values=tuple(

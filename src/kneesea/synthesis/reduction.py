@@ -22,7 +22,6 @@ K = 1/(s + 1) + 0.5/(s + 10), reduced to one state:
 from __future__ import annotations
 
 import dataclasses
-import enum
 
 import numpy as np
 
@@ -31,18 +30,9 @@ from kneesea.model.params import ControlLoopParams
 from kneesea.synthesis.analysis import MarginTargets, analyse_sampled
 from kneesea.synthesis.hinf import NumericalSynthesisError
 from kneesea.synthesis.norms import bilinear_to_continuous, bilinear_to_discrete, hinf_norm
-from kneesea.synthesis.results import ControllerDesign, ReductionReport
+from kneesea.synthesis.results import ControllerDesign, ReductionMethod, ReductionReport
 
 __all__ = ["ReductionMethod", "reduce_controller", "reduce_design"]
-
-
-class ReductionMethod(enum.Enum):
-    """Balanced truncation or balanced singular perturbation."""
-
-    TRUNCATE = "truncate"
-    """Balanced truncation (exact at infinite frequency)."""
-    MATCH_DC = "matchdc"
-    """Singular perturbation of the balanced realisation (exact at DC)."""
 
 
 def _continuous_stable(k: control.StateSpace) -> control.StateSpace:
@@ -88,7 +78,7 @@ def reduce_controller(
         )
     kr = bilinear_to_discrete(kr_c, float(k.dt)) if k.isdtime(strict=True) else kr_c
     report = ReductionReport(
-        method=method.value,
+        method=method,
         original_order=n,
         order=order,
         hankel_singular_values=tuple(float(x) for x in hsv),

@@ -36,6 +36,7 @@ __all__ = [
     "DesignKind",
     "MixedSensitivityResult",
     "PIGains",
+    "ReductionMethod",
     "ReductionReport",
     "library_versions",
     "pi_state_space",
@@ -146,6 +147,15 @@ def pi_state_space(gains: PIGains) -> control.StateSpace:
     )
 
 
+class ReductionMethod(enum.Enum):
+    """Balanced truncation or balanced singular perturbation."""
+
+    TRUNCATE = "truncate"
+    """Balanced truncation (exact at infinite frequency)."""
+    MATCH_DC = "matchdc"
+    """Singular perturbation of the balanced realisation (exact at DC)."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class ReductionReport:
     """Balanced truncation of a controller.
@@ -153,7 +163,7 @@ class ReductionReport:
     Attributes
     ----------
     method
-        ``"truncate"`` (balanced truncation) or ``"matchdc"`` (singular perturbation).
+        Balanced truncation or singular perturbation (:class:`ReductionMethod`).
     original_order, order
         States before and after.
     hankel_singular_values
@@ -166,7 +176,7 @@ class ReductionReport:
         γ of the full-order H∞ controller, ``None`` if not an H∞ design.
     """
 
-    method: str
+    method: ReductionMethod
     original_order: int
     order: int
     hankel_singular_values: tuple[float, ...]
