@@ -9,7 +9,16 @@ from __future__ import annotations
 import typer
 
 from kneesea import __version__
-from kneesea.app import design_cmd, identify_cmd, reproduce_cmd, run_cmd, spring_cmd, synth_cmd
+from kneesea.app import (
+    calibrate_cmd,
+    design_cmd,
+    identify_cmd,
+    reproduce_cmd,
+    run_cmd,
+    sensitivity_cmd,
+    spring_cmd,
+    synth_cmd,
+)
 from kneesea.app.errors import KneeseaGroup
 
 __all__ = ["build_app", "main"]
@@ -48,6 +57,8 @@ def build_app() -> typer.Typer:
     synth_cmd.register(app)
     run_cmd.register(app)
     spring_cmd.register(app)
+    sensitivity_cmd.register(app)
+    calibrate_cmd.register(app)
     return app
 
 

@@ -1,0 +1,226 @@
+"""``kneesea calibrate``: fit the unpublished parameters — to a device's logs, or to the paper.
+
+::
+
+    kneesea calibrate --recordings DIR [--parameters a,b,...] [--json] [--out config.toml]
+    kneesea calibrate --paper [--variant as-built|as-designed] [--iterations N]
+                      [--workers N | --scheduler ADDRESS] [--json] [--out config.toml]
+                      [--result FILE.json]
+
+``--recordings DIR``: a digital twin (:mod:`kneesea.experiments.twin`) — the device's
+unpublished drive parameters (current limits, I²t, gear efficiency and friction, velocity
+filter, delay) fitted by replaying every session of DIR (telemetry logs of ``kneesea run``:
+torque and impedance sessions) on the simulator and matching the measured torque's time series
+and frequency response, with a Gauss–Newton standard deviation for each.
+
+``--paper``: the joint calibration of :mod:`kneesea.experiments.calibration` on the training
+half of the paper's section-4–5 numbers (Figs. 14 and 16), reporting the held-out half (γ,
+Table 5, Figs. 18–19). It runs the experiments about a hundred times; ``--result`` (default
+``out/calibration/calibration.VARIANT.json``) is what ``kneesea reproduce`` puts in its report.
+
+``--out config.toml`` writes the fitted values as a TOML file of overrides of the experiment
+configuration (nested tables of dotted paths), which ``kneesea reproduce --config`` reads.
+Bad input (a directory without logs, an unknown parameter, a log that cannot be replayed) ends
+in one line and exit code 2.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from kneesea.app import options as K
+from kneesea.model.validation import NO_VALUE, InputError
+
+__all__ = ["register"]
+
+
+def _parameters(text: str | None, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    if text is None:
+        return allowed
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    bad = [n for n in names if n not in allowed]
+    if bad or not names:
+        raise InputError(
+            "--parameters", text, f"must be a comma-separated subset of {', '.join(allowed)}"
+        )
+    return names
+
+
+def _write_preset(out: Path, values: dict[str, float], header: str) -> Path:
+    from kneesea.experiments.calibration import preset_toml
+    from kneesea.model.files import write_text_atomic
+
+    return write_text_atomic(out, preset_toml(values, header), what="configuration")
+
+
+def _twin(recordings: Path, parameters: str | None, json_out: bool, out: Path | None) -> None:
+    from kneesea.experiments.twin import TWIN_PARAMETERS, fit_twin, read_sessions
+    from kneesea.experiments.unpublished import unpublished
+    from kneesea.model.files import dumps_json
+
+    names = _parameters(parameters, TWIN_PARAMETERS)
+    sessions = read_sessions(recordings)
+    fit = fit_twin(sessions, parameters=names)
+    if out is not None:
+        _write_preset(
+            out,
+            fit.values,
+            f"kneesea calibrate --recordings {recordings}: {len(sessions)} session(s), "
+            f"residual std {fit.residual_std:.3g}",
+        )
+    if json_out:
+        typer.echo(dumps_json(fit.to_dict(), indent=1))
+        return
+    typer.echo(
+        f"{len(sessions)} session(s) replayed {fit.n_evaluations} times in {fit.elapsed_s:.0f} s"
+    )
+    for n, v in fit.values.items():
+        p = unpublished(n)
+        sd = fit.std.get(n)
+        pm = "" if sd is None else ("  (not determined)" if sd != sd else f" ± {sd:.3g}")
+        typer.echo(f"  {n:24s} {v:.4g}{pm} {p.unit}   [{p.path}]")
+    for note in fit.notes:
+        typer.echo(f"  note: {note}")
+    for s, e in fit.sessions.items():
+        typer.echo(f"  {s}: rms torque error {e:.3g} N m")
+    if out is not None:
+        typer.echo(f"wrote {out}")
+
+
+def _paper(
+    variant: str,
+    iterations: int,
+    workers: int | None,
+    scheduler: str | None,
+    json_out: bool,
+    out: Path | None,
+    result: Path | None,
+) -> None:
+    from kneesea.app.options import choose
+    from kneesea.app.sensitivity_cmd import _provenance
+    from kneesea.cluster import dask_client
+    from kneesea.experiments.calibration import Half, calibrate
+    from kneesea.experiments.registry import LoopVariant
+    from kneesea.experiments.sensitivity import MorrisSettings, bound_model, section_45_tasks
+    from kneesea.model.files import dumps_json
+
+    v = choose(LoopVariant, "--variant", variant.replace("-", "_"))
+    settings = MorrisSettings(variants=(v,))
+    full = bound_model(settings)
+    train = _TrainingModel(full, v)
+    path = result or Path("out/calibration") / f"calibration.{v.value}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with dask_client(workers=workers, scheduler=scheduler) as client:
+        n = len(client.scheduler_info().get("workers", {}))
+        res = calibrate(
+            train,
+            v,
+            client=client,
+            max_iterations=iterations,
+            full_model=full,
+            settings={"quick": True, "tasks": [t.key for t in section_45_tasks((v,))]},
+            provenance=_provenance(n, scheduler) | {"command": "kneesea calibrate --paper"},
+        )
+    res.save(path)
+    if out is not None:
+        _write_preset(
+            out,
+            res.values,
+            f"kneesea calibrate --paper --variant {v.value}: fitted on the training half "
+            "(Figs. 14, 16) only",
+        )
+    if json_out:
+        typer.echo(dumps_json(res.to_dict(), indent=1))
+        return
+    for h in Half:
+        rows = res.half(h)
+        typer.echo(
+            f"{h.value}: {res.within(h, calibrated=False)}/{len(rows)} within 20 % at the "
+            f"default, {res.within(h)}/{len(rows)} calibrated"
+        )
+    typer.echo(f"wrote {path}" + (f" and {out}" if out is not None else ""))
+
+
+class _TrainingModel:
+    """The section-4–5 model restricted to the training experiments (picklable)."""
+
+    def __init__(self, full: Any, variant: Any) -> None:
+        from kneesea.experiments.calibration import TRAINING_EXPERIMENTS
+        from kneesea.experiments.sensitivity import section_45_tasks
+
+        self.full = full
+        self.tasks = tuple(
+            t for t in section_45_tasks((variant,)) if t.experiment in TRAINING_EXPERIMENTS
+        )
+
+    def __call__(self, values: Any) -> dict[str, float | None]:
+        from kneesea.experiments.sensitivity import evaluate
+
+        return evaluate(values, self.full.base, self.full.variants, self.tasks)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``calibrate`` to the application."""
+
+    @app.command("calibrate")
+    def calibrate_cmd(
+        recordings: Annotated[
+            Path | None,
+            typer.Option(
+                "--recordings",
+                help="Directory of telemetry logs of kneesea run (torque and impedance sessions).",
+            ),
+        ] = None,
+        paper: Annotated[
+            bool, typer.Option("--paper", help="Fit to the training half of the paper's numbers.")
+        ] = False,
+        parameters: Annotated[
+            str | None,
+            typer.Option("--parameters", help="Comma-separated subset to fit (--recordings)."),
+        ] = None,
+        variant: Annotated[
+            str, typer.Option("--variant", help="Loop variant (--paper): as-built or as-designed.")
+        ] = "as-built",
+        iterations: Annotated[
+            int, typer.Option("--iterations", help="Most fit iterations per delay (--paper).")
+        ] = 8,
+        workers: Annotated[
+            int | None,
+            typer.Option("--workers", help="Local worker processes.", callback=K.WORKERS.callback),
+        ] = None,
+        scheduler: Annotated[
+            str | None,
+            typer.Option(
+                "--scheduler", help="Dask scheduler address.", callback=K.SCHEDULER.callback
+            ),
+        ] = None,
+        json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+        out: Annotated[
+            Path | None,
+            typer.Option(
+                "--out",
+                help="Write the fitted values as a TOML configuration.",
+                callback=K.OUTPUT_FILE.callback,
+            ),
+        ] = None,
+        result: Annotated[
+            Path | None,
+            typer.Option(
+                "--result", help="Where --paper writes its JSON.", callback=K.OUTPUT_FILE.callback
+            ),
+        ] = None,
+    ) -> None:
+        """Fit the unpublished parameters to a device's recordings or to the paper."""
+        if (recordings is None) == (not paper):
+            raise InputError(
+                "--recordings/--paper", NO_VALUE, "give exactly one of --recordings DIR or --paper"
+            )
+        if recordings is not None:
+            _twin(recordings, parameters, json_out, out)
+        else:
+            if iterations < 1 or iterations > 200:
+                raise InputError("--iterations", iterations, "must be a whole number in [1, 200]")
+            _paper(variant, iterations, workers, scheduler, json_out, out, result)

@@ -1,0 +1,503 @@
+"""Joint calibration of the unpublished parameters on a training half of the paper's numbers.
+
+The split is fixed by experiment, before any fit, and does not look at which numbers fit:
+
+* **training** — section 4.3.1 and 4.4.1: the torque bandwidths of Fig. 14 and the damping
+  experiment of Fig. 16 (its bandwidths and the intrinsic damping of the text);
+* **held out** — γ of section 4.3, the stiffness bandwidths of Table 5 (section 4.4.2), the
+  zero-torque walk of Fig. 18 and the torque tracking of Fig. 19 (section 5.1).
+
+Every paper number of sections 4–5 is in exactly one half (:func:`half_of`; tested). The two
+halves share the actuator (current limits, I²t, gear efficiency and friction, delay) and, for
+Figs. 16 and Table 5, the operator; the held-out half adds what the training half never sees
+(k_v instead of b_v, the wearer of section 5) — which is what a held-out check is for.
+
+:func:`calibrate` fits, for one loop variant, every unpublished parameter *that enters a
+training experiment* (:data:`TRAINING_PARAMETERS`: the wearer of section 5 does not, so it
+keeps its default), jointly, within the admissible ranges: a bounded least-squares problem
+(:func:`scipy.optimize.least_squares`, trust-region reflective) in the unit cube of the
+parameters (logarithmic where the range is), on the residuals ln(kneesea/paper) of the
+training numbers, plus a weak pull (:data:`PRIOR_WEIGHT`) of each unit coordinate to its
+default so that a parameter the training numbers cannot see stays where it was. A number not
+determined at a point contributes :data:`MISSING_RESIDUAL`. The integer PC→drive delay is
+profiled: chosen by the training cost at the start point, the continuous parameters fitted at
+it, and refitted once at another delay if that one is better at the fitted point.
+The Jacobian's finite differences run in parallel on a Dask client when one is given.
+
+The held-out numbers are evaluated once, at the fitted point, and reported against the paper.
+
+Examples
+--------
+>>> half_of("torque_bandwidth.spring1.as_built"), half_of("stiffness_bandwidth.spring1.kv10.as_built")
+(<Half.TRAINING: 'training'>, <Half.HELD_OUT: 'held_out'>)
+>>> half_of("impedance_gait.kv20.rms_error.as_built") is None  # the paper prints no number
+True
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kneesea.experiments.registry import ExperimentId, LoopVariant, result_spec
+from kneesea.experiments.sensitivity import section_45_specs
+from kneesea.experiments.unpublished import (
+    UnpublishedParameter,
+    default_values,
+    from_unit,
+    overrides_of,
+    to_unit,
+    unpublished,
+)
+from kneesea.model.validation import InputError
+
+__all__ = [
+    "HELD_OUT_EXPERIMENTS",
+    "MISSING_RESIDUAL",
+    "PRIOR_WEIGHT",
+    "TRAINING_EXPERIMENTS",
+    "TRAINING_PARAMETERS",
+    "CalibrationResult",
+    "Half",
+    "NumberRow",
+    "calibrate",
+    "half_of",
+    "ids_of",
+    "load_calibration",
+    "preset_toml",
+]
+
+
+class Half(enum.Enum):
+    """Which half of the paper's section-4–5 numbers an id belongs to."""
+
+    TRAINING = "training"
+    HELD_OUT = "held_out"
+
+
+TRAINING_EXPERIMENTS: frozenset[ExperimentId] = frozenset(
+    {ExperimentId.TORQUE_BANDWIDTH, ExperimentId.DAMPING_CONTROL}
+)
+"""Fig. 14 and Fig. 16 (sections 4.3.1, 4.4.1)."""
+
+HELD_OUT_EXPERIMENTS: frozenset[ExperimentId] = frozenset(
+    {
+        ExperimentId.HINF_SYNTHESIS,
+        ExperimentId.STIFFNESS_CONTROL,
+        ExperimentId.ZERO_TORQUE_WALKING,
+        ExperimentId.TORQUE_TRACKING,
+    }
+)
+"""γ, Table 5, Figs. 18–19 (sections 4.3, 4.4.2, 5.1)."""
+
+TRAINING_PARAMETERS: tuple[str, ...] = (
+    "arm_stiffness",
+    "arm_damping",
+    "handle_inertia",
+    "excitation_rms",
+    "excitation_corner",
+    "velocity_filter",
+    "peak_current",
+    "continuous_current",
+    "thermal_time_constant",
+    "gear_efficiency",
+    "gear_friction",
+)
+"""The continuous unpublished parameters that enter the torque and damping experiments (the
+delay enters too and is profiled; the wearer and the push of section 5 do not enter)."""
+
+PRIOR_WEIGHT = 0.05
+"""Weight of the pull of each unit coordinate to its default (a residual of 0.05 per full
+range: 1/20 of a factor e on a number)."""
+
+MISSING_RESIDUAL = 1.0
+"""Residual of a training number not determined at a point (a factor e)."""
+
+
+def half_of(result_id: str) -> Half | None:
+    """The half of a section-4–5 paper number, or ``None`` (no paper value, other section)."""
+    spec = result_spec(result_id)
+    if spec.paper is None:
+        return None
+    if spec.experiment in TRAINING_EXPERIMENTS:
+        return Half.TRAINING
+    if spec.experiment in HELD_OUT_EXPERIMENTS:
+        return Half.HELD_OUT
+    return None
+
+
+def ids_of(half: Half, variant: LoopVariant) -> tuple[str, ...]:
+    """The ids of one half for one loop variant (γ, which has no variant, is in both)."""
+    return tuple(
+        s.id
+        for s in section_45_specs((variant,))
+        if half_of(s.id) is half and (s.variant is None or s.variant is variant)
+    )
+
+
+Model = Callable[[Mapping[str, float]], Mapping[str, float | None]]
+
+
+@dataclass(frozen=True)
+class NumberRow:
+    """One paper number at the default and at the calibrated parameters."""
+
+    id: str
+    half: Half
+    paper: float
+    default: float | None
+    calibrated: float | None
+
+    @staticmethod
+    def _rel(v: float | None, paper: float) -> float | None:
+        return None if v is None else (v - paper) / abs(paper)
+
+    @property
+    def default_relative(self) -> float | None:
+        """(default − paper)/paper."""
+        return self._rel(self.default, self.paper)
+
+    @property
+    def calibrated_relative(self) -> float | None:
+        """(calibrated − paper)/paper."""
+        return self._rel(self.calibrated, self.paper)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "id": self.id,
+            "half": self.half.value,
+            "paper": self.paper,
+            "default": self.default,
+            "calibrated": self.calibrated,
+            "default_relative": self.default_relative,
+            "calibrated_relative": self.calibrated_relative,
+        }
+
+
+@dataclass(frozen=True)
+class CalibrationResult:
+    """A joint calibration on the training half, and the held-out half at its result.
+
+    Attributes
+    ----------
+    variant
+        The loop variant calibrated.
+    values
+        Every unpublished parameter fitted (with the delay), name → value.
+    defaults
+        Their default values.
+    rows
+        Every paper number of both halves at the default and at the calibrated values.
+    cost
+        Final ½ Σ r² (training residuals and prior).
+    n_evaluations
+        Model evaluations.
+    elapsed_s
+        Wall time (s).
+    settings
+        How it was run (quick records, prior weight, iterations…).
+    provenance
+        Version, commit, workers.
+    """
+
+    variant: LoopVariant
+    values: dict[str, float]
+    defaults: dict[str, float]
+    rows: tuple[NumberRow, ...]
+    cost: float
+    n_evaluations: int
+    elapsed_s: float
+    settings: dict[str, Any] = field(default_factory=dict)
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def half(self, half: Half) -> tuple[NumberRow, ...]:
+        """The rows of one half."""
+        return tuple(r for r in self.rows if r.half is half)
+
+    def within(self, half: Half, tolerance: float = 0.2, *, calibrated: bool = True) -> int:
+        """How many numbers of ``half`` land within ``tolerance`` of the paper."""
+        n = 0
+        for r in self.half(half):
+            rel = r.calibrated_relative if calibrated else r.default_relative
+            n += rel is not None and abs(rel) <= tolerance
+        return n
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "variant": self.variant.value,
+            "values": self.values,
+            "defaults": self.defaults,
+            "paths": {n: unpublished(n).path for n in self.values},
+            "rows": [r.to_dict() for r in self.rows],
+            "cost": self.cost,
+            "n_evaluations": self.n_evaluations,
+            "elapsed_s": self.elapsed_s,
+            "settings": self.settings,
+            "provenance": self.provenance,
+            "summary": {
+                h.value: {
+                    "n": len(self.half(h)),
+                    "within_20pct_default": self.within(h, calibrated=False),
+                    "within_20pct_calibrated": self.within(h),
+                }
+                for h in Half
+            },
+        }
+
+    def save(self, path: Path) -> Path:
+        """Write the JSON form (atomically, NaN-free)."""
+        from kneesea.model.files import dumps_json, write_text_atomic
+
+        return write_text_atomic(path, dumps_json(self.to_dict(), indent=1), what="calibration")
+
+
+def load_calibration(path: Path) -> CalibrationResult:
+    """Read a result written by :meth:`CalibrationResult.save`.
+
+    Raises
+    ------
+    InputError
+        Unreadable, not a calibration, or naming a parameter that is not unpublished.
+    """
+    from kneesea.model.files import read_text
+
+    text = read_text(path, what="calibration result (JSON)")
+    try:
+        d = json.loads(text)
+        values = {str(k): float(v) for k, v in d["values"].items()}
+        overrides_of(values)  # every name unpublished, every value admissible
+        rows = tuple(
+            NumberRow(r["id"], Half(r["half"]), float(r["paper"]), r["default"], r["calibrated"])
+            for r in d["rows"]
+        )
+        return CalibrationResult(
+            LoopVariant(d["variant"]),
+            values,
+            {str(k): float(v) for k, v in d["defaults"].items()},
+            rows,
+            float(d["cost"]),
+            int(d["n_evaluations"]),
+            float(d["elapsed_s"]),
+            d.get("settings", {}),
+            d.get("provenance", {}),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            "calibration result", allowed=f"not a kneesea calibration ({exc})", source=str(path)
+        ) from None
+
+
+def preset_toml(values: Mapping[str, float], header: str = "") -> str:
+    """The values as a TOML file of overrides (nested tables of ``ExperimentConfig`` paths),
+    which ``kneesea reproduce --config`` reads."""
+    import tomli_w
+
+    nested: dict[str, Any] = {}
+    for path, v in overrides_of(values).items():
+        node = nested
+        *heads, leaf = path.split(".")
+        for h in heads:
+            node = node.setdefault(h, {})
+        node[leaf] = v
+    lines = "".join(f"# {line}\n" for line in header.splitlines())
+    return lines + ("\n" if lines else "") + tomli_w.dumps(nested)
+
+
+# --------------------------------------------------------------------------------------------
+# The fit
+# --------------------------------------------------------------------------------------------
+
+
+def _residuals(values: Mapping[str, float | None], ids: Sequence[str]) -> np.ndarray:
+    out = []
+    for rid in ids:
+        v = values.get(rid)
+        paper = result_spec(rid).paper
+        assert paper is not None
+        if v is None or not math.isfinite(v) or v <= 0:
+            out.append(MISSING_RESIDUAL)
+        else:
+            out.append(math.log(v / paper))
+    return np.array(out)
+
+
+def _map(model: Model, points: Sequence[Mapping[str, float]], client: Any) -> list[dict[str, Any]]:
+    if client is None:
+        return [dict(model(p)) for p in points]
+    futures = client.map(model, list(points), pure=False)
+    return [dict(v) for v in client.gather(futures)]
+
+
+def calibrate(
+    model: Model,
+    variant: LoopVariant,
+    *,
+    parameters: Sequence[str] = TRAINING_PARAMETERS,
+    delays: Sequence[int] | None = (0, 1, 2),
+    client: Any = None,
+    max_iterations: int = 12,
+    diff_step: float = 0.04,
+    full_model: Model | None = None,
+    settings: Mapping[str, Any] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+) -> CalibrationResult:
+    """Fit ``parameters`` jointly to the training numbers of ``variant``; evaluate held out.
+
+    Parameters
+    ----------
+    model
+        Unpublished values → ``{id: value}`` of (at least) the training numbers; called with
+        every fitted parameter (and ``delay`` when ``delays`` is given).
+    variant
+        The loop variant whose numbers are fitted.
+    parameters
+        Names of the continuous unpublished parameters fitted.
+    delays
+        Admissible delays profiled (``None``: the delay is not fitted).
+    client
+        A ``distributed.Client`` for the finite differences (``None``: in this process).
+    max_iterations
+        Most Jacobian evaluations per delay.
+    diff_step
+        Finite-difference step in the unit cube.
+    full_model
+        Computes both halves at the default and the fitted point (default: ``model``).
+    """
+    from scipy.optimize import least_squares
+
+    t0 = time.perf_counter()
+    ps: list[UnpublishedParameter] = [unpublished(n) for n in parameters]
+    train = ids_of(Half.TRAINING, variant)
+    held = ids_of(Half.HELD_OUT, variant)
+    u0 = to_unit(default_values(None, ps), ps)
+    n_eval = 0
+
+    def point(u: np.ndarray, delay: int | None) -> dict[str, float]:
+        vals = from_unit(u, ps)
+        if delay is not None:
+            vals["delay"] = float(delay)
+        return vals
+
+    def full_residual(values: Mapping[str, float | None], u: np.ndarray) -> np.ndarray:
+        return np.concatenate([_residuals(values, train), PRIOR_WEIGHT * (u - u0)])
+
+    def fit_at(delay: int | None, u_init: np.ndarray) -> tuple[float, np.ndarray]:
+        cache: dict[bytes, np.ndarray] = {}
+
+        def fun(u: np.ndarray) -> np.ndarray:
+            nonlocal n_eval
+            key = np.round(u, 12).tobytes()
+            if key not in cache:
+                n_eval += 1
+                cache[key] = full_residual(model(point(u, delay)), u)
+            return cache[key]
+
+        def jac(u: np.ndarray, *_: Any) -> np.ndarray:
+            nonlocal n_eval
+            f0 = fun(u)
+            steps = []
+            for i in range(len(u)):
+                h = diff_step if u[i] + diff_step <= 1.0 else -diff_step
+                ui = u.copy()
+                ui[i] += h
+                steps.append((ui, h))
+            vals = _map(model, [point(ui, delay) for ui, _ in steps], client)
+            n_eval += len(steps)
+            J = np.empty((len(f0), len(u)))
+            for i, ((ui, h), v) in enumerate(zip(steps, vals, strict=True)):
+                fi = full_residual(v, ui)
+                cache[np.round(ui, 12).tobytes()] = fi
+                J[:, i] = (fi - f0) / h
+            return J
+
+        sol = least_squares(
+            fun,
+            u_init,
+            jac=jac,
+            bounds=(np.zeros(len(u_init)), np.ones(len(u_init))),
+            method="trf",
+            max_nfev=max_iterations,
+            x_scale=1.0,
+        )
+        return float(sol.cost), np.asarray(sol.x)
+
+    def profile(u: np.ndarray) -> dict[int, float]:
+        nonlocal n_eval
+        assert delays is not None
+        vals = _map(model, [point(u, d) for d in delays], client)
+        n_eval += len(delays)
+        return {
+            d: 0.5 * float(np.sum(full_residual(v, u) ** 2))
+            for d, v in zip(delays, vals, strict=True)
+        }
+
+    profiles: list[dict[int, float]] = []
+    if delays is None:
+        delay_best: int | None = None
+        cost, u_best = fit_at(None, u0)
+    else:
+        # the integer delay is profiled: chosen at the start point, the continuous parameters
+        # fitted at it, and refitted once if another delay is better at the fitted point
+        profiles.append(profile(u0))
+        delay_best = min(profiles[0], key=profiles[0].__getitem__)
+        cost, u_best = fit_at(delay_best, u0)
+        profiles.append(profile(u_best))
+        other = min(profiles[1], key=profiles[1].__getitem__)
+        if other != delay_best and profiles[1][other] < cost:
+            cost2, u2 = fit_at(other, u_best)
+            if cost2 < cost:
+                cost, u_best, delay_best = cost2, u2, other
+    fitted = point(u_best, delay_best)
+    # round-trip through the ranges (clipping, whole delay) before reporting
+    fitted = {n: unpublished(n).check(v) for n, v in fitted.items()}
+    defaults = default_values(None, [unpublished(n) for n in fitted])
+    evaluator = full_model if full_model is not None else model
+    at_default, at_fit = _map(evaluator, [defaults, fitted], client)
+    n_eval += 2
+    rows = []
+    for half, ids in ((Half.TRAINING, train), (Half.HELD_OUT, held)):
+        for rid in ids:
+            paper = result_spec(rid).paper
+            assert paper is not None
+            rows.append(
+                NumberRow(rid, half, paper, _clean(at_default.get(rid)), _clean(at_fit.get(rid)))
+            )
+    return CalibrationResult(
+        variant=variant,
+        values=fitted,
+        defaults=defaults,
+        rows=tuple(rows),
+        cost=cost,
+        n_evaluations=n_eval,
+        elapsed_s=time.perf_counter() - t0,
+        settings={
+            "parameters": list(parameters),
+            "delays": None if delays is None else list(delays),
+            "delay_profiles": [{str(k): v for k, v in p.items()} for p in profiles],
+            "max_iterations": max_iterations,
+            "diff_step": diff_step,
+            "prior_weight": PRIOR_WEIGHT,
+            "missing_residual": MISSING_RESIDUAL,
+            "training": list(train),
+            "held_out": list(held),
+            **dict(settings or {}),
+        },
+        provenance=dict(provenance or {}),
+    )
+
+
+def _clean(v: Any) -> float | None:
+    if v is None:
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None

@@ -1,0 +1,605 @@
+"""Global sensitivity of every section-4–5 number to every unpublished parameter (Morris, SALib).
+
+The model is the reproduction itself: :func:`evaluate` applies a set of unpublished values
+(:mod:`kneesea.experiments.unpublished`) to the experiment configuration and runs the section
+4–5 tasks of :mod:`kneesea.experiments.registry` on the compiled kernel
+(:mod:`kneesea.sim.kernel`, through :func:`kneesea.experiments.runner.run_task`), giving one
+value per registry id. :func:`run_morris` samples the unit cube of the parameters with
+Morris' elementary-effects design (SALib; ``r`` trajectories of ``k + 1`` points for ``k``
+parameters), runs the points over a Dask client (:func:`kneesea.cluster.dask_client`: local
+processes by default, a scheduler address for a real cluster) and analyses each number.
+
+For each number and parameter the result holds μ* (mean absolute elementary effect) and σ in
+the number's unit per *full admissible range* of the parameter, and μ* relative to the number
+at the default parameters. A parameter *moves* a number when its relative μ* is at least
+:data:`MOVES_THRESHOLD`; a number that no parameter moves, and whose values over all sampled
+points stay within :data:`FIXED_SPREAD` of the default, is *fixed*: no admissible unpublished
+parameter can bring it to the paper. A number not determined at some sampled point (e.g. a
+bandwidth above the excited band) is reported with how often, and without indices.
+
+Morris rather than Sobol: Sobol indices need N (k + 2) runs with N in the hundreds; with
+k = 16 and about 6–12 s per point on one core that is days, while Morris with r = 4–10
+trajectories screens the same question (which parameter matters for which number, which
+numbers nothing moves) in 68–170 points.
+
+Examples
+--------
+>>> from kneesea.experiments.unpublished import unpublished
+>>> ps = (unpublished("gear_friction"), unpublished("delay"))
+>>> def model(values):  # a stand-in for the simulator: y = 2 + friction, z fixed
+...     return {"y": 2.0 + values["gear_friction"], "z": 1.0}
+>>> res = run_morris(model, MorrisSettings(trajectories=4, seed=1), parameters=ps)
+>>> [round(x, 3) for x in res.output("y").mu_star]
+[3.0, 0.0]
+>>> res.output("y").moved_by, res.output("z").fixed
+(('gear_friction',), True)
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.loops import LoopDesign
+from kneesea.experiments.registry import (
+    RESULTS,
+    ExperimentId,
+    LoopVariant,
+    ResultSpec,
+    Task,
+)
+from kneesea.experiments.unpublished import (
+    UNPUBLISHED,
+    UnpublishedParameter,
+    apply_unpublished,
+    default_values,
+    from_unit,
+    unpublished,
+)
+from kneesea.model.validation import InputError
+
+__all__ = [
+    "FIXED_SPREAD",
+    "MOVES_THRESHOLD",
+    "SECTION_45",
+    "MorrisSettings",
+    "OutputSensitivity",
+    "SensitivityResult",
+    "evaluate",
+    "load_result",
+    "run_morris",
+    "section_45_specs",
+    "section_45_tasks",
+]
+
+SECTION_45: tuple[ExperimentId, ...] = (
+    ExperimentId.HINF_SYNTHESIS,
+    ExperimentId.TORQUE_BANDWIDTH,
+    ExperimentId.DAMPING_CONTROL,
+    ExperimentId.STIFFNESS_CONTROL,
+    ExperimentId.ZERO_TORQUE_WALKING,
+    ExperimentId.TORQUE_TRACKING,
+    ExperimentId.IMPEDANCE_GAIT,
+    ExperimentId.VARIABLE_IMPEDANCE,
+)
+"""The experiments of sections 4 and 5 (γ, Figs. 14, 16–21, Table 5)."""
+
+MOVES_THRESHOLD = 0.05
+"""A parameter moves a number when μ* over its range is ≥ 5 % of the number at the default."""
+
+FIXED_SPREAD = 0.10
+"""A number is fixed when no parameter moves it and every sampled value is within 10 % of the
+default value."""
+
+Model = Callable[[Mapping[str, float]], Mapping[str, float | None]]
+"""What :func:`run_morris` analyses: unpublished values → registry id → value."""
+
+
+def section_45_specs(
+    variants: Sequence[LoopVariant] = tuple(LoopVariant),
+) -> tuple[ResultSpec, ...]:
+    """The registry's section-4–5 numbers (of the given loop variants), in registry order."""
+    return tuple(
+        s
+        for s in RESULTS
+        if s.experiment in SECTION_45 and (s.variant is None or s.variant in variants)
+    )
+
+
+def section_45_tasks(variants: Sequence[LoopVariant] = tuple(LoopVariant)) -> tuple[Task, ...]:
+    """The tasks that compute :func:`section_45_specs`, each once."""
+    seen: dict[Task, None] = {}
+    for s in section_45_specs(variants):
+        seen.setdefault(s.task, None)
+    return tuple(seen)
+
+
+# --------------------------------------------------------------------------------------------
+# The model: the section 4-5 experiments at one point
+# --------------------------------------------------------------------------------------------
+
+_DESIGN_CACHE: dict[Any, Any] = {}
+_CACHE_SIZE = 64
+
+
+def _design_key(config: ExperimentConfig) -> tuple[Any, ...]:
+    """What :func:`kneesea.experiments.designs.make_designs` reads of a configuration."""
+    parts: list[Any] = [config.loop, config.command_clamp, config.sea.motor.max_speed_rad_s]
+    for n in (1, 2, 3):
+        sea = config.sea_with(n)
+        parts += [sea.linear(), sea.spring, sea.gear.backlash_rad, sea.gear.ratio]
+    return tuple(parts)
+
+
+def _cached(key: Any, make: Callable[[], Any]) -> Any:
+    if key not in _DESIGN_CACHE:
+        if len(_DESIGN_CACHE) >= _CACHE_SIZE:
+            _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
+        _DESIGN_CACHE[key] = make()
+    return _DESIGN_CACHE[key]
+
+
+def designs_for(
+    config: ExperimentConfig, tasks: Sequence[Task]
+) -> tuple[dict[tuple[int, LoopVariant], LoopDesign], dict[str, Any]]:
+    """The torque loops ``tasks`` need (and the synthesis summary if γ is among them), made
+    once per process for each distinct plant, loop and clamp: most unpublished parameters
+    leave the design unchanged."""
+    from kneesea.experiments.designs import make_design, make_designs
+
+    key = _design_key(config)
+    if any(t.experiment is ExperimentId.HINF_SYNTHESIS for t in tasks):
+        designs, summary = _cached((key, "all"), lambda: make_designs(config))
+        for k, d in designs.items():
+            _DESIGN_CACHE.setdefault((key, k), d)
+        return dict(designs), summary
+    out: dict[tuple[int, LoopVariant], LoopDesign] = {}
+    for t in tasks:
+        if t.spring is not None and t.variant is not None:
+            k = (t.spring, t.variant)
+            out[k] = _cached((key, k), functools.partial(make_design, config, *k))
+    return out, {}
+
+
+def evaluate(
+    values: Mapping[str, float],
+    base: ExperimentConfig | None = None,
+    variants: Sequence[LoopVariant] = tuple(LoopVariant),
+    tasks: Sequence[Task] | None = None,
+) -> dict[str, float | None]:
+    """The section-4–5 numbers with the unpublished parameters set to ``values``.
+
+    Parameters
+    ----------
+    values
+        ``{name: value}`` of unpublished parameters (the others keep ``base``'s values).
+    base
+        The configuration the values are applied to (default: ``ExperimentConfig.quick()``,
+        the records of ``kneesea reproduce --quick``).
+    variants
+        Loop variants to run.
+    tasks
+        Tasks to run (default: every section-4–5 task of ``variants``).
+
+    Returns
+    -------
+    dict
+        Registry id → value (``None`` where not determined).
+    """
+    from kneesea.experiments.runner import run_task
+
+    cfg = apply_unpublished(base if base is not None else ExperimentConfig.quick(), values)
+    todo = tuple(tasks) if tasks is not None else section_45_tasks(variants)
+    designs, synthesis = designs_for(cfg, todo)
+    out: dict[str, float | None] = {}
+    for t in todo:
+        design = (
+            designs.get((t.spring, t.variant))
+            if t.variant is not None and t.spring is not None
+            else None
+        )
+        try:
+            o = run_task(t, cfg, design, synthesis)
+        except Exception:  # an experiment that fails at a point is not determined there
+            from kneesea.experiments.registry import ids_for_task
+
+            out.update(dict.fromkeys(ids_for_task(t)))
+            continue
+        out.update(o.values)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Morris
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MorrisSettings:
+    """Settings of a Morris screening.
+
+    Attributes
+    ----------
+    trajectories
+        r, the number of trajectories (each of k + 1 points).
+    levels
+        p, the grid levels of each parameter in the unit cube (even; Δ = p / (2 (p − 1))).
+    seed
+        Seed of SALib's sampler and of the bootstrap of μ*'s confidence interval.
+    quick
+        Records of ``reproduce --quick`` (True) or the full ones.
+    variants
+        Loop variants run.
+    """
+
+    trajectories: int = 4
+    levels: int = 4
+    seed: int = 2015
+    quick: bool = True
+    variants: tuple[LoopVariant, ...] = tuple(LoopVariant)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.trajectories, bool) or not 2 <= int(self.trajectories) <= 1000:
+            raise InputError("--samples", self.trajectories, "must be a whole number in [2, 1000]")
+        if self.levels not in (4, 6, 8, 10):
+            raise InputError("--levels", self.levels, "must be 4, 6, 8 or 10")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "method": "morris",
+            "trajectories": self.trajectories,
+            "levels": self.levels,
+            "seed": self.seed,
+            "quick": self.quick,
+            "variants": [v.value for v in self.variants],
+        }
+
+
+@dataclass(frozen=True)
+class OutputSensitivity:
+    """The sensitivity of one number to every parameter.
+
+    Attributes
+    ----------
+    id
+        Registry id.
+    default
+        Its value at the default parameters (``None`` if not determined there).
+    paper
+        The paper's value (``None`` if it prints none).
+    low, high
+        Smallest and largest value over the sampled points.
+    n_missing
+        Sampled points at which it was not determined.
+    mu_star, sigma
+        Per parameter: μ* and σ of the elementary effects, in the number's unit per full
+        range of the parameter (empty when ``n_missing > 0``).
+    mu_star_conf
+        Per parameter: half-width of the bootstrap 95 % interval of μ*.
+    """
+
+    id: str
+    default: float | None
+    paper: float | None
+    low: float | None
+    high: float | None
+    n_missing: int
+    names: tuple[str, ...]
+    mu_star: tuple[float, ...] = ()
+    sigma: tuple[float, ...] = ()
+    mu_star_conf: tuple[float, ...] = ()
+
+    @property
+    def scale(self) -> float:
+        """|default| (or the sampled mean magnitude if no default), for relative indices."""
+        if self.default is not None and self.default != 0:
+            return abs(self.default)
+        if self.low is not None and self.high is not None:
+            return max(abs(self.low), abs(self.high)) or 1.0
+        return 1.0
+
+    @property
+    def relative_mu_star(self) -> tuple[float, ...]:
+        """μ* relative to the default value."""
+        return tuple(m / self.scale for m in self.mu_star)
+
+    @property
+    def moved_by(self) -> tuple[str, ...]:
+        """Parameters whose relative μ* is at least :data:`MOVES_THRESHOLD`, largest first."""
+        rel = self.relative_mu_star
+        order = sorted(range(len(rel)), key=lambda i: -rel[i])
+        return tuple(self.names[i] for i in order if rel[i] >= MOVES_THRESHOLD)
+
+    @property
+    def spread(self) -> float | None:
+        """(high − low) relative to the default."""
+        if self.low is None or self.high is None:
+            return None
+        return (self.high - self.low) / self.scale
+
+    @property
+    def fixed(self) -> bool:
+        """No admissible parameter moves it (see the module's description)."""
+        s = self.spread
+        return self.n_missing == 0 and not self.moved_by and s is not None and s <= FIXED_SPREAD
+
+    @property
+    def paper_reachable(self) -> bool | None:
+        """Whether the paper's value lies within the sampled values (None without one)."""
+        if self.paper is None or self.low is None or self.high is None:
+            return None
+        return self.low <= self.paper <= self.high
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "id": self.id,
+            "default": self.default,
+            "paper": self.paper,
+            "low": self.low,
+            "high": self.high,
+            "n_missing": self.n_missing,
+            "mu_star": list(self.mu_star),
+            "sigma": list(self.sigma),
+            "mu_star_conf": list(self.mu_star_conf),
+            "moved_by": list(self.moved_by),
+            "fixed": self.fixed,
+            "paper_reachable": self.paper_reachable,
+        }
+
+
+@dataclass(frozen=True)
+class SensitivityResult:
+    """A Morris screening of the section-4–5 numbers.
+
+    Attributes
+    ----------
+    settings
+        How it was run.
+    parameters
+        Names of the parameters screened, in column order.
+    outputs
+        One :class:`OutputSensitivity` per number.
+    n_points
+        Model evaluations.
+    elapsed_s
+        Wall time (s).
+    provenance
+        Where it was made: kneesea version, git commit, workers, scheduler, engine.
+    """
+
+    settings: MorrisSettings
+    parameters: tuple[str, ...]
+    outputs: tuple[OutputSensitivity, ...]
+    n_points: int
+    elapsed_s: float
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def output(self, result_id: str) -> OutputSensitivity:
+        """The sensitivity of one number."""
+        for o in self.outputs:
+            if o.id == result_id:
+                return o
+        raise KeyError(result_id)
+
+    @property
+    def fixed(self) -> tuple[str, ...]:
+        """Ids of the numbers no admissible parameter moves."""
+        return tuple(o.id for o in self.outputs if o.fixed)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form (what ``kneesea sensitivity --json`` prints)."""
+        return {
+            "settings": self.settings.to_dict(),
+            "parameters": [
+                {
+                    "name": n,
+                    "path": unpublished(n).path,
+                    "low": unpublished(n).low,
+                    "high": unpublished(n).high,
+                    "unit": unpublished(n).unit,
+                }
+                for n in self.parameters
+            ],
+            "thresholds": {"moves": MOVES_THRESHOLD, "fixed_spread": FIXED_SPREAD},
+            "n_points": self.n_points,
+            "elapsed_s": self.elapsed_s,
+            "provenance": self.provenance,
+            "outputs": [o.to_dict() for o in self.outputs],
+        }
+
+    def save(self, path: Path) -> Path:
+        """Write the JSON form (atomically, NaN-free)."""
+        from kneesea.model.files import dumps_json, write_text_atomic
+
+        return write_text_atomic(path, dumps_json(self.to_dict()), what="sensitivity result")
+
+
+def load_result(path: Path) -> SensitivityResult:
+    """Read a result written by :meth:`SensitivityResult.save`.
+
+    Raises
+    ------
+    InputError
+        An unreadable file, or one that is not a sensitivity result.
+    """
+    from kneesea.model.files import read_text
+
+    text = read_text(path, what="sensitivity result (JSON)")
+    try:
+        d = json.loads(text)
+        s = d["settings"]
+        settings = MorrisSettings(
+            trajectories=int(s["trajectories"]),
+            levels=int(s["levels"]),
+            seed=int(s["seed"]),
+            quick=bool(s["quick"]),
+            variants=tuple(LoopVariant(v) for v in s["variants"]),
+        )
+        names = tuple(p["name"] for p in d["parameters"])
+        outputs = tuple(
+            OutputSensitivity(
+                id=o["id"],
+                default=o["default"],
+                paper=o["paper"],
+                low=o["low"],
+                high=o["high"],
+                n_missing=int(o["n_missing"]),
+                names=names,
+                mu_star=tuple(o["mu_star"]),
+                sigma=tuple(o["sigma"]),
+                mu_star_conf=tuple(o["mu_star_conf"]),
+            )
+            for o in d["outputs"]
+        )
+        return SensitivityResult(
+            settings, names, outputs, int(d["n_points"]), float(d["elapsed_s"]), d["provenance"]
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(
+            "sensitivity result",
+            allowed=f"not a kneesea sensitivity result ({exc})",
+            source=str(path),
+        ) from None
+
+
+def _problem(parameters: Sequence[UnpublishedParameter]) -> dict[str, Any]:
+    return {
+        "num_vars": len(parameters),
+        "names": [p.name for p in parameters],
+        "bounds": [[0.0, 1.0]] * len(parameters),
+    }
+
+
+def morris_points(
+    settings: MorrisSettings, parameters: Sequence[UnpublishedParameter] = UNPUBLISHED
+) -> np.ndarray:
+    """The Morris design in the unit cube: ``trajectories (k + 1)`` rows of ``k`` columns."""
+    from SALib.sample import morris as morris_sample
+
+    return np.asarray(
+        morris_sample.sample(
+            _problem(parameters),
+            settings.trajectories,
+            num_levels=settings.levels,
+            seed=settings.seed,
+        ),
+        dtype=float,
+    )
+
+
+def run_morris(
+    model: Model,
+    settings: MorrisSettings,
+    *,
+    parameters: Sequence[UnpublishedParameter] = UNPUBLISHED,
+    client: Any = None,
+    paper: Mapping[str, float | None] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+) -> SensitivityResult:
+    """Screen ``model`` over the unit cube of ``parameters`` with Morris' method.
+
+    Parameters
+    ----------
+    model
+        Unpublished values → ``{id: value}`` (e.g. :func:`evaluate` with its base bound).
+    settings
+        Trajectories, levels, seed.
+    parameters
+        The parameters screened; the others keep their default values.
+    client
+        A ``distributed.Client`` to run the points on (``None``: in this process).
+    paper
+        The paper's value of each id (default: the registry's).
+    provenance
+        Recorded with the result.
+    """
+    from SALib.analyze import morris as morris_analyze
+
+    t0 = time.perf_counter()
+    X = morris_points(settings, parameters)
+    defaults = default_values(None, parameters)
+    points = [defaults] + [from_unit(row, parameters) for row in X]
+    if client is None:
+        values = [dict(model(p)) for p in points]
+    else:
+        futures = client.map(model, points, pure=False)
+        values = [dict(v) for v in client.gather(futures)]
+    at_default, sampled = values[0], values[1:]
+    paper_of = dict(paper) if paper is not None else {s.id: s.paper for s in RESULTS}
+    names = tuple(p.name for p in parameters)
+    outputs = []
+    for rid in at_default:
+        y = np.array([_num(v.get(rid)) for v in sampled])
+        finite = np.isfinite(y)
+        n_missing = int((~finite).sum())
+        lo = float(np.min(y[finite])) if finite.any() else None
+        hi = float(np.max(y[finite])) if finite.any() else None
+        extra: dict[str, tuple[float, ...]] = {}
+        if n_missing == 0:
+            Xu = np.array([[p.to_unit(pt[p.name]) for p in parameters] for pt in points[1:]])
+            res = morris_analyze.analyze(
+                _problem(parameters),
+                Xu,
+                y,
+                num_levels=settings.levels,
+                seed=settings.seed,
+                print_to_console=False,
+            )
+            extra = {
+                "mu_star": tuple(float(v) for v in res["mu_star"]),
+                "sigma": tuple(float(v) for v in res["sigma"]),
+                "mu_star_conf": tuple(float(v) for v in res["mu_star_conf"]),
+            }
+        d = at_default.get(rid)
+        outputs.append(
+            OutputSensitivity(
+                id=rid,
+                default=None if d is None or not math.isfinite(d) else float(d),
+                paper=paper_of.get(rid),
+                low=lo,
+                high=hi,
+                n_missing=n_missing,
+                names=names,
+                **extra,
+            )
+        )
+    return SensitivityResult(
+        settings,
+        names,
+        tuple(outputs),
+        len(points),
+        time.perf_counter() - t0,
+        dict(provenance or {}),
+    )
+
+
+def _num(v: float | None) -> float:
+    return math.nan if v is None else float(v)
+
+
+@dataclass(frozen=True)
+class _BoundModel:
+    """:func:`evaluate` with its base configuration and variants bound (picklable for Dask)."""
+
+    base: ExperimentConfig
+    variants: tuple[LoopVariant, ...]
+
+    def __call__(self, values: Mapping[str, float]) -> dict[str, float | None]:
+        return evaluate(values, self.base, self.variants)
+
+
+def bound_model(settings: MorrisSettings) -> Model:
+    """The section-4–5 model of ``settings`` (quick or full records, its variants)."""
+    base = ExperimentConfig.quick() if settings.quick else ExperimentConfig()
+    return _BoundModel(base, settings.variants)

@@ -1,0 +1,582 @@
+"""A digital twin from a device's own logs: the unpublished drive parameters fitted to recordings.
+
+A *recording* is a telemetry log of ``kneesea run`` (:mod:`kneesea.runtime.telemetry`, the one
+recording format): a directory of Parquet parts and its ``_run.json``. Two kinds of session are
+used, told apart by the log's ``mode`` column:
+
+* **torque** (``torque``, ``zero-torque``): the recorded set-point ``torque_setpoint_nm`` is
+  the reference — a chirp against a held output (section 4.3.1's rig), a sine, steps;
+* **impedance** (``impedance``): the law's recorded ``stiffness_nm_per_rad`` and
+  ``damping_nm_s_per_rad`` act on the output moved by an operator.
+
+Each session is replayed on the compiled kernel (:func:`kneesea.sim.scenario.simulate`) with
+its own reference and with the output moved along the recorded ``knee_angle_rad``
+(:class:`~kneesea.sim.loads.OperatorDriven`: whoever moved it, the device saw that angle), so
+only the device's parameters matter — :data:`TWIN_PARAMETERS`, the drive-side entries of the
+table of unpublished parameters (:mod:`kneesea.experiments.unpublished`): current limits and
+I²t, gear efficiency and friction, the velocity filter, and the delay (whole samples,
+profiled). The operator's and wearer's impedances do not enter a replay.
+
+The fit (:func:`fit_twin`) is a bounded least-squares problem in the unit cube of the
+parameters on two kinds of residual per session: the time series of the measured torque
+``torque_measured_nm`` (every :data:`DECIMATE`-th sample after the first second, divided by
+the recording's torque rms), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
+the bins where the recording's coherence is at least :data:`MIN_COHERENCE`. The uncertainty
+is the Gauss–Newton covariance s² (JᵀJ)⁻¹ at the solution, with s² the residual variance
+(SSR/(m − p)), mapped from the unit cube to each parameter's unit; it assumes independent
+residuals (decimation reduces their correlation) and is a local, linearised interval.
+
+:func:`write_recording` writes a simulated session in the same format: the synthetic
+recordings of the tests, made with hidden parameter values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.registry import LoopVariant
+from kneesea.experiments.unpublished import (
+    UnpublishedParameter,
+    apply_unpublished,
+    default_values,
+    from_unit,
+    to_unit,
+    unpublished,
+)
+from kneesea.model.validation import NO_VALUE, InputError
+
+__all__ = [
+    "DECIMATE",
+    "MIN_COHERENCE",
+    "TWIN_PARAMETERS",
+    "RecordingSetError",
+    "Session",
+    "SessionKind",
+    "TwinFit",
+    "fit_twin",
+    "read_session",
+    "read_sessions",
+    "simulate_session",
+    "write_recording",
+]
+
+TWIN_PARAMETERS: tuple[str, ...] = (
+    "peak_current",
+    "continuous_current",
+    "thermal_time_constant",
+    "gear_efficiency",
+    "gear_friction",
+    "velocity_filter",
+)
+"""The continuous unpublished parameters of the device a replay depends on."""
+
+DECIMATE = 4
+"""Every 4th sample of the torque time series is a residual (20 ms at 200 Hz)."""
+
+MIN_COHERENCE = 0.9
+"""Frequency-response bins of the recording below this coherence are not residuals."""
+
+_SKIP_S = 1.0
+"""The first second of a session (the loop starting) is not a residual."""
+
+
+class RecordingSetError(InputError):
+    """A recordings directory holds no usable session, or a session cannot be replayed."""
+
+
+class SessionKind(enum.Enum):
+    """What a session ran."""
+
+    TORQUE = "torque"
+    IMPEDANCE = "impedance"
+
+
+_MODES = {
+    "torque": SessionKind.TORQUE,
+    "zero-torque": SessionKind.TORQUE,
+    "impedance": SessionKind.IMPEDANCE,
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Session:
+    """One recorded session, as the twin replays it.
+
+    Attributes
+    ----------
+    name
+        The log directory's name.
+    kind
+        Torque or impedance.
+    rate_hz
+        Loop rate (Hz).
+    spring, variant
+        The paper spring and loop variant it ran with (from ``_run.json``).
+    torque_reference_nm
+        τ_d of a torque session (N m).
+    torque_measured_nm
+        The measured torque (N m): what the twin matches.
+    angle_rad
+        The output angle θ_l (rad).
+    stiffness_nm_per_rad, damping_nm_s_per_rad
+        k_v, b_v of an impedance session.
+    """
+
+    name: str
+    kind: SessionKind
+    rate_hz: float
+    spring: int
+    variant: LoopVariant
+    torque_reference_nm: NDArray[np.float64]
+    torque_measured_nm: NDArray[np.float64]
+    angle_rad: NDArray[np.float64]
+    stiffness_nm_per_rad: float = 0.0
+    damping_nm_s_per_rad: float = 0.0
+
+    @property
+    def duration_s(self) -> float:
+        """Length (s)."""
+        return len(self.torque_measured_nm) / self.rate_hz
+
+
+def _variant(value: object) -> LoopVariant:
+    for v in LoopVariant:
+        if value in (v.value, v.velocity_unit.value):
+            return v
+    return LoopVariant.AS_DESIGNED
+
+
+def read_session(path: Path) -> Session:
+    """Read one telemetry log directory as a :class:`Session`.
+
+    Raises
+    ------
+    RecordingSetError
+        Not a log, an unsupported mode, too short, or non-finite samples.
+    """
+    from kneesea.runtime.telemetry import read_log, read_run_info
+
+    df = read_log(path)
+    info = read_run_info(path)
+    cfg = info.get("config", info)
+    opts = cfg.get("options", {}) if isinstance(cfg, Mapping) else {}
+    if len(df) < 400:
+        raise RecordingSetError(str(path), len(df), "must hold at least 400 cycles (2 s at 200 Hz)")
+    modes = {str(m) for m in df["mode"].unique()}
+    kinds = {_MODES.get(m) for m in modes}
+    if len(kinds) != 1 or None in kinds:
+        raise RecordingSetError(
+            str(path),
+            ", ".join(sorted(modes)),
+            "must be one mode of torque, zero-torque or impedance for the whole session",
+        )
+    kind = kinds.pop()
+    assert kind is not None
+    t = np.asarray(df["t_s"], dtype=float)
+    rate = float(opts.get("rate_hz") or 1.0 / float(np.median(np.diff(t))))
+    spring = int(opts.get("spring", 3))
+    if spring not in (1, 2, 3):
+        raise RecordingSetError(str(path), spring, "the session's spring must be 1, 2 or 3")
+    cols = {
+        "torque_setpoint_nm": np.asarray(df["torque_setpoint_nm"], dtype=float),
+        "torque_measured_nm": np.asarray(df["torque_measured_nm"], dtype=float),
+        "knee_angle_rad": np.asarray(df["knee_angle_rad"], dtype=float),
+    }
+    if kind is SessionKind.IMPEDANCE:
+        del cols["torque_setpoint_nm"]
+    for name, x in cols.items():
+        if not np.all(np.isfinite(x)):
+            raise RecordingSetError(
+                str(path), NO_VALUE, f"column {name} must be finite in every cycle"
+            )
+    k = float(np.median(df["stiffness_nm_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
+    b = float(np.median(df["damping_nm_s_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
+    return Session(
+        name=Path(path).name,
+        kind=kind,
+        rate_hz=rate,
+        spring=spring,
+        variant=_variant(opts.get("variant")),
+        torque_reference_nm=cols.get("torque_setpoint_nm", np.zeros(len(df))),
+        torque_measured_nm=cols["torque_measured_nm"],
+        angle_rad=cols["knee_angle_rad"],
+        stiffness_nm_per_rad=k if math.isfinite(k) else 0.0,
+        damping_nm_s_per_rad=b if math.isfinite(b) else 0.0,
+    )
+
+
+def read_sessions(directory: Path) -> tuple[Session, ...]:
+    """Every session in ``directory`` (a log itself, or a directory of logs).
+
+    Raises
+    ------
+    RecordingSetError
+        No log in it, or a log that cannot be replayed.
+    """
+    from kneesea.model.files import existing_dir
+    from kneesea.runtime.telemetry import holds_log
+
+    d = Path(directory)
+    try:
+        existing_dir(d, what="directory of recordings")
+    except InputError as exc:
+        raise RecordingSetError("--recordings", str(d), exc.allowed) from None
+    logs = [d] if holds_log(d) else sorted(p for p in d.iterdir() if p.is_dir() and holds_log(p))
+    if not logs:
+        raise RecordingSetError(
+            "--recordings",
+            str(d),
+            "must hold telemetry logs of kneesea run (directories with _run.json)",
+        )
+    return tuple(read_session(p) for p in logs)
+
+
+# --------------------------------------------------------------------------------------------
+# Replay
+# --------------------------------------------------------------------------------------------
+
+
+def _loop_for(config: ExperimentConfig, session: Session) -> Any:
+    from kneesea.experiments.designs import make_design
+
+    return make_design(config, session.spring, session.variant)
+
+
+def simulate_session(session: Session, config: ExperimentConfig, design: Any | None = None) -> Any:
+    """The kernel's replay of ``session`` with ``config`` (a :class:`SimulationResult`)."""
+    from kneesea.control.filters import velocity_filter
+    from kneesea.control.impedance import ImpedanceLaw
+    from kneesea.experiments.common import loop_params
+    from kneesea.sim.loads import OperatorDriven
+    from kneesea.sim.programs import ImpedanceControl, TorqueControl
+    from kneesea.sim.scenario import Scenario, simulate
+    from kneesea.sim.signals import SampledSignal
+
+    d = design if design is not None else _loop_for(config, session)
+    loop = dataclasses.replace(loop_params(config, session.variant), rate_hz=session.rate_hz)
+    program: Any
+    if session.kind is SessionKind.TORQUE:
+        program = TorqueControl(
+            torque_loop=d.torque_loop,
+            torque_reference=SampledSignal(session.torque_reference_nm, session.rate_hz),
+        )
+    else:
+        program = ImpedanceControl(
+            torque_loop=d.torque_loop,
+            law=ImpedanceLaw(
+                stiffness_nm_per_rad=session.stiffness_nm_per_rad,
+                damping_nm_s_per_rad=session.damping_nm_s_per_rad,
+            ),
+            velocity_filter=velocity_filter(config.impedance_velocity_filter_hz, session.rate_hz),
+        )
+    sc = Scenario(
+        sea=config.sea_with(session.spring),
+        loop=loop,
+        load=OperatorDriven(trajectory=SampledSignal(session.angle_rad, session.rate_hz)),
+        program=program,
+        duration_s=session.duration_s,
+        options=config.sim,
+        name=f"replay of {session.name}",
+    )
+    return simulate(sc)
+
+
+def write_recording(
+    directory: Path,
+    result: Any,
+    session_like: Session,
+    *,
+    noise_nm: float = 0.0,
+    seed: int = 0,
+    counts_per_rev: int = 2000,
+) -> Path:
+    """Write a simulated session as a telemetry log of ``kneesea run`` (for synthetic
+    recordings): ``session_like`` gives the kind, spring, variant and law; ``result`` the
+    series; ``noise_nm`` adds white noise of that rms to the measured torque; the angle is the
+    output encoder's (``counts_per_rev``)."""
+    from kneesea.runtime.telemetry import TelemetryWriter
+
+    rng = np.random.default_rng(seed)
+    tau = np.asarray(result.column("torque_measured_nm"), dtype=float)
+    tau = tau + noise_nm * rng.standard_normal(len(tau))
+    ref = np.asarray(result.column("torque_reference_nm"), dtype=float)
+    # the output encoder's angle, as the device logs it
+    angle = np.asarray(result.column("output_counts"), dtype=float) * (2 * math.pi / counts_per_rev)
+    current = np.asarray(result.column("current_a"), dtype=float)
+    mode = "torque" if session_like.kind is SessionKind.TORQUE else "impedance"
+    opts = {
+        "mode": mode,
+        "spring": session_like.spring,
+        "variant": session_like.variant.velocity_unit.value,
+        "rate_hz": session_like.rate_hz,
+    }
+    w = TelemetryWriter(directory, config={"options": opts}, flush_interval_s=1e9)
+    w.open()
+    for k in range(len(tau)):
+        w.append(
+            {
+                "t_s": k / session_like.rate_hz,
+                "cycle": k,
+                "mode": mode,
+                "torque_setpoint_nm": float(ref[k]) if mode == "torque" else math.nan,
+                "torque_measured_nm": float(tau[k]),
+                "knee_angle_rad": float(angle[k]),
+                "current_a": float(current[k]),
+                "stiffness_nm_per_rad": session_like.stiffness_nm_per_rad,
+                "damping_nm_s_per_rad": session_like.damping_nm_s_per_rad,
+            }
+        )
+    w.close()
+    return Path(directory)
+
+
+# --------------------------------------------------------------------------------------------
+# The fit
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Target:
+    """What one session's residuals compare with (computed once from the recording)."""
+
+    scale: float
+    skip: int
+    bins: NDArray[np.intp]
+    log_mag: NDArray[np.float64]
+    settings: Any
+
+
+def _frf(session: Session, tau: NDArray[np.float64]) -> Any:
+    from kneesea.identification import FRFSettings, Window, estimate_frf
+
+    n = len(tau)
+    seg = 1 << max(6, min(12, int(math.log2(max(n // 4, 64)))))
+    settings = FRFSettings(segment_length=seg, window=Window.HANN)
+    x = session.torque_reference_nm if session.kind is SessionKind.TORQUE else session.angle_rad
+    return estimate_frf(x, tau, session.rate_hz, settings), settings
+
+
+def _target(session: Session) -> _Target:
+    tau = session.torque_measured_nm
+    skip = int(_SKIP_S * session.rate_hz)
+    scale = float(np.sqrt(np.mean(np.square(tau[skip:])))) or 1.0
+    frf, settings = _frf(session, tau)
+    good = (frf.coherence >= MIN_COHERENCE) & (frf.frequency_hz > 0)
+    bins = np.flatnonzero(good)
+    return _Target(scale, skip, bins, np.log(np.abs(frf.h1[bins])), settings)
+
+
+def _session_residual(session: Session, target: _Target, result: Any) -> NDArray[np.float64]:
+    from kneesea.identification import estimate_frf
+
+    tau = np.asarray(result.column("torque_measured_nm"), dtype=float)
+    ts = (tau - session.torque_measured_nm)[target.skip :: DECIMATE] / target.scale
+    x = session.torque_reference_nm if session.kind is SessionKind.TORQUE else session.angle_rad
+    frf = estimate_frf(x, tau, session.rate_hz, target.settings)
+    mag = np.abs(frf.h1[target.bins])
+    fr = np.log(np.maximum(mag, 1e-12)) - target.log_mag
+    return np.concatenate([ts, fr])
+
+
+@dataclass(frozen=True)
+class TwinFit:
+    """Unpublished device parameters fitted to recordings, with their uncertainty.
+
+    Attributes
+    ----------
+    values
+        Name → fitted value (with ``delay`` when it was profiled).
+    std
+        Name → one standard deviation (Gauss–Newton), in the parameter's unit; NaN where the
+        recordings do not determine it (a singular direction), absent for the delay.
+    correlation
+        Correlation matrix of the fitted continuous parameters (in ``parameters`` order).
+    parameters
+        The continuous parameters fitted, in order.
+    at_bound
+        Parameters that ended on a bound of their admissible range.
+    delay_costs
+        Delay → final cost of the fit at that delay (the profile).
+    cost
+        ½ Σ r² at the solution.
+    n_residuals
+        m, the number of residuals.
+    residual_std
+        s, the residuals' standard deviation at the solution.
+    sessions
+        Name → rms torque error of the replay (N m) at the solution.
+    n_evaluations, elapsed_s
+        Replays run (each of every session) and wall time.
+    """
+
+    values: dict[str, float]
+    std: dict[str, float]
+    correlation: tuple[tuple[float, ...], ...]
+    parameters: tuple[str, ...]
+    at_bound: tuple[str, ...]
+    delay_costs: dict[int, float]
+    cost: float
+    n_residuals: int
+    residual_std: float
+    sessions: dict[str, float]
+    n_evaluations: int
+    elapsed_s: float
+    notes: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "values": self.values,
+            "std": self.std,
+            "units": {n: unpublished(n).unit for n in self.values},
+            "paths": {n: unpublished(n).path for n in self.values},
+            "parameters": list(self.parameters),
+            "correlation": [list(r) for r in self.correlation],
+            "at_bound": list(self.at_bound),
+            "delay_costs": {str(k): v for k, v in self.delay_costs.items()},
+            "cost": self.cost,
+            "n_residuals": self.n_residuals,
+            "residual_std": self.residual_std,
+            "sessions_rms_error_nm": self.sessions,
+            "n_evaluations": self.n_evaluations,
+            "elapsed_s": self.elapsed_s,
+            "notes": list(self.notes),
+        }
+
+
+def _unit_jacobian_scale(p: UnpublishedParameter, u: float) -> float:
+    """d value / d u of the unit-cube mapping at ``u``."""
+    if p.log_scale:
+        return p.from_unit(u) * math.log(p.high / p.low)
+    return p.high - p.low
+
+
+def fit_twin(
+    sessions: Sequence[Session],
+    *,
+    base: ExperimentConfig | None = None,
+    parameters: Sequence[str] = TWIN_PARAMETERS,
+    delays: Sequence[int] | None = (0, 1, 2),
+    start: Mapping[str, float] | None = None,
+    max_iterations: int = 30,
+    diff_step: float = 0.02,
+) -> TwinFit:
+    """Fit ``parameters`` (and the delay) to ``sessions``; see the module's description.
+
+    Parameters
+    ----------
+    sessions
+        The recordings.
+    base
+        The configuration the values are applied to (default: :class:`ExperimentConfig`).
+    parameters
+        Continuous unpublished parameters fitted (a subset of :data:`TWIN_PARAMETERS`, or any
+        unpublished parameter a replay depends on).
+    delays
+        Admissible delays profiled, or ``None`` to keep ``base``'s.
+    start
+        Starting values (default: ``base``'s).
+    """
+    from scipy.optimize import least_squares
+
+    t0 = time.perf_counter()
+    if not sessions:
+        raise RecordingSetError("--recordings", NO_VALUE, "must hold at least one session")
+    cfg0 = base if base is not None else ExperimentConfig()
+    ps = [unpublished(n) for n in parameters]
+    targets = [_target(s) for s in sessions]
+    u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)
+    n_eval = 0
+    designs: dict[Any, Any] = {}
+
+    def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
+        nonlocal n_eval
+        n_eval += 1
+        vals = from_unit(u, ps)
+        if delay is not None:
+            vals["delay"] = float(delay)
+        cfg = apply_unpublished(cfg0, vals)
+        parts = []
+        for s, tg in zip(sessions, targets, strict=True):
+            key = (cfg.loop, s.spring, s.variant)
+            if key not in designs:
+                designs[key] = _loop_for(cfg, s)
+            parts.append(_session_residual(s, tg, simulate_session(s, cfg, designs[key])))
+        return np.concatenate(parts)
+
+    fits: dict[int | None, Any] = {}
+    for delay in delays if delays is not None else (None,):
+        fits[delay] = least_squares(
+            residual,
+            u_start,
+            args=(delay,),
+            bounds=(np.zeros(len(ps)), np.ones(len(ps))),
+            method="trf",
+            diff_step=diff_step,
+            max_nfev=max_iterations,
+            x_scale=1.0,
+        )
+    best_delay = min(fits, key=lambda d: fits[d].cost)
+    sol = fits[best_delay]
+    u = np.asarray(sol.x)
+    J = np.asarray(sol.jac)
+    r = np.asarray(sol.fun)
+    m, p = len(r), len(ps)
+    s2 = float(r @ r) / max(m - p, 1)
+    notes: list[str] = []
+    try:
+        cov_u = s2 * np.linalg.pinv(J.T @ J, rcond=1e-10)
+    except np.linalg.LinAlgError:  # pragma: no cover - pinv converges for finite J
+        cov_u = np.full((p, p), np.nan)
+    at_bound = tuple(ps[i].name for i in range(p) if u[i] <= 1e-6 or u[i] >= 1 - 1e-6)
+    if at_bound:
+        notes.append(
+            "at a bound of the admissible range (the interval is one-sided there): "
+            + ", ".join(at_bound)
+        )
+    values = from_unit(u, ps)
+    std: dict[str, float] = {}
+    scale = np.array([_unit_jacobian_scale(q, float(ui)) for q, ui in zip(ps, u, strict=True)])
+    sd_u = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
+    singular = np.linalg.matrix_rank(J) < p
+    for i, q in enumerate(ps):
+        col = np.abs(J[:, i]).max() if len(J) else 0.0
+        std[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
+    if singular:
+        notes.append("the recordings do not determine every parameter (J is rank-deficient)")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov_u / np.outer(sd_u, sd_u)
+    if best_delay is not None:
+        values["delay"] = float(best_delay)
+    final_cfg = apply_unpublished(cfg0, values)
+    rms = {}
+    for s in sessions:
+        res = simulate_session(s, final_cfg)
+        err = np.asarray(res.column("torque_measured_nm"), dtype=float) - s.torque_measured_nm
+        rms[s.name] = float(np.sqrt(np.mean(np.square(err))))
+    return TwinFit(
+        values=values,
+        std=std,
+        correlation=tuple(tuple(float(x) for x in row) for row in corr),
+        parameters=tuple(q.name for q in ps),
+        at_bound=at_bound,
+        delay_costs={int(d): float(f.cost) for d, f in fits.items() if d is not None},
+        cost=float(sol.cost),
+        n_residuals=m,
+        residual_std=math.sqrt(s2),
+        sessions=rms,
+        n_evaluations=n_eval,
+        elapsed_s=time.perf_counter() - t0,
+        notes=tuple(notes),
+    )

@@ -1,0 +1,130 @@
+"""The digital twin: synthetic recordings made with hidden parameter values are fitted back
+within the reported uncertainty; bad recordings are refused in one line."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from kneesea.app.cli import build_app
+from kneesea.experiments.config import ExperimentConfig, apply_overrides
+from kneesea.experiments.registry import LoopVariant
+from kneesea.experiments.twin import (
+    RecordingSetError,
+    Session,
+    SessionKind,
+    fit_twin,
+    read_sessions,
+    simulate_session,
+    write_recording,
+)
+from kneesea.experiments.unpublished import apply_unpublished
+from kneesea.identification import ChirpSpec
+
+HIDDEN = {"peak_current": 7.0, "delay": 2.0}
+NOISE_NM = 0.05
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 10 s, 5 N m chirp against a held output, simulated with hidden values, plus noise."""
+    d = tmp_path_factory.mktemp("recordings")
+    x = ChirpSpec(amplitude=5.0, peak_frequency_hz=12.0, period_s=10.0, repeats=1).samples(200.0)
+    zeros = np.zeros(len(x.values))
+    like = Session(
+        "chirp", SessionKind.TORQUE, 200.0, 3, LoopVariant.AS_BUILT, x.values, zeros, zeros
+    )
+    hidden = apply_unpublished(ExperimentConfig(), HIDDEN)
+    write_recording(d / "chirp", simulate_session(like, hidden), like, noise_nm=NOISE_NM, seed=7)
+    return d
+
+
+def test_the_fit_recovers_hidden_values_within_its_uncertainty(recordings: Path) -> None:
+    sessions = read_sessions(recordings)
+    assert [s.kind for s in sessions] == [SessionKind.TORQUE]
+    assert sessions[0].variant is LoopVariant.AS_BUILT and sessions[0].spring == 3
+    fit = fit_twin(sessions, parameters=("peak_current",), delays=(1, 2))
+    assert fit.values["delay"] == HIDDEN["delay"]
+    sd = fit.std["peak_current"]
+    assert 0 < sd < 0.5
+    assert abs(fit.values["peak_current"] - HIDDEN["peak_current"]) <= 3 * sd
+    # the replay at the fit leaves the added noise, nothing more
+    assert fit.sessions["chirp"] == pytest.approx(NOISE_NM, rel=0.15)
+    assert fit.delay_costs[2] < fit.delay_costs[1]
+
+
+def test_calibrate_command_writes_a_config_reproduce_reads(
+    recordings: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "twin.toml"
+    result = CliRunner().invoke(
+        build_app(),
+        [
+            "calibrate",
+            "--recordings",
+            str(recordings),
+            "--parameters",
+            "peak_current",
+            "--json",
+            "--out",
+            str(out),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["paths"]["peak_current"] == "sea.drive.peak_current_a"
+    cfg = apply_overrides(ExperimentConfig(), tomllib.loads(out.read_text()))
+    assert cfg.sea.drive.peak_current_a == pytest.approx(data["values"]["peak_current"])
+    assert cfg.loop.delay_samples == int(data["values"]["delay"])
+
+
+@pytest.mark.parametrize(
+    ("args", "where"),
+    [
+        (["calibrate"], "--recordings/--paper: give exactly one"),
+        (
+            ["calibrate", "--recordings", "."],
+            "--recordings = '.' is not allowed: must hold telemetry",
+        ),
+        (["calibrate", "--recordings", "missing-dir"], "--recordings = 'missing-dir'"),
+        (["calibrate", "--paper", "--variant", "sideways"], "--variant = 'sideways'"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(args: list[str], where: str, tmp_path: Path) -> None:
+    import os
+
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        result = CliRunner().invoke(build_app(), args)
+    finally:
+        os.chdir(cwd)
+    assert result.exit_code == 2, (result.output, result.exception)
+    assert result.stderr.startswith(f"error: {where}"), result.stderr
+    assert result.stderr.count("\n") == 1
+
+
+def test_unknown_parameter_and_unreplayable_mode_are_refused(
+    recordings: Path, tmp_path: Path
+) -> None:
+    result = CliRunner().invoke(
+        build_app(), ["calibrate", "--recordings", str(recordings), "--parameters", "k_s"]
+    )
+    assert result.exit_code == 2 and "--parameters = 'k_s'" in result.stderr
+    import shutil
+
+    import pandas as pd
+
+    bad = tmp_path / "pos"
+    shutil.copytree(recordings / "chirp", bad)
+    for part in bad.glob("part-*.parquet"):
+        df = pd.read_parquet(part)
+        df["mode"] = "position"
+        df.to_parquet(part)
+    with pytest.raises(RecordingSetError, match="must be one mode of torque"):
+        read_sessions(bad)
