@@ -10,11 +10,13 @@ import typer
 
 from kneesea import __version__
 from kneesea.app import (
+    calibrate_cmd,
     compare_cmd,
     design_cmd,
     identify_cmd,
     reproduce_cmd,
     run_cmd,
+    sensitivity_cmd,
     spring_cmd,
     synth_cmd,
 )
@@ -56,6 +58,8 @@ def build_app() -> typer.Typer:
     synth_cmd.register(app)
     run_cmd.register(app)
     spring_cmd.register(app)
+    sensitivity_cmd.register(app)
+    calibrate_cmd.register(app)
     compare_cmd.register(app)
     return app
 
