@@ -12,8 +12,10 @@ Per controller:
 * **bandwidth against amplitude** — on the nonlinear simulator (backlash, friction, gear
   efficiency, current/I²t and voltage limits, quantised encoders), output locked: a stepped
   sine per frequency at each amplitude of :data:`AMPLITUDES_NM`, |τ_l/τ_d| by a least-squares
-  sine fit over whole periods after a settling time, the −3 dB point relative to the lowest
-  frequency; beside it the physical envelope (:mod:`kneesea.experiments.envelope`);
+  sine fit of the spring torque (what a torque sensor reads) over whole periods after a
+  settling time; the bandwidth is where the fundamental falls below 1/√2 of the reference
+  (bisected between grid points); beside it the physical envelope
+  (:mod:`kneesea.experiments.envelope`), an upper bound on exactly this number;
 * **linear** — the sampled loop's margins, peak sensitivity, small-signal bandwidth
   (:func:`~kneesea.synthesis.general_loop.analyse_general`);
 * **intrinsic damping and Z-width** — the port impedance Z(jω) (N m s/rad) of the loop with
@@ -50,7 +52,6 @@ import numpy as np
 
 from kneesea.control.filters import butterworth_lowpass
 from kneesea.control.impedance import ImpedanceLaw
-from kneesea.control.lti import DiscreteStateSpace
 from kneesea.control.torque_estimation import BacklashCompensatedSpring
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.experiments.config import CommandClamp, ExperimentConfig
@@ -94,6 +95,8 @@ AMPLITUDES_NM: tuple[float, ...] = (1.0, 2.0, 5.0, 10.0, 15.0)
 """Reference amplitudes of the bandwidth test (N m), up to the 15 N m design torque."""
 CHECK_FACTORS: tuple[float, ...] = tuple(10.0 ** (k / 10.0) for k in range(-3, 4))
 """Multiples of the predicted Z-width the free swing tries: 0.5 to 2 in tenth-decades."""
+REFINE_STEPS = 4
+"""Bisections of the stepped sine between the last frequency above −3 dB and the first below."""
 CHECK_TORQUE_NM = 3.0
 """Largest rendered torque k_v θ_0 of the free-swing check (N m)."""
 INTRINSIC_DAMPING_HZ = 1.0
@@ -156,7 +159,7 @@ class AmplitudeBandwidth:
     peak_current_fraction
         Largest |i|/I_peak over the sweep (-).
     gains
-        |τ_l/τ_d| at each frequency of the sweep.
+        |τ_s/τ_d| at the frequencies of the grid up to the first below −3 dB.
     """
 
     amplitude_nm: float
@@ -347,7 +350,7 @@ def torque_loop_for(
     if config is None or config.command_clamp is CommandClamp.PHYSICAL_SPEED:
         clamp /= loop.velocity_unit.loop_gain
     return TorqueLoop(
-        controller=_runnable(tc.controller),
+        controller=tc.controller,
         estimator=_estimator(sea),
         gear_ratio=sea.gear.ratio,
         max_motor_velocity_rad_s=clamp,
@@ -357,28 +360,54 @@ def torque_loop_for(
     )
 
 
-def _runnable(k: DiscreteStateSpace) -> DiscreteStateSpace:
-    """The SISO K(e) of an error-form controller (what today's TorqueLoop takes).
-
-    Raises
-    ------
-    NotImplementedError
-        For a controller that reads the encoders (DOB, cascade) until TorqueLoop takes the
-        4-input form of contract 1.
-    """
-    b, d = k.b, k.d
-    if (
-        np.allclose(b[:, 1], -b[:, 0])
-        and np.allclose(d[:, 1], -d[:, 0])
-        and not (np.any(b[:, 2:]) or np.any(d[:, 2:]))
-    ):
-        return DiscreteStateSpace(k.a, b[:, :1], k.c, d[:, :1], k.dt)
-    raise NotImplementedError("TorqueLoop runs error-form controllers only (contract 1 pending)")
-
-
 # --------------------------------------------------------------------------------------------
 # The nonlinear bandwidth at an amplitude
 # --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _SineGain:
+    gain: float
+    peak_current_a: float
+
+
+def _sine_gain(
+    config: ExperimentConfig,
+    sea: SEAParams,
+    torque_loop: TorqueLoop,
+    loop: ControlLoopParams,
+    amplitude_nm: float,
+    f: float,
+    settle_s: float,
+    fit_periods: int,
+) -> _SineGain:
+    """|τ_s/τ_d| of one sine (fundamental of the spring torque, whole periods after settling).
+
+    Raises
+    ------
+    SimulationDivergedError
+        If the loop diverges.
+    """
+    rate = loop.rate_hz
+    period = 1.0 / f
+    duration = max(settle_s, 2.0 * period) + fit_periods * period
+    n = math.ceil(duration * rate)
+    t = np.arange(n) / rate
+    ref = amplitude_nm * np.sin(2.0 * math.pi * f * t)
+    sc = Scenario(
+        sea=sea,
+        loop=loop,
+        load=FixedOutput(),
+        program=TorqueControl(torque_loop=torque_loop, torque_reference=SampledSignal(ref, rate)),
+        duration_s=n / rate,
+        options=config.sim,
+        name=f"sine {amplitude_nm:g} N m {f:.3g} Hz",
+    )
+    r = simulate(sc)
+    keep = t >= t[-1] + 1.0 / rate - fit_periods * period - 1e-12
+    tau = np.asarray(r.column("torque_spring_nm"))
+    h = sine_fit_response(t[keep], ref[keep], tau[keep], [f])
+    return _SineGain(float(abs(h[0])), float(np.max(np.abs(r.column("current_a")))))
 
 
 def sine_bandwidth(
@@ -391,53 +420,58 @@ def sine_bandwidth(
     *,
     settle_s: float = 1.0,
     fit_periods: int = 3,
+    refine: int = REFINE_STEPS,
 ) -> AmplitudeBandwidth:
-    """The stepped-sine bandwidth of ``torque_loop`` at ``amplitude_nm`` (output locked)."""
+    """The stepped-sine bandwidth of ``torque_loop`` at ``amplitude_nm`` (output locked).
+
+    The first frequency of the grid where |τ_s/τ_d| < 1/√2, then ``refine`` bisections (in
+    log frequency, one sine each) between it and the frequency before.
+    """
     env = large_signal_envelope(sea, amplitude_nm)
     gains: list[float] = []
     i_peak = 0.0
-    rate = loop.rate_hz
-    for f in frequencies_hz:
-        period = 1.0 / f
-        settle = max(settle_s, 2.0 * period)
-        duration = settle + fit_periods * period
-        n = math.ceil(duration * rate)
-        t = np.arange(n) / rate
-        ref = amplitude_nm * np.sin(2.0 * math.pi * f * t)
-        sc = Scenario(
-            sea=sea,
-            loop=loop,
-            load=FixedOutput(),
-            program=TorqueControl(
-                torque_loop=torque_loop, torque_reference=SampledSignal(ref, rate)
-            ),
-            duration_s=n / rate,
-            options=config.sim,
-            name=f"sine {amplitude_nm:g} N m {f:.3g} Hz",
-        )
-        try:
-            r = simulate(sc)
-        except SimulationDivergedError as exc:
+    threshold = 1.0 / math.sqrt(2.0)
+
+    def run(f: float) -> float:
+        nonlocal i_peak
+        g = _sine_gain(config, sea, torque_loop, loop, amplitude_nm, f, settle_s, fit_periods)
+        i_peak = max(i_peak, g.peak_current_a)
+        return g.gain
+
+    try:
+        below = None
+        for i, f in enumerate(frequencies_hz):
+            gains.append(run(f))
+            if gains[-1] < threshold:
+                below = i
+                break
+        if below is None:
             return AmplitudeBandwidth(
-                amplitude_nm, None, f"diverged at {f:.3g} Hz ({exc})", env, 1.0, tuple(gains)
+                amplitude_nm,
+                None,
+                f"within 3 dB up to {frequencies_hz[-1]:.3g} Hz, the top of the sweep",
+                env,
+                i_peak / sea.drive.peak_current_a,
+                tuple(gains),
             )
-        keep = t >= t[-1] + 1.0 / rate - fit_periods * period - 1e-12
-        tau = np.asarray(r.column("torque_spring_nm"))
-        h = sine_fit_response(t[keep], ref[keep], tau[keep], [f])
-        gains.append(float(abs(h[0])))
-        i_peak = max(i_peak, float(np.max(np.abs(r.column("current_a")))))
-    frac = i_peak / sea.drive.peak_current_a
-    bw = bandwidth_from_response(np.asarray(frequencies_hz), np.asarray(gains), reference=1.0)
-    if not math.isfinite(bw):
-        return AmplitudeBandwidth(
-            amplitude_nm,
-            None,
-            f"within 3 dB up to {frequencies_hz[-1]:.3g} Hz, the top of the sweep",
-            env,
-            frac,
-            tuple(gains),
-        )
-    return AmplitudeBandwidth(amplitude_nm, bw, "", env, frac, tuple(gains))
+        if below == 0:
+            bw = float(frequencies_hz[0])
+        else:
+            lo, hi = float(frequencies_hz[below - 1]), float(frequencies_hz[below])
+            g_lo, g_hi = gains[below - 1], gains[below]
+            for _ in range(refine):
+                mid = math.sqrt(lo * hi)
+                g = run(mid)
+                if g < threshold:
+                    hi, g_hi = mid, g
+                else:
+                    lo, g_lo = mid, g
+            bw = bandwidth_from_response(np.array([lo, hi]), np.array([g_lo, g_hi]), reference=1.0)
+    except SimulationDivergedError as exc:
+        return AmplitudeBandwidth(amplitude_nm, None, f"diverged ({exc})", env, 1.0, tuple(gains))
+    return AmplitudeBandwidth(
+        amplitude_nm, bw, "", env, i_peak / sea.drive.peak_current_a, tuple(gains)
+    )
 
 
 # --------------------------------------------------------------------------------------------

@@ -80,7 +80,13 @@ class LoopDesign:
 
     @property
     def intrinsic_damping_nm_s_per_rad(self) -> float:
-        """Re N/(g_u K(e^{jωT})) at 1 Hz (N m s/rad): see :func:`predicted_intrinsic_damping`."""
+        """Re N/(g_u K(e^{jωT})) at 1 Hz (N m s/rad): see :func:`predicted_intrinsic_damping`.
+
+        NaN for a controller that also reads the angles (DOB, cascade): its port impedance
+        is :func:`kneesea.synthesis.general_loop.port_impedance`.
+        """
+        if self.torque_loop.error_controller() is None:
+            return math.nan
         return predicted_intrinsic_damping(self.torque_loop, self.velocity_unit_gain)
 
 

@@ -1,0 +1,101 @@
+"""The controller comparison: the physical envelope in closed form, the nonlinear bandwidth
+under it, the 4-input controllers in the compiled kernel, and ``kneesea compare``."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from kneesea.app.cli import build_app
+from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.controller_comparison import (
+    AMPLITUDES_NM,
+    controller_set,
+    sine_bandwidth,
+    torque_loop_for,
+)
+from kneesea.experiments.envelope import _voltage_needed, large_signal_envelope
+from kneesea.experiments.torque_bandwidth import large_torque_limit_hz
+from kneesea.model.params import paper_sea
+from kneesea.synthesis.controllers import ControllerKind
+
+SEA = paper_sea(3)
+CONFIG = ExperimentConfig()
+
+
+def test_envelope_is_its_closed_forms():
+    a = 5.0
+    e = large_signal_envelope(SEA, a)
+    ks, j = SEA.spring.model_stiffness_nm_per_rad, SEA.equivalent_inertia_kg_m2
+    n, kt = SEA.gear.ratio, SEA.motor.torque_constant_nm_per_a
+    square = 4 / math.pi
+    assert e.current_limited_hz == pytest.approx(
+        large_torque_limit_hz(a, ks, j, square * SEA.drive.peak_current_a * kt * n)
+    )
+    tau = a / math.sqrt(2)
+    # ω_m = N ω τ/k_s at the speed limit
+    w = 2 * math.pi * e.speed_limited_hz
+    assert n * w * tau / ks == pytest.approx(square * SEA.motor.max_speed_rad_s)
+    v_max = square * SEA.drive.supply_voltage_v * SEA.drive.max_output_voltage_fraction
+    assert _voltage_needed(SEA, tau, e.voltage_limited_hz) == pytest.approx(v_max, rel=1e-9)
+    assert _voltage_needed(SEA, tau, 0.99 * e.voltage_limited_hz) < v_max
+    assert e.bandwidth_hz == min(e.current_limited_hz, e.voltage_limited_hz, e.speed_limited_hz)
+
+
+def test_envelope_narrows_with_amplitude():
+    env = [large_signal_envelope(SEA, a) for a in AMPLITUDES_NM]
+    bw = [e.bandwidth_hz for e in env]
+    assert all(x > y for x, y in itertools.pairwise(bw))
+    assert all(e.continuous_current_limited_hz < e.current_limited_hz for e in env)
+
+
+@pytest.fixture(scope="module")
+def controllers():
+    kinds = (ControllerKind.PI, ControllerKind.DOB, ControllerKind.CASCADE)
+    return {tc.kind: tc for tc, _ in controller_set(CONFIG, 3, 200.0, kinds)}
+
+
+@pytest.mark.parametrize("kind", [ControllerKind.PI, ControllerKind.DOB, ControllerKind.CASCADE])
+def test_nonlinear_bandwidth_stays_under_the_physical_envelope(controllers, kind):
+    tc = controllers[kind]
+    freqs = tuple(np.geomspace(2.0, 30.0, 7))
+    res = sine_bandwidth(CONFIG, SEA, torque_loop_for(tc, SEA, CONFIG), tc.loop, 5.0, freqs)
+    assert res.bandwidth_hz is not None, res.reason
+    assert res.bandwidth_hz <= res.envelope.bandwidth_hz
+    assert res.peak_current_fraction == pytest.approx(1.0, abs=0.02)  # the current limit binds
+
+
+def test_dob_tracks_a_small_slow_sine_in_the_kernel(controllers):
+    tc = controllers[ControllerKind.DOB]
+    res = sine_bandwidth(CONFIG, SEA, torque_loop_for(tc, SEA, CONFIG), tc.loop, 1.0, (1.0,))
+    assert res.gains[0] == pytest.approx(1.0, abs=0.1)
+
+
+def test_compare_refuses_a_bad_rate_with_exit_2():
+    r = CliRunner().invoke(build_app(), ["compare", "--rate", "50", "--json"])
+    assert r.exit_code == 2
+    assert r.output.count("\n") == 1 and "--rate = 50" in r.output
+
+
+@pytest.mark.slow
+def test_compare_json_lists_every_controller_with_bandwidths_and_z_width(tmp_path):
+    r = CliRunner().invoke(build_app(), ["compare", "--quick", "--json", "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.output)
+    entries = data["entries"]
+    assert {e["kind"] for e in entries} == {k.value for k in ControllerKind}
+    for e in entries:
+        assert set(e["bandwidth_at_amplitude_hz"]) == {f"{a:g}" for a in AMPLITUDES_NM}
+        assert "with_wearer_nm_per_rad" in e["z_width"]
+        if e["stable"]:
+            for a, bw in e["bandwidth_at_amplitude_hz"].items():
+                if bw is not None:  # 2 %: the simulated spring is up to 1 % stiffer in
+                    # compression than the model's k_s, and the crossing is interpolated
+                    assert bw <= 1.02 * e["envelope_at_amplitude_hz"][a]
+    assert (tmp_path / "index.html").read_text().count("<figure") >= 4
+    assert json.loads((tmp_path / "comparison.json").read_text()) == data
