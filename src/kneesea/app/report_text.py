@@ -256,4 +256,7 @@ def report_sections(
     if d is not None:
         out.append(d)
     out += [_unpublished(config), _known_issues()]
+    from kneesea.app.report_gaps import gaps_sections  # issue 13 item 4
+
+    out += gaps_sections(records, outcomes, config, designs)
     return out
