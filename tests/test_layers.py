@@ -241,6 +241,16 @@ def test_no_import_cycle_between_modules() -> None:
     assert gone == [], "a known cycle is gone: remove it from KNOWN_CYCLES"
 
 
+def test_no_product_module_has_a_test_name() -> None:
+    """pytest's patterns (``test_*.py``, ``*_test.py``) are for tests only (issue 10 item 9)."""
+    named = [
+        str(p.relative_to(SRC))
+        for p in (SRC / "kneesea").rglob("*.py")
+        if p.name.startswith("test_") or p.stem.endswith("_test")
+    ]
+    assert named == []
+
+
 def test_third_party_imports_stay_in_their_layers() -> None:
     out = []
     for module, path in modules_of(SRC).items():
