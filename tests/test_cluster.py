@@ -5,11 +5,6 @@ from __future__ import annotations
 import math
 import os
 import socket
-import subprocess
-import sys
-import time
-from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -18,9 +13,6 @@ from kneesea.app import options as K
 from kneesea.app.cli import build_app
 from kneesea.cluster import SchedulerAddress, check_scheduler_address, dask_client
 from kneesea.model.validation import InputError
-
-SRC = str(Path(__file__).resolve().parents[1] / "src")
-DASK = str(Path(sys.executable).with_name("dask"))
 
 
 def _free_port() -> int:
@@ -85,55 +77,8 @@ def test_local_thread_cluster_computes():
         assert len(client.scheduler_info()["workers"]) == 2
 
 
-@pytest.fixture(scope="module")
-def remote_scheduler() -> Iterator[str]:
-    """``dask scheduler`` and one ``dask worker`` as separate processes on loopback."""
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    env = dict(os.environ)
-    env["PYTHONPATH"] = SRC  # the workers import this checkout of kneesea
-    common: dict = {"env": env, "stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
-    scheduler = subprocess.Popen(
-        [DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-        **common,
-    )
-    worker = subprocess.Popen(
-        [DASK, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
-        **common,
-    )
-    try:
-        yield address
-    finally:
-        for p in (worker, scheduler):
-            p.terminate()
-        for p in (worker, scheduler):
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:  # pragma: no cover
-                p.kill()
-
-
-def remote_client_waiting(address: str) -> Iterator[object]:
-    """dask_client(scheduler=address) once the separate worker has joined."""
-    with dask_client(scheduler=address) as client:
-        client.wait_for_workers(1, timeout=60)
-        yield client
-
-
-def test_a_scheduler_in_a_separate_process_runs_tasks(remote_scheduler):
-    deadline = time.monotonic() + 30.0
-    while True:  # the scheduler process needs a moment to listen
-        try:
-            gen = remote_client_waiting(remote_scheduler)
-            client = next(gen)
-            break
-        except InputError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.5)
-    try:
-        assert client.gather(client.map(math.factorial, [3, 4])) == [6, 24]
-        pids = client.run(os.getpid)
-        assert os.getpid() not in pids.values()
-    finally:
-        gen.close()
+def test_a_scheduler_in_a_separate_process_runs_tasks(remote_client):
+    client = remote_client
+    assert client.gather(client.map(math.factorial, [3, 4])) == [6, 24]
+    pids = client.run(os.getpid)
+    assert os.getpid() not in pids.values()

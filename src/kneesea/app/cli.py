@@ -15,6 +15,7 @@ from kneesea.app import (
     design_cmd,
     identify_cmd,
     reproduce_cmd,
+    robustness_cmd,
     run_cmd,
     sensitivity_cmd,
     spring_cmd,
@@ -61,6 +62,7 @@ def build_app() -> typer.Typer:
     sensitivity_cmd.register(app)
     calibrate_cmd.register(app)
     compare_cmd.register(app)
+    robustness_cmd.register(app)
     return app
 
 

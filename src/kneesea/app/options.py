@@ -62,6 +62,7 @@ __all__ = [
     "HUMAN_STIFFNESS_NM_PER_RAD",
     "LOG_DIR",
     "LOOP_RATE_HZ",
+    "MONTE_CARLO_SAMPLES",
     "NEW_LOG_DIR",
     "OUTPUT_DIR",
     "OUTPUT_FILE",
@@ -302,6 +303,8 @@ WORKERS = OptionKind("worker processes", _workers)
 """A number of local Dask worker processes (``--workers N``): 1 to kneesea.cluster.MAX_WORKERS."""
 SCHEDULER = OptionKind("Dask scheduler address", _scheduler)
 """A running Dask scheduler (``--scheduler ADDRESS``): the rule of kneesea.cluster.SchedulerAddress."""
+MONTE_CARLO_SAMPLES = OptionKind("Monte Carlo samples", lambda: IntRange(1, 1_000_000))
+"""A number of Monte Carlo samples (``kneesea robustness --samples``)."""
 SAMPLING_RATE_HZ = OptionKind(
     "sampling rate (Hz)", lambda: Range(1e-3, 1e7, why="a sample per 1000 s to 10 MHz")
 )

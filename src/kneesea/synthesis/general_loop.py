@@ -380,9 +380,10 @@ def port_impedance(
     bl = a[keep, 3]  # how θ_l enters the dynamics
     c_tau, c_ww = c[Y_TAU, keep], c[Y_THETA_WW, keep]
     d_tau_l = c[Y_TAU, 3]
-    eye = np.eye(3)
-    res_w = np.array([np.linalg.solve(1j * wi * eye - ar, bw) for wi in w])
-    res_l = np.array([np.linalg.solve(1j * wi * eye - ar, bl) for wi in w])
+    lam = 1j * w[:, None, None] * np.eye(3)[None] - ar[None]
+    rhs = np.broadcast_to(np.stack([bw, bl], 1).astype(complex), (w.size, 3, 2))
+    res = np.linalg.solve(lam, rhs)
+    res_w, res_l = res[:, :, 0], res[:, :, 1]
     pw_tau, pw_ww = res_w @ c_tau, res_w @ c_ww
     pl_tau, pl_ww = res_l @ c_tau + d_tau_l, res_l @ c_ww
     k = controller.frequency_response(f)[:, 0, :]

@@ -1,0 +1,81 @@
+"""Fixtures shared across test directories: a Dask scheduler and worker as separate processes."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+DASK = str(Path(sys.executable).with_name("dask"))
+
+
+def free_port() -> int:
+    """A TCP port free on loopback now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="session")
+def remote_scheduler() -> Iterator[str]:
+    """``dask scheduler`` and one ``dask worker`` (one thread) as separate processes on loopback."""
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = dict(os.environ)
+    env["PYTHONPATH"] = SRC  # the worker imports this checkout of kneesea
+    common: dict[str, Any] = {
+        "env": env,
+        "stdout": subprocess.DEVNULL,
+        "stderr": subprocess.DEVNULL,
+    }
+    scheduler = subprocess.Popen(
+        [DASK, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+        **common,
+    )
+    worker = subprocess.Popen(
+        [DASK, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+        **common,
+    )
+    try:
+        yield address
+    finally:
+        for p in (worker, scheduler):
+            p.terminate()
+        for p in (worker, scheduler):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:  # pragma: no cover
+                p.kill()
+
+
+@pytest.fixture(scope="session")
+def remote_client(remote_scheduler: str) -> Iterator[Any]:
+    """``kneesea.cluster.dask_client(scheduler=…)`` of :func:`remote_scheduler`, once the
+    scheduler listens and the separate worker has joined."""
+    from kneesea.cluster import dask_client
+    from kneesea.model.validation import InputError
+
+    address, timeout_s = remote_scheduler, 60.0
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            cm = dask_client(scheduler=address)
+            client = cm.__enter__()
+            break
+        except InputError:  # not listening yet
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
+    try:
+        client.wait_for_workers(1, timeout=timeout_s)
+        yield client
+    finally:
+        cm.__exit__(None, None, None)
