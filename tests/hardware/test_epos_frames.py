@@ -253,17 +253,18 @@ def test_pipelined_missing_tpdos_are_late_and_the_old_sample_is_kept() -> None:
         assert late.motor_position_counts == 77
         assert late.sample_age_s > 0.005  # honest: older than a period
         assert b.drive.statistics.late_feedback == 1
-        # The late TPDOs may still come: no pipelined SYNC after a late read; the next read
-        # sends its own (discarding what came in between), as WAIT_FOR_FEEDBACK does.
+        # Pipelining goes on after a late read: the link gives each pair to its own SYNC, in
+        # order, and gives up a SYNC left unanswered for a period once a newer one is out.
         b.host_frames()
-        b.drive.send_velocity(10.0)
-        assert b.host_frames() == [RPM_95]
         b.epos.tpdos = {0x181: struct.pack("<HiH", 0x0337, 88, 0), 0x281: bytes(4)}
-        again = b.cycle()
-        assert b.host_frames() == [(0x080, b""), OUTPUT_REQUEST]
-        assert (again.motor_position_counts, again.sample_age_s, again.faults) == (88, 0.0, ())
         b.drive.send_velocity(10.0)
-        assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]  # pipelining again
+        assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]
+        again = b.cycle()
+        assert b.host_frames() == []
+        assert (again.motor_position_counts, again.faults) == (88, ())
+        assert again.sample_age_s == pytest.approx(0.005)  # dated by its own SYNC
+        b.drive.send_velocity(10.0)
+        assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]
 
 
 def test_disable_quick_stop_fault_reset_frames() -> None:

@@ -104,8 +104,10 @@ class RunOptions:
     sim_process: bool = True
     """Real-time sim backend: the simulated node in its own process (UDP-multicast CAN)."""
     stall_cycles: int = 3
-    cycle_mode: CycleMode = CycleMode.WAIT_FOR_FEEDBACK
-    """Where the EPOS driver sends the SYNC (canopen and sim backends)."""
+    cycle_mode: CycleMode = CycleMode.PIPELINED
+    """Where the EPOS driver sends the SYNC (canopen and sim backends); pipelined: the same
+    one-period sample-to-actuation delay, without the round trip in the cycle
+    (docs/canopen.md, "Cycle modes")."""
 
     def __post_init__(self) -> None:
         from kneesea.app import options as K

@@ -129,8 +129,11 @@ def _run(
     ] = 3,
     cycle_mode: Annotated[
         str,
-        typer.Option(help="EPOS cycle: wait-for-feedback (SYNC at the read) or pipelined"),
-    ] = "wait-for-feedback",
+        typer.Option(
+            help="EPOS cycle: pipelined (SYNC after the set-point, answered while the loop "
+            "sleeps) or wait-for-feedback (SYNC at the read) [pipelined]"
+        ),
+    ] = "pipelined",
     # --- operator console (issue 12; docs/console.md)
     console: Annotated[
         bool, typer.Option(help="serve the operator console (a local web page) during the run")

@@ -190,7 +190,7 @@ class EposDrive:
         self._heartbeat_paused = False
         self._last_heartbeat_sent_s = -float("inf")
         self._heartbeats_sent = 0
-        self._link = DriveLink(clock)
+        self._link = self._new_link()
         # The control loop's own state (one thread; the lock makes statistics safe to read).
         self._lock = threading.Lock()
         self._controlword = 0
@@ -201,10 +201,9 @@ class EposDrive:
         self._clamped = 0
         self._seen_output_timeouts = 0
         self._seen_output_aborts = 0
-        self._pending_sync: tuple[float, float] | None = None
-        """PIPELINED: (clock s, wall s) of the SYNC sent by send_velocity, not yet collected."""
-        self._last_complete = False
-        """The last read got the TPDOs of its SYNC (PIPELINED pipelines only after one)."""
+        self._pending_sync: tuple[int, float, float] | None = None
+        """PIPELINED: (number, clock s, wall s) of the SYNC sent by send_velocity, not yet
+        collected."""
 
     # ------------------------------------------------------------------ properties
 
@@ -495,12 +494,11 @@ class EposDrive:
         call_s = self._clock()
         pending, self._pending_sync = self._pending_sync, None
         if pending is None:
-            sync_s, sync_wall_s = self._sync()
+            number, sync_s, sync_wall_s = self._sync()
         else:
-            sync_s, sync_wall_s = pending
+            number, sync_s, sync_wall_s = pending
         left_s = sync_wall_s + cfg.effective_feedback_timeout_s - _wall_clock()
-        complete = link.wait_sample(sync_s, max(0.0, left_s))
-        self._last_complete = complete
+        complete = link.wait_sample(number, max(0.0, left_s))
         silent_s = link.heartbeat_silence_s()
         heard = link.snapshot()
         if silent_s > cfg.drive_heartbeat_timeout_s:
@@ -552,31 +550,26 @@ class EposDrive:
             sample_age_s=max(0.0, call_s - heard.sample_sync_s),
         )
 
-    def _sync(self) -> tuple[float, float]:
-        """Send the cycle's SYNC and 0x2300:01 request; (clock s, wall s) of the SYNC."""
+    def _sync(self) -> tuple[int, float, float]:
+        """Send the cycle's SYNC and 0x2300:01 request; (number, clock s, wall s) of the SYNC."""
         output = self._output
         assert output is not None
-        self._link.arm()
         with self._lock:
             self._cycles += 1
         sync_s = self._clock()
         sync_wall_s = _wall_clock()
+        number = self._link.arm(sync_s)
         self._send(SYNC_COB_ID, b"")
         output.request()
-        return sync_s, sync_wall_s
+        return number, sync_s, sync_wall_s
 
     def _pipeline_sync(self) -> None:
         """PIPELINED: after the set-point, the next cycle's SYNC (once per cycle).
 
-        Not after a late read: the late TPDOs may still come, and an EPOS SYNC has no counter
-        to tell them from the next SYNC's. The next read then sends its own SYNC, and the
-        frames that came in between are discarded, as in ``WAIT_FOR_FEEDBACK``.
+        Also after a late read: the link gives each TPDO pair to its own SYNC, in order
+        (:mod:`kneesea.hardware.link`), so late TPDOs are never taken for the next SYNC's.
         """
-        if (
-            self._config.cycle_mode is CycleMode.PIPELINED
-            and self._pending_sync is None
-            and self._last_complete
-        ):
+        if self._config.cycle_mode is CycleMode.PIPELINED and self._pending_sync is None:
             self._pending_sync = self._sync()
 
     # ------------------------------------------------------------------ configuration
@@ -747,7 +740,7 @@ class EposDrive:
             raise DriveUnavailableError("EposDrive is not connected (call connect())")
 
     def _reset_runtime_state(self) -> None:
-        self._link = DriveLink(self._clock)
+        self._link = self._new_link()
         with self._lock:
             self._controlword = 0
             self._quick_stop_pending = False
@@ -758,4 +751,6 @@ class EposDrive:
             self._seen_output_timeouts = 0
             self._seen_output_aborts = 0
         self._pending_sync = None
-        self._last_complete = False
+
+    def _new_link(self) -> DriveLink:
+        return DriveLink(self._clock, expiry_s=self._config.loop_period_s)

@@ -3,6 +3,16 @@
 :class:`DriveLink` is updated by network callbacks on python-canopen's notifier thread and read
 by the control loop; all its state sits behind one condition variable. It also tells the
 cycle when both TPDOs of a SYNC have arrived. Time stamps come from the injected clock.
+
+**Matching answers to SYNCs.** An EPOS SYNC carries no counter, but the drive answers each
+SYNC with its TPDO pair (TPDO1 then TPDO2) in order, and CAN keeps that order. So the link
+keeps the SYNCs sent and not yet answered (:meth:`DriveLink.arm` numbers them) and gives
+each complete pair to the oldest of them, dated by that SYNC. A pair with a frame missing
+(a TPDO1 after a TPDO1, or a TPDO2 alone) answers its SYNC without a sample. A SYNC whose
+whole answer is lost would shift every later pair by one; so when a pair comes, the SYNCs
+at least ``expiry_s`` old (one SYNC period: by then the next SYNC's answer is what comes)
+are given up first, as long as a newer one is outstanding. A late pair is then still dated by
+its own SYNC (unless it is later than ``expiry_s``), never by the next one.
 """
 
 from __future__ import annotations
@@ -65,13 +75,28 @@ class DriveLink:
     ----------
     clock
         Host clock (s).
+    expiry_s
+        Age (host clock, s) from which an unanswered SYNC is given up once a newer one is
+        outstanding (see the module docstring); the SYNC period.
     """
 
-    def __init__(self, clock: Callable[[], float]) -> None:
+    def __init__(self, clock: Callable[[], float], expiry_s: float = float("inf")) -> None:
         self._clock = clock
+        self._expiry_s = expiry_s
         self._cond = threading.Condition()
-        self._fresh = 0
-        self._complete_s = 0.0
+        self._partial = 0
+        self._partial_values = (0, 0, 0, 0)
+        self._outstanding: deque[tuple[int, float]] = deque()  # (number, clock s) of SYNCs
+        self._sent = 0
+        """SYNCs numbered by :meth:`arm`."""
+        self._settled = 0
+        """The newest SYNC answered or given up (SYNCs settle in order)."""
+        self._answered = 0
+        """The newest SYNC answered by a complete pair."""
+        self.pairs_unmatched = 0
+        """Complete pairs that came with no SYNC outstanding (another master's SYNC)."""
+        self.syncs_unanswered = 0
+        """SYNCs given up: answer lost, incomplete or later than ``expiry_s``."""
         self._sample_s = 0.0
         self._sample_sync_s = 0.0
         self._values = (0, 0, 0, 0)  # statusword, counts, mA, rpm
@@ -102,19 +127,19 @@ class DriveLink:
 
     # -- the cycle ----------------------------------------------------------------------------
 
-    def arm(self) -> None:
-        """Before a SYNC: wait for a new pair of TPDOs."""
+    def arm(self, sync_s: float) -> int:
+        """Just before a SYNC is sent at ``sync_s`` (host clock): its number (1, 2, …)."""
         with self._cond:
-            self._fresh = 0
+            self._sent += 1
+            self._outstanding.append((self._sent, sync_s))
+            return self._sent
 
-    def wait_sample(self, sync_s: float, timeout_s: float) -> bool:
-        """Wait (wall time) for both TPDOs of the SYNC sent at ``sync_s``; True if they came."""
+    def wait_sample(self, number: int, timeout_s: float) -> bool:
+        """Wait (wall time) until SYNC ``number`` is settled; True if a complete pair answered
+        it or a newer SYNC (the snapshot then holds the newest answered sample)."""
         with self._cond:
-            complete = self._cond.wait_for(lambda: self._fresh == _ALL_TPDOS, timeout=timeout_s)
-            if complete:
-                self._sample_s = self._complete_s
-                self._sample_sync_s = sync_s
-            return complete
+            self._cond.wait_for(lambda: self._settled >= number, timeout=timeout_s)
+            return self._answered >= number
 
     def heartbeat_silence_s(self) -> float:
         """Time since the drive's last heartbeat (or since :meth:`start`) (s)."""
@@ -157,8 +182,10 @@ class DriveLink:
         except struct.error:
             return
         with self._cond:
-            self._values = (statusword, position, current, self._values[3])
-            self._mark_fresh(_STATUS_BIT)
+            if self._partial & _STATUS_BIT:  # the previous pair's TPDO2 was lost
+                self._settle(complete=False)
+            self._partial_values = (statusword, position, current, self._partial_values[3])
+            self._partial |= _STATUS_BIT
 
     def on_velocity_tpdo(self, can_id: int, data: Any, timestamp: float) -> None:
         """TPDO2: velocity."""
@@ -167,14 +194,31 @@ class DriveLink:
         except struct.error:
             return
         with self._cond:
-            self._values = (*self._values[:3], velocity)
-            self._mark_fresh(_VELOCITY_BIT)
+            self._partial_values = (*self._partial_values[:3], velocity)
+            self._partial |= _VELOCITY_BIT
+            self._settle(complete=self._partial == _ALL_TPDOS)
 
-    def _mark_fresh(self, bit: int) -> None:
-        self._fresh |= bit
-        if self._fresh == _ALL_TPDOS:
-            self._complete_s = self._clock()
-            self._cond.notify_all()
+    def _settle(self, *, complete: bool) -> None:
+        """A pair (complete or not) has come: it answers the oldest outstanding SYNC."""
+        self._partial = 0
+        now = self._clock()
+        pending = self._outstanding
+        while len(pending) > 1 and now - pending[0][1] >= self._expiry_s * (1.0 - 1e-9):
+            self._settled = pending.popleft()[0]
+            self.syncs_unanswered += 1
+        if not pending:
+            self.pairs_unmatched += complete
+            return
+        number, sync_s = pending.popleft()
+        self._settled = number
+        if complete:
+            self._answered = number
+            self._values = self._partial_values
+            self._sample_s = now
+            self._sample_sync_s = sync_s
+        else:
+            self.syncs_unanswered += 1
+        self._cond.notify_all()
 
     def on_heartbeat(self, can_id: int, data: Any, timestamp: float) -> None:
         """The drive's heartbeat (0x700 + node ID); state 0 is a boot-up message."""

@@ -1,0 +1,82 @@
+"""DriveLink: TPDO pairs matched to the outstanding SYNCs in order (no CAN: frames by hand)."""
+
+from __future__ import annotations
+
+import struct
+
+from kneesea.hardware.link import DriveLink
+
+PERIOD = 0.005
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t_s = 0.0
+
+    def __call__(self) -> float:
+        return self.t_s
+
+
+def _pair(link: DriveLink, counts: int, *, tpdo1: bool = True, tpdo2: bool = True) -> None:
+    if tpdo1:
+        link.on_status_tpdo(0x181, struct.pack("<HiH", 0x0337, counts, 0), 0.0)
+    if tpdo2:
+        link.on_velocity_tpdo(0x281, struct.pack("<i", counts), 0.0)
+
+
+def _link() -> tuple[DriveLink, Clock]:
+    clock = Clock()
+    link = DriveLink(clock, expiry_s=PERIOD)
+    link.start(0x0337, 0, 0, 0)
+    return link, clock
+
+
+def test_each_pair_answers_the_oldest_outstanding_sync_and_is_dated_by_it():
+    link, clock = _link()
+    a = link.arm(0.0)
+    clock.t_s = 0.002
+    b = link.arm(0.002)  # a second SYNC before the first one's answer (a late pair)
+    clock.t_s = 0.003
+    _pair(link, 10)
+    assert link.wait_sample(a, 0.0) and not link.wait_sample(b, 0.0)
+    snap = link.snapshot()
+    assert (snap.motor_counts, snap.sample_sync_s, snap.sample_s) == (10, 0.0, 0.003)
+    _pair(link, 20)
+    assert link.wait_sample(b, 0.0)
+    assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (20, 0.002)
+    assert link.syncs_unanswered == 0 and link.pairs_unmatched == 0
+
+
+def test_a_sync_whose_answer_is_lost_is_given_up_after_a_period_once_a_newer_one_is_out():
+    link, clock = _link()
+    a = link.arm(0.0)  # its answer never comes
+    clock.t_s = PERIOD
+    b = link.arm(PERIOD)
+    clock.t_s = PERIOD + 0.0004
+    _pair(link, 30)  # the next SYNC's answer, not a late one of the first: a period has passed
+    assert link.wait_sample(b, 0.0) and link.wait_sample(a, 0.0)  # a newer sample is there
+    assert link.snapshot().sample_sync_s == PERIOD
+    assert link.syncs_unanswered == 1
+
+
+def test_a_pair_with_a_frame_missing_answers_its_sync_without_a_sample():
+    link, clock = _link()
+    a = link.arm(0.0)
+    _pair(link, 40, tpdo2=False)  # TPDO2 lost …
+    b = link.arm(0.001)
+    _pair(link, 50, tpdo2=False)  # … the next TPDO1 closes the first pair, incomplete
+    assert not link.wait_sample(a, 0.0)
+    assert link.snapshot().motor_counts == 0  # the seeded sample stays
+    _pair(link, 50, tpdo1=False)
+    assert link.wait_sample(b, 0.0)
+    assert (link.snapshot().motor_counts, link.syncs_unanswered) == (50, 1)
+    c = link.arm(0.002)
+    _pair(link, 60, tpdo1=False)  # a TPDO2 alone
+    assert not link.wait_sample(c, 0.0)
+    assert (link.snapshot().motor_counts, link.syncs_unanswered) == (50, 2)
+
+
+def test_a_pair_with_no_sync_outstanding_is_counted_and_not_taken():
+    link, _ = _link()
+    _pair(link, 70)
+    assert (link.snapshot().motor_counts, link.pairs_unmatched) == (0, 1)
