@@ -60,7 +60,7 @@ def test_a_sync_whose_answer_is_lost_is_given_up_after_a_period_once_a_newer_one
 
 
 def test_a_pair_with_a_frame_missing_answers_its_sync_without_a_sample():
-    link, clock = _link()
+    link, _ = _link()
     a = link.arm(0.0)
     _pair(link, 40, tpdo2=False)  # TPDO2 lost …
     b = link.arm(0.001)
