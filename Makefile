@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: reproduce test lint bench bench-full bench-update clean venv
+.PHONY: reproduce test lint bench bench-full bench-update soak clean venv
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -36,6 +36,13 @@ bench-full: $(STAMP)
 
 bench-update: $(STAMP)
 	$(BIN)/python bench/run.py --full --out bench/results.json
+
+# Issue 11's soak: ten 60 s variable-impedance sessions at 200 Hz over the simulated EPOS,
+# then ten more with one CPU burner (about 25 minutes; run it on a quiet machine). Writes the
+# counts to bench/results.local.json; SOAK="--runs 3 --duration 20" for a short one.
+soak: $(STAMP)
+	$(BIN)/python bench/soak.py $(SOAK)
+	$(BIN)/python bench/soak.py --burner $(SOAK)
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache

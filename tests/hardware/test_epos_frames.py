@@ -253,18 +253,21 @@ def test_pipelined_missing_tpdos_are_late_and_the_old_sample_is_kept() -> None:
         assert late.motor_position_counts == 77
         assert late.sample_age_s > 0.005  # honest: older than a period
         assert b.drive.statistics.late_feedback == 1
-        # Pipelining goes on after a late read: the link gives each pair to its own SYNC, in
-        # order, and gives up a SYNC left unanswered for a period once a newer one is out.
+        # Pipelining goes on after a late read. The lost answer's SYNC is still outstanding:
+        # the next pair is taken for its (dated a period early), the one after resyncs.
         b.host_frames()
         b.epos.tpdos = {0x181: struct.pack("<HiH", 0x0337, 88, 0), 0x281: bytes(4)}
         b.drive.send_velocity(10.0)
         assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]
-        again = b.cycle()
+        early = b.cycle()
         assert b.host_frames() == []
-        assert (again.motor_position_counts, again.faults) == (88, ())
-        assert again.sample_age_s == pytest.approx(0.005)  # dated by its own SYNC
+        assert (early.motor_position_counts, early.faults) == (88, (FEEDBACK_LATE,))
+        assert early.sample_age_s == pytest.approx(0.010)
         b.drive.send_velocity(10.0)
         assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]
+        again = b.cycle()
+        assert (again.motor_position_counts, again.faults) == (88, ())
+        assert again.sample_age_s == pytest.approx(0.005)  # dated by its own SYNC again
 
 
 def test_disable_quick_stop_fault_reset_frames() -> None:

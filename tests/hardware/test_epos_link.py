@@ -26,7 +26,7 @@ def _pair(link: DriveLink, counts: int, *, tpdo1: bool = True, tpdo2: bool = Tru
 
 def _link() -> tuple[DriveLink, Clock]:
     clock = Clock()
-    link = DriveLink(clock, expiry_s=PERIOD)
+    link = DriveLink(clock, period_s=PERIOD)
     link.start(0x0337, 0, 0, 0)
     return link, clock
 
@@ -47,16 +47,48 @@ def test_each_pair_answers_the_oldest_outstanding_sync_and_is_dated_by_it():
     assert link.syncs_unanswered == 0 and link.pairs_unmatched == 0
 
 
-def test_a_sync_whose_answer_is_lost_is_given_up_after_a_period_once_a_newer_one_is_out():
+def test_a_backlog_answered_in_a_burst_is_dated_sync_by_sync():
+    """A starved node answers three SYNCs at once: each pair is its own SYNC's."""
+    link, clock = _link()
+    numbers = []
+    for k in range(3):
+        clock.t_s = k * PERIOD
+        numbers.append(link.arm(k * PERIOD))
+    clock.t_s = 2 * PERIOD + 0.003
+    for k in range(3):
+        _pair(link, 100 + k)
+        assert link.wait_sample(numbers[k], 0.0)
+        assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (
+            100 + k,
+            k * PERIOD,
+        )
+    assert link.syncs_unanswered == 0
+
+
+def test_after_a_lost_answer_the_pairs_are_matched_again_at_the_second_regular_pair():
+    """Lost answer: the next pair is taken for the lost SYNC's (dated a period early, the
+    safe side); the one after finds the backlog again, a period later: the lost SYNC is
+    given up and from then on each pair is its own SYNC's."""
     link, clock = _link()
     a = link.arm(0.0)  # its answer never comes
     clock.t_s = PERIOD
     b = link.arm(PERIOD)
     clock.t_s = PERIOD + 0.0004
-    _pair(link, 30)  # the next SYNC's answer, not a late one of the first: a period has passed
-    assert link.wait_sample(b, 0.0) and link.wait_sample(a, 0.0)  # a newer sample is there
-    assert link.snapshot().sample_sync_s == PERIOD
+    _pair(link, 30)
+    assert link.wait_sample(a, 0.0) and not link.wait_sample(b, 0.0)
+    assert link.snapshot().sample_sync_s == 0.0
+    clock.t_s = 2 * PERIOD
+    c = link.arm(2 * PERIOD)
+    clock.t_s = 2 * PERIOD + 0.0004
+    _pair(link, 31)
+    assert link.wait_sample(c, 0.0)
+    assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (31, 2 * PERIOD)
     assert link.syncs_unanswered == 1
+    clock.t_s = 3 * PERIOD
+    d = link.arm(3 * PERIOD)
+    clock.t_s = 3 * PERIOD + 0.0004
+    _pair(link, 32)
+    assert link.wait_sample(d, 0.0) and link.snapshot().sample_sync_s == 3 * PERIOD
 
 
 def test_a_pair_with_a_frame_missing_answers_its_sync_without_a_sample():

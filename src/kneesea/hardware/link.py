@@ -8,11 +8,17 @@ cycle when both TPDOs of a SYNC have arrived. Time stamps come from the injected
 SYNC with its TPDO pair (TPDO1 then TPDO2) in order, and CAN keeps that order. So the link
 keeps the SYNCs sent and not yet answered (:meth:`DriveLink.arm` numbers them) and gives
 each complete pair to the oldest of them, dated by that SYNC. A pair with a frame missing
-(a TPDO1 after a TPDO1, or a TPDO2 alone) answers its SYNC without a sample. A SYNC whose
-whole answer is lost would shift every later pair by one; so when a pair comes, the SYNCs
-at least ``expiry_s`` old (one SYNC period: by then the next SYNC's answer is what comes)
-are given up first, as long as a newer one is outstanding. A late pair is then still dated by
-its own SYNC (unless it is later than ``expiry_s``), never by the next one.
+(a TPDO1 after a TPDO1, or a TPDO2 alone) answers its SYNC without a sample. A late answer
+— a starved node answering a backlog of SYNCs in a burst — is thus dated by its own SYNC,
+never by a later one.
+
+A SYNC whose whole answer is lost would shift every later pair by one SYNC. The two cases
+look different on the wire: a backlog arrives in a burst and drains, while after a lost
+answer the pairs keep coming once per period and each finds an older SYNC still waiting.
+So when :data:`RESYNC_PAIRS` pairs in a row, each at least half a period after the one
+before, have found a newer SYNC outstanding behind the oldest, the oldest is given up
+(``syncs_unanswered``). The pair in between is dated one period early (older than it is:
+the safe side for the supervisor's rate checks).
 """
 
 from __future__ import annotations
@@ -29,12 +35,14 @@ from kneesea.hal.epos.emcy import ERRORS_CLEARED, EmcyMessage, decode_emcy, pars
 from kneesea.hal.epos.od import NmtState
 from kneesea.hardware.pdo import STATUS_TPDO, VELOCITY_TPDO
 
-__all__ = ["DriveLink", "LinkSnapshot"]
+__all__ = ["RESYNC_PAIRS", "DriveLink", "LinkSnapshot"]
 
 _STATUS_BIT = 1
 _VELOCITY_BIT = 2
 _ALL_TPDOS = _STATUS_BIT | _VELOCITY_BIT
 _EMCY_LOG_LENGTH = 64
+RESYNC_PAIRS = 2
+"""Regularly spaced pairs in a row that found a newer SYNC outstanding: the oldest is lost."""
 
 
 @dataclass(frozen=True)
@@ -75,14 +83,15 @@ class DriveLink:
     ----------
     clock
         Host clock (s).
-    expiry_s
-        Age (host clock, s) from which an unanswered SYNC is given up once a newer one is
-        outstanding (see the module docstring); the SYNC period.
+    period_s
+        The SYNC period (s); pairs closer than half of it are a burst (module docstring).
     """
 
-    def __init__(self, clock: Callable[[], float], expiry_s: float = float("inf")) -> None:
+    def __init__(self, clock: Callable[[], float], period_s: float = 0.0) -> None:
         self._clock = clock
-        self._expiry_s = expiry_s
+        self._spacing_s = 0.5 * period_s
+        self._last_pair_s = -float("inf")
+        self._backlog_pairs = 0
         self._cond = threading.Condition()
         self._partial = 0
         self._partial_values = (0, 0, 0, 0)
@@ -96,7 +105,7 @@ class DriveLink:
         self.pairs_unmatched = 0
         """Complete pairs that came with no SYNC outstanding (another master's SYNC)."""
         self.syncs_unanswered = 0
-        """SYNCs given up: answer lost, incomplete or later than ``expiry_s``."""
+        """SYNCs given up: answer lost or incomplete."""
         self._sample_s = 0.0
         self._sample_sync_s = 0.0
         self._values = (0, 0, 0, 0)  # statusword, counts, mA, rpm
@@ -203,9 +212,16 @@ class DriveLink:
         self._partial = 0
         now = self._clock()
         pending = self._outstanding
-        while len(pending) > 1 and now - pending[0][1] >= self._expiry_s * (1.0 - 1e-9):
-            self._settled = pending.popleft()[0]
-            self.syncs_unanswered += 1
+        regular = now - self._last_pair_s >= self._spacing_s * (1.0 - 1e-9)
+        self._last_pair_s = now
+        if len(pending) < 2:
+            self._backlog_pairs = 0
+        elif regular:
+            self._backlog_pairs += 1
+            if self._backlog_pairs >= RESYNC_PAIRS:  # the oldest's answer was lost
+                self._settled = pending.popleft()[0]
+                self.syncs_unanswered += 1
+                self._backlog_pairs = 0
         if not pending:
             self.pairs_unmatched += complete
             return
