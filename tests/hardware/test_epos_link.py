@@ -67,7 +67,7 @@ def test_a_backlog_answered_in_a_burst_is_dated_sync_by_sync():
 
 def test_after_a_lost_answer_the_pairs_are_matched_again_at_the_second_regular_pair():
     """Lost answer: the next pair is taken for the lost SYNC's (dated a period early, the
-    safe side); the one after finds the backlog again, a period later: the lost SYNC is
+    safe side); the one after finds the backlog again, a period later: the older SYNCs are
     given up and from then on each pair is its own SYNC's."""
     link, clock = _link()
     a = link.arm(0.0)  # its answer never comes

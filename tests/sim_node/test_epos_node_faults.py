@@ -76,8 +76,11 @@ def test_drop_half_of_the_sdo_answers_ages_the_output_position() -> None:
 
 
 def test_late_tpdos_make_the_feedback_lag_by_the_delay() -> None:
-    """20 ms late: 4 cycles without fresh data, then data 4 cycles old that the driver cannot
-    tell from fresh (an EPOS SYNC carries no counter) — the supervisor must catch that."""
+    """20 ms late: 4 cycles without fresh data; the first late pair is its own SYNC's (still
+    late, dated 4 periods back); then, the pairs coming once per period behind a backlog of
+    SYNCs, the link takes the older answers for lost (kneesea.hardware.link) and the data,
+    4 cycles old, cannot be told from fresh (an EPOS SYNC carries no counter): the supervisor
+    must catch that."""
     config = lock_step_drive_config(feedback_timeout_s=0.3, output_position_wait_s=0.05)
     with lock_step_rig(drive_config=config) as rig:
         _moving(rig)
@@ -86,8 +89,10 @@ def test_late_tpdos_make_the_feedback_lag_by_the_delay() -> None:
         for _ in range(12):
             feedbacks.append(rig.cycle(100.0))
             truth.append(rig.plant.readout().motor_position_counts)
-        assert all(FEEDBACK_LATE in f.faults for f in feedbacks[:4])
-        for k in range(4, 12):
+        assert all(FEEDBACK_LATE in f.faults for f in feedbacks[:5])
+        assert feedbacks[4].motor_position_counts == truth[0]
+        assert feedbacks[4].sample_age_s == pytest.approx(4 * PERIOD_S)
+        for k in range(5, 12):
             assert FEEDBACK_LATE not in feedbacks[k].faults
             assert feedbacks[k].motor_position_counts == truth[k - 4]
 

@@ -16,9 +16,13 @@ A SYNC whose whole answer is lost would shift every later pair by one SYNC. The 
 look different on the wire: a backlog arrives in a burst and drains, while after a lost
 answer the pairs keep coming once per period and each finds an older SYNC still waiting.
 So when :data:`RESYNC_PAIRS` pairs in a row, each at least half a period after the one
-before, have found a newer SYNC outstanding behind the oldest, the oldest is given up
-(``syncs_unanswered``). The pair in between is dated one period early (older than it is:
-the safe side for the supervisor's rate checks).
+before, have found a newer SYNC outstanding behind the oldest, every SYNC but the newest is
+given up (``syncs_unanswered``) and the pair is the newest's. The pair in between is dated
+too early (older than it is: the safe side for the supervisor's checks). The case this rule
+cannot tell from a lost answer is a drive that answers every SYNC late by more than a
+period: its pairs are then taken for the newest SYNC's, as fresh (the supervisor's checks on
+the measurements must catch a drive that lags, as without a SYNC counter they always had
+to).
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ _VELOCITY_BIT = 2
 _ALL_TPDOS = _STATUS_BIT | _VELOCITY_BIT
 _EMCY_LOG_LENGTH = 64
 RESYNC_PAIRS = 2
-"""Regularly spaced pairs in a row that found a newer SYNC outstanding: the oldest is lost."""
+"""Regularly spaced pairs in a row that found a newer SYNC outstanding: the older are lost."""
 
 
 @dataclass(frozen=True)
@@ -218,9 +222,10 @@ class DriveLink:
             self._backlog_pairs = 0
         elif regular:
             self._backlog_pairs += 1
-            if self._backlog_pairs >= RESYNC_PAIRS:  # the oldest's answer was lost
-                self._settled = pending.popleft()[0]
-                self.syncs_unanswered += 1
+            if self._backlog_pairs >= RESYNC_PAIRS:  # the older answers were lost
+                while len(pending) > 1:
+                    self._settled = pending.popleft()[0]
+                    self.syncs_unanswered += 1
                 self._backlog_pairs = 0
         if not pending:
             self.pairs_unmatched += complete
