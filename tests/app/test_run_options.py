@@ -13,7 +13,7 @@ from kneesea.app.run_backend import RunOptions
         ({"rate_hz": 0.0}, r"rate_hz = 0.0 .*\[1, 100000\]"),
         ({"rate_hz": 80.0}, "Nyquist"),  # the 50 Hz filter does not fit under 40 Hz
         ({"duration_s": -1.0}, r"duration_s = -1.0 .*\(0, 86400\]"),
-        ({"backend": "foo"}, r"backend = 'foo' .*\('sim', 'canopen'\)"),
+        ({"backend": "foo"}, r"--backend = 'foo' .*must be one of sim, canopen"),
         ({"spring": 4}, r"spring = 4"),
         ({"stall_cycles": 0}, r"stall_cycles = 0"),
         ({"stiffness_nm_per_rad": -5.0}, r"stiffness_nm_per_rad = -5.0"),

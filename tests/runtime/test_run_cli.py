@@ -80,7 +80,12 @@ def test_execute_run_on_the_sim_backend_calibrates_walks_and_logs(tmp_path):
     assert r.calibration is not None and r.stopped_by == "duration"
     assert [x.value for x in r.latched] == ["estop"]
     df = read_log(log)
-    assert len(df) == r.cycles == 1200
+    assert r.cycles == 1200
+    stop_rows = df.iloc[r.cycles :]  # the stop sequence: zero set-point, quick stop, disable
+    assert len(stop_rows) >= 2 and (stop_rows.motor_velocity_cmd_rad_s == 0.0).all()
+    assert "stop: zero set-point and quick stop sent" in stop_rows.events.iloc[0]
+    assert "stop: disable sent" in df.events.iloc[-1] and df.drive_state.iloc[-1] == "disabled"
+    assert report.exit_code == 3 and "safe stop (estop) at t = 5.500 s" in report.final_line()
     assert {"calibration", "variable-impedance"} <= set(df["mode"])
     assert {"stance", "swing"} <= set(df.phase)
     assert any("inject" in x for x in lines) and any("calibrated" in x for x in lines)
@@ -92,10 +97,13 @@ def test_execute_run_on_the_sim_backend_calibrates_walks_and_logs(tmp_path):
 
 def test_stop_token_before_and_after_the_runtime_exists():
     class Fake:
-        stopped = 0
+        def __init__(self):
+            self.stopped = 0
+            self.causes: list[str] = []
 
-        def request_stop(self):
+        def request_stop(self, *, cause=None, detail=""):
             self.stopped += 1
+            self.causes.append(detail)
 
     t = StopToken()
     t.request()
@@ -104,6 +112,10 @@ def test_stop_token_before_and_after_the_runtime_exists():
     assert f.stopped == 1
     t.request()
     assert f.stopped == 2
+    from kneesea.runtime import StopCause
+
+    t.request(StopCause.HOST_FAILURE, "SIGTERM received")
+    assert f.stopped == 3 and f.causes[-1] == "SIGTERM received"
 
 
 def test_log_summary_of_a_missing_path():

@@ -25,6 +25,7 @@ from kneesea.runtime import (
     read_run_info,
 )
 from kneesea.runtime.summary import summarize_log
+from kneesea.runtime.telemetry import LogError
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 
@@ -61,8 +62,29 @@ def test_writer_refuses_to_overwrite_a_log(tmp_path):
     w.open()
     w.append({"t_s": 0.0, "cycle": 0})
     w.close()
-    with pytest.raises(FileExistsError):
+    with pytest.raises(LogError, match="holds a log already"):
         TelemetryWriter(tmp_path, config={}).open()
+
+
+def test_a_second_writer_on_the_same_path_is_refused_while_the_first_runs(tmp_path):
+    """Two runs on one log path: the second is refused in one line (the lock), even before
+    the first has written a part; once the first has closed, its parts refuse the path."""
+    first = TelemetryWriter(tmp_path / "log", config={})
+    first.open()
+    with pytest.raises(LogError, match="in use by another run") as err:
+        TelemetryWriter(tmp_path / "log", config={}).open()
+    assert "\n" not in err.value.line()
+    first.append({"t_s": 0.0, "cycle": 0})
+    first.close()
+    with pytest.raises(LogError, match="holds a log already"):
+        TelemetryWriter(tmp_path / "log", config={}).open()
+
+
+def test_an_unwritable_log_path_is_refused_as_input(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(LogError, match="cannot be written"):
+        TelemetryWriter(blocker / "log", config={}).open()
 
 
 CHILD = textwrap.dedent(

@@ -20,6 +20,7 @@ Examples
 
 from __future__ import annotations
 
+import enum
 import os
 import sys
 from collections.abc import Sequence
@@ -38,14 +39,33 @@ __all__ = [
     "EXIT_INTERNAL_ERROR",
     "EXIT_REFUSED_INPUT",
     "TRACEBACK_ENV",
+    "ExitCode",
     "KneeseaGroup",
     "error_line",
     "usage_line",
 ]
 
-EXIT_REFUSED_INPUT = 2
+
+class ExitCode(enum.IntEnum):
+    """The exit codes of ``kneesea`` (contract 2; ``kneesea run --help``, docs/runtime.md)."""
+
+    OK = 0
+    """Done: ``kneesea run`` ended by its duration or Ctrl-C (SIGINT) after a clean stop."""
+    INTERNAL_ERROR = 1
+    """An unexpected exception outside the control loop: a defect of kneesea."""
+    REFUSED_INPUT = 2
+    """Refused input, in one line; nothing moved."""
+    SAFE_STOP = 3
+    """``kneesea run`` ended in a latched safe stop of the supervisor (or a failed
+    calibration)."""
+    HOST_FAILURE = 4
+    """``kneesea run``: the host failed — the log could not be written, an exception in the
+    loop, SIGTERM or SIGHUP; the drive was stopped first."""
+
+
+EXIT_REFUSED_INPUT = int(ExitCode.REFUSED_INPUT)
 """Exit code of refused input (contract 2)."""
-EXIT_INTERNAL_ERROR = 1
+EXIT_INTERNAL_ERROR = int(ExitCode.INTERNAL_ERROR)
 """Exit code of an unexpected exception (a defect, not the user's input)."""
 TRACEBACK_ENV = "KNEESEA_TRACEBACK"
 """Environment variable: set to 1 to let unexpected exceptions show their traceback."""

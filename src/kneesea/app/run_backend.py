@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from kneesea.app.errors import ExitCode
 from kneesea.app.run_faults import FAULTS, AppFault, FaultSpec, inject, parse_injection
 from kneesea.app.run_sessions import (
     SimSession,
@@ -31,7 +32,8 @@ from kneesea.app.run_sessions import (
 from kneesea.app.run_walk import Walk
 from kneesea.hardware.config import CycleMode
 from kneesea.model.params import LegParams, paper_control_loop
-from kneesea.runtime import Runtime, RuntimeFault
+from kneesea.runtime import Runtime, RuntimeFault, StopCause
+from kneesea.safety import Reason
 from kneesea.units import VelocityUnitReading
 
 __all__ = [
@@ -39,6 +41,7 @@ __all__ = [
     "MODE_PARAMETERS",
     "OPTION_FIELDS",
     "AppFault",
+    "Backend",
     "FaultSpec",
     "ModeChoice",
     "PhaseSource",
@@ -56,7 +59,17 @@ __all__ = [
     "open_canopen_drive",
     "open_sim_session",
     "parse_injection",
+    "run_exit_code",
 ]
+
+
+class Backend(enum.StrEnum):
+    """``--backend``: what the runtime drives."""
+
+    SIM = "sim"
+    """The simulated orthosis: a simulated EPOS 24/5 over (virtual or UDP-multicast) CAN."""
+    CANOPEN = "canopen"
+    """A real EPOS over python-can."""
 
 
 class ModeChoice(enum.StrEnum):
@@ -80,7 +93,7 @@ class PhaseSource(enum.StrEnum):
 class RunOptions:
     """Everything ``kneesea run`` was asked (see its ``--help`` for each)."""
 
-    backend: str = "sim"
+    backend: Backend = Backend.SIM
     interface: str = "socketcan"
     channel: str = "can0"
     mode: ModeChoice = ModeChoice.ZERO_TORQUE
@@ -110,10 +123,11 @@ class RunOptions:
     def __post_init__(self) -> None:
         from kneesea.app import options as K
         from kneesea.model.params import paper_control_loop
-        from kneesea.model.validation import InputError, check_in
+        from kneesea.model.validation import InputError
 
         owner = "kneesea run"
-        check_in(owner, "backend", self.backend, ("sim", "canopen"))
+        if not isinstance(self.backend, Backend):
+            object.__setattr__(self, "backend", K.choose(Backend, "--backend", self.backend))
         # The same validators as the command's options (kneesea.app.options), one per kind.
         for kind, name in (
             (K.DURATION_S, "duration_s"),
@@ -133,7 +147,7 @@ class RunOptions:
             kind.check(f"{owner}.{name}", getattr(self, name))
         dataclasses.replace(paper_control_loop(), rate_hz=self.rate_hz)  # and Nyquist
         K.check_injection_times(self.injections, duration_s=self.duration_s)
-        if self.backend == "canopen":
+        if self.backend is Backend.CANOPEN:
             host = {r.value for r in RuntimeFault}
             for name, t in self.injections:
                 if name not in host:
@@ -239,6 +253,44 @@ class RunReport:
     log: Path | None
     notes: tuple[str, ...]
 
+    @property
+    def exit_code(self) -> ExitCode:
+        """The exit code of ``kneesea run`` (contract 2, :class:`~kneesea.app.errors.ExitCode`)."""
+        return run_exit_code(self.result)
+
+    def final_line(self) -> str:
+        """The last console line: how the run ended — the stop, its reason and its time."""
+        r = self.result
+        code = int(self.exit_code)
+        if r.stopped_by is StopCause.HOST_FAILURE:
+            return (
+                f"host failure at t = {r.latched_time_s:.3f} s: {r.host_failure}; zero "
+                f"set-point, quick stop and disable sent (exit {code})"
+            )
+        if r.latched:
+            reasons = ", ".join(x.value for x in r.latched)
+            fault = f", fault code 0x{r.fault_code:04X}" if r.fault_code else ""
+            detail = f": {r.latch_detail}" if r.latch_detail else ""
+            return (
+                f"safe stop ({reasons}{fault}) at t = {r.latched_time_s:.3f} s{detail}; "
+                f"run ended by {r.stopped_by.value} (exit {code})"
+            )
+        if r.stopped_by is StopCause.CALIBRATION:
+            return f"stopped: the calibration failed (exit {code})"
+        what = "end of duration" if r.stopped_by is StopCause.DURATION else "operator stop"
+        return f"stopped: {what}, clean stop (exit {code})"
+
+
+def run_exit_code(result: Any) -> ExitCode:
+    """Contract 2: 0 ended by its duration or by the operator after a clean stop; 3 a latched
+    safe stop (or a failed calibration); 4 a host failure. (2, refused input, never gets here:
+    nothing moved.)"""
+    if result.stopped_by is StopCause.HOST_FAILURE or Reason.HOST_FAILURE in result.latched:
+        return ExitCode.HOST_FAILURE
+    if result.latched or result.stopped_by is StopCause.CALIBRATION:
+        return ExitCode.SAFE_STOP
+    return ExitCode.OK
+
 
 class StopToken:
     """A stop request that may come before or after the runtime exists (e.g. Ctrl-C)."""
@@ -246,18 +298,23 @@ class StopToken:
     def __init__(self) -> None:
         self._requested = False
         self._runtime: Runtime | None = None
+        self._cause = StopCause.OPERATOR
+        self._detail = ""
 
     def bind(self, runtime: Runtime) -> None:
         """Attach the runtime (a pending request is passed on at once)."""
         self._runtime = runtime
         if self._requested:
-            runtime.request_stop()
+            runtime.request_stop(cause=self._cause, detail=self._detail)
 
-    def request(self) -> None:
-        """Ask the run to stop safely at its next cycle."""
+    def request(self, cause: StopCause = StopCause.OPERATOR, detail: str = "") -> None:
+        """Ask the run to stop safely at its next cycle (``cause`` HOST_FAILURE: a SIGTERM or
+        SIGHUP, named in ``detail``)."""
+        if cause is StopCause.HOST_FAILURE or not self._requested:
+            self._cause, self._detail = cause, detail
         self._requested = True
         if self._runtime is not None:
-            self._runtime.request_stop()
+            self._runtime.request_stop(cause=cause, detail=detail)
 
     @property
     def requested(self) -> bool:
@@ -324,7 +381,8 @@ def _console_summary(result: Any) -> dict[str, Any]:
     """The end of a run as the console shows it (issue 12)."""
     latched = ", ".join(r.value for r in result.latched)
     return {
-        "stopped_by": result.stopped_by + (f"; safe stop latched: {latched}" if latched else ""),
+        "stopped_by": result.stopped_by.value
+        + (f"; safe stop latched: {latched}" if latched else ""),
         "cycles": result.cycles,
         "latched": [r.value for r in result.latched],
     }
@@ -391,7 +449,7 @@ def execute_run(
     )
     session: SimSession | None = None
     drive: Any
-    if opts.backend == "sim":
+    if opts.backend is Backend.SIM:
         if not lock_step and opts.sim_process:
             from kneesea.app.sim_process import open_sim_process_session
 
@@ -416,19 +474,14 @@ def execute_run(
         walk = session.walk
         where = "UDP-multicast CAN (own process)" if session.network is not None else "virtual CAN"
         echo(f"simulated EPOS 24/5 on {where} {session.channel!r}")
-    elif opts.backend == "canopen":
-        if opts.injections and any(
-            n not in {r.value for r in RuntimeFault} for n, _ in opts.injections
-        ):
-            raise ValueError("only host-loop faults can be injected on the canopen backend")
+    else:  # Backend.CANOPEN (RunOptions refuses the node's faults there)
         drive = open_canopen_drive(
             interface=opts.interface, channel=opts.channel, loop=lp, cycle_mode=opts.cycle_mode
         )
         walk = Walk(LegParams.from_anthropometry(70.0, 1.75), opts.cycle_s)
         echo(f"EPOS on {opts.interface}:{opts.channel}; calibrating: the shank must hang still")
-    else:
-        raise ValueError(f"--backend {opts.backend!r}: must be sim or canopen")
     notes: list[str] = []
+    runtime: Runtime | None = None
     writer: TelemetryWriter | None = None
     wd_thread: WatchdogThread | None = None
     host_killed = False
@@ -444,10 +497,13 @@ def execute_run(
         cfg = RuntimeConfig(
             rate_hz=opts.rate_hz,
             sensors=SensorModel.from_sea(sea),
-            limits=SafetyLimits(stall_missed_cycles=opts.stall_cycles),
+            limits=SafetyLimits(
+                stall_missed_cycles=opts.stall_cycles,
+                velocity_command_gain=opts.variant.loop_gain,
+            ),
         )
         config = {"options": opts.as_dict(), "runtime": cfg.as_dict(), "design": design_name}
-        if opts.log is not None:
+        if opts.log is not None:  # refused (exit 2) before the drive is enabled
             writer = TelemetryWriter(opts.log, config=config)
             writer.open()
         watchdog = HostWatchdog(
@@ -479,7 +535,9 @@ def execute_run(
 
             def act(rt: Runtime, name: str = name) -> None:
                 nonlocal host_killed
-                echo(f"t = {rt.time_s:7.3f} s: inject {inject(name, rt, session)}")
+                what = inject(name, rt, session)
+                rt.note_event(f"inject {name}: {what}")
+                echo(f"t = {rt.time_s:7.3f} s: inject {what}")
                 host_killed = host_killed or name == AppFault.HOST_KILL.value
 
             runtime.at(t, act)
@@ -521,6 +579,8 @@ def execute_run(
             served = None
         return RunReport(result, design_name, opts.log, tuple(notes))
     finally:
+        if runtime is not None and not host_killed:
+            runtime.stop()  # first, whatever happened (idempotent; never raises)
         if served is not None:
             served.close({"stopped_by": "host failure"})
         if wd_thread is not None:
@@ -529,5 +589,5 @@ def execute_run(
             writer.close()
         if session is not None:
             session.close()
-        elif opts.backend == "canopen":
+        else:
             drive.close()

@@ -143,8 +143,16 @@ def _run(
         bool, typer.Option(help="let the console listen on a non-loopback --host (warns)")
     ] = False,
 ) -> None:
-    """Run the orthosis: calibrate, then the mode; on the sim backend the person walks."""
+    """Run the orthosis: calibrate, then the mode; on the sim backend the person walks.
+
+    Exit codes: 0 ended by --duration or Ctrl-C (SIGINT) after a clean stop; 2 refused input
+    (one line, nothing moved); 3 a latched safe stop of the supervisor (or a failed
+    calibration); 4 a host failure (the log cannot be written, an exception in the loop,
+    SIGTERM, SIGHUP) — the zero set-point, quick stop and disable are sent first. The last
+    line says how the run ended: the stop, its reason and its time (docs/runtime.md).
+    """
     from kneesea.app.run_backend import (
+        Backend,
         ModeChoice,
         PhaseSource,
         RunOptions,
@@ -158,7 +166,7 @@ def _run(
 
     try:
         opts = RunOptions(
-            backend=backend,
+            backend=K.choose(Backend, "--backend", backend),
             interface=interface,
             channel=channel,
             mode=K.choose(ModeChoice, "--mode", mode),
@@ -195,30 +203,47 @@ def _run(
             raise ConsoleError("--host, --port and --allow-remote need --console")
     except ConsoleError as exc:
         raise typer.BadParameter(str(exc)) from None
+    from kneesea.app.errors import ExitCode
+    from kneesea.runtime import StopCause
+
     stop = StopToken()
 
-    def on_sigint(signum: int, frame: Any) -> None:
-        typer.echo("Ctrl-C: stopping safely at the next cycle", err=True)
-        stop.request()
+    def on_signal(signum: int, frame: Any) -> None:
+        if signum == signal.SIGINT:
+            typer.echo("Ctrl-C: stopping safely at the next cycle", err=True)
+            stop.request()
+        else:
+            name = signal.Signals(signum).name
+            typer.echo(f"{name}: stopping the drive at the next cycle", err=True)
+            stop.request(StopCause.HOST_FAILURE, f"{name} received")
 
-    previous = signal.signal(signal.SIGINT, on_sigint)
+    handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+    previous = {s: signal.signal(s, on_signal) for s in handled}
     try:  # a ConsoleError (the console could not listen) is refused input: kneesea.app.errors
         report = execute_run(opts, stop=stop, echo=typer.echo, console=served)
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     r = report.result
-    typer.echo(f"ended by {r.stopped_by} after {r.cycles} cycles")
-    if r.latched:
-        code = f" (fault code 0x{r.fault_code:04X})" if r.fault_code else ""
-        typer.echo("safe stop latched: " + ", ".join(x.value for x in r.latched) + code)
+    typer.echo(f"ended by {r.stopped_by.value} after {r.cycles} cycles")
     for line in r.timing.lines():
         typer.echo(line)
     for note in report.notes:
         typer.echo(note)
     if report.log is not None:
         typer.echo(f"log: {report.log}")
-        for line in summarize_log(report.log).lines()[:3]:
-            typer.echo("  " + line)
+        try:
+            for line in summarize_log(report.log).lines()[:3]:
+                typer.echo("  " + line)
+        except Exception as exc:  # a log the host could not write: the run's end still counts
+            typer.echo(f"  (log not readable: {exc})")
+    code = report.exit_code
+    typer.echo(
+        ("error: " if code is ExitCode.HOST_FAILURE else "") + report.final_line(),
+        err=code is ExitCode.HOST_FAILURE,
+    )
+    if code is not ExitCode.OK:
+        raise typer.Exit(int(code))
 
 
 def _faults() -> None:

@@ -256,7 +256,11 @@ class EposConfig:
     command_timeout_s
         Bound on :meth:`EposDrive.enable` and :meth:`EposDrive.fault_reset` reaching their state.
     quick_stop_deceleration_rpm_s
-        0x6085 (rpm/s), the drive's quick-stop and fault-reaction ramp.
+        0x6085 (rpm/s), the drive's quick-stop and fault-reaction ramp [100 000: from the
+        motor's 8200 rpm to rest in 82 ms, within what the RE 40 can do at the 10 A output
+        current limit, ≈ 1.36e5 rpm/s unloaded (README §9 of the EPOS notes); the object
+        itself takes any U32 (the EDS gives no upper limit), and the drive's default, 10 000,
+        needs 0.82 s for the same stop].
     standstill_rpm
         After :meth:`EposDrive.quick_stop`, the drive is disabled once |0x606C| ≤ this.
     encoder, output_encoder, motor, velocity_gains
@@ -278,7 +282,7 @@ class EposConfig:
     output_sdo_timeout_s: float = 0.05
     sdo_timeout_s: float = 0.3
     command_timeout_s: float = 1.0
-    quick_stop_deceleration_rpm_s: int = 10000
+    quick_stop_deceleration_rpm_s: int = 100_000
     standstill_rpm: int = 5
     encoder: EncoderSetup = field(default_factory=EncoderSetup)
     output_encoder: OutputEncoderSetup = field(default_factory=OutputEncoderSetup)

@@ -30,7 +30,14 @@ from kneesea.runtime.modes import (
     VariableImpedanceMode,
     ZeroTorqueMode,
 )
-from kneesea.runtime.runtime import FootSwitch, RunResult, Runtime, RuntimeConfig, TelemetrySink
+from kneesea.runtime.runtime import (
+    FootSwitch,
+    RunResult,
+    Runtime,
+    RuntimeConfig,
+    StopCause,
+    TelemetrySink,
+)
 from kneesea.runtime.sensors import Measurement, SensorEstimator, SensorModel, Zeros
 from kneesea.runtime.telemetry import COLUMNS, TelemetryWriter, read_log, read_run_info
 from kneesea.runtime.timing import CycleTiming, TimingStats, TimingSummary, next_deadline
@@ -66,6 +73,7 @@ __all__ = [
     "SensorModel",
     "SimulatedClock",
     "SineTorque",
+    "StopCause",
     "TelemetrySink",
     "TelemetryWriter",
     "TimingStats",

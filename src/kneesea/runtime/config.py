@@ -14,6 +14,8 @@ kneesea.model.validation.ParameterError: RuntimeConfig.rate_hz = 0.0 is not allo
 from __future__ import annotations
 
 import dataclasses
+import enum
+import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -24,7 +26,21 @@ from kneesea.runtime.sensors import SensorModel
 from kneesea.runtime.timing import TimingSummary
 from kneesea.safety import Reason, SafetyLimits
 
-__all__ = ["FootSwitch", "RunResult", "RuntimeConfig", "TelemetrySink"]
+__all__ = ["FootSwitch", "RunResult", "RuntimeConfig", "StopCause", "TelemetrySink"]
+
+
+class StopCause(enum.StrEnum):
+    """Why :meth:`~kneesea.runtime.Runtime.run` ended (the value is the log's and console's word)."""
+
+    DURATION = "duration"
+    """The run time asked for has passed."""
+    OPERATOR = "operator"
+    """The operator asked to stop (Ctrl-C, the console, :meth:`Runtime.request_stop`)."""
+    CALIBRATION = "calibration"
+    """The backlash-centring calibration failed."""
+    HOST_FAILURE = "host-failure"
+    """The host failed: the log could not be written, an exception in the loop, SIGTERM or
+    SIGHUP. The drive was stopped first (zero set-point, quick stop, disable)."""
 
 
 class TelemetrySink(Protocol):
@@ -121,19 +137,28 @@ class RunResult:
     latched
         Reasons of the safe stop in force at the end (empty when none).
     stopped_by
-        ``"duration"``, ``"operator"`` or ``"calibration"`` (ended by a failed calibration).
+        Why the run ended, a :class:`StopCause`.
     calibration
         The calibration result, if one was done.
     fault_code
         EMCY code behind a drive-fault stop, 0 otherwise.
     events
         (time, text) of every operator action, injection and verdict change.
+    latched_time_s
+        When the safe stop in force at the end was decided (s of runtime time; NaN if none).
+    latch_detail
+        The numbers behind it (empty if none).
+    host_failure
+        What failed on the host (one line), when ``stopped_by`` is ``HOST_FAILURE``.
     """
 
     cycles: int
     timing: TimingSummary
     latched: tuple[Reason, ...]
-    stopped_by: str
+    stopped_by: StopCause
     calibration: CalibrationResult | None
     fault_code: int
     events: tuple[tuple[float, str], ...]
+    latched_time_s: float = math.nan
+    latch_detail: str = ""
+    host_failure: str = ""

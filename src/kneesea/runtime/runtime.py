@@ -36,6 +36,7 @@ from typing import Any
 from kneesea.control.bumpless import torque_loop_state_at
 from kneesea.control.torque_loop import TorqueLoop, TorqueLoopState
 from kneesea.hal import Drive, DriveFeedback, DriveState, DriveUnavailableError, FaultSeverity
+from kneesea.model.validation import InputError, one_line
 from kneesea.runtime.calibration import (
     BacklashCalibration,
     CalibrationPhase,
@@ -44,7 +45,7 @@ from kneesea.runtime.calibration import (
     CalibrationState,
 )
 from kneesea.runtime.clock import Clock
-from kneesea.runtime.config import FootSwitch, RunResult, RuntimeConfig, TelemetrySink
+from kneesea.runtime.config import FootSwitch, RunResult, RuntimeConfig, StopCause, TelemetrySink
 from kneesea.runtime.injection import RuntimeFault
 from kneesea.runtime.modes import IdleMode, Mode, ModeInput, ModeKind, ModeOutput, ZeroTorqueMode
 from kneesea.runtime.requests import RequestQueue, Ticket
@@ -58,14 +59,16 @@ from kneesea.safety import (
     Decision,
     Reason,
     SafetyFeedback,
+    Supervisor,
     Verdict,
-    check,
-    check_output,
     initial_state,
-    restart,
 )
 
-__all__ = ["FootSwitch", "RunResult", "Runtime", "RuntimeConfig", "TelemetrySink"]
+__all__ = ["FootSwitch", "RunResult", "Runtime", "RuntimeConfig", "StopCause", "TelemetrySink"]
+
+_STOP_POLL_LIMIT_S = 0.25
+"""Longest wait for the drive to come to rest in :meth:`Runtime.stop` (s): the quick-stop
+ramp (0x6085, 100 000 rpm/s) stops the motor from full speed in 82 ms."""
 
 
 @dataclass
@@ -138,10 +141,17 @@ class Runtime:
         self._estop = False
         self._stop_requested = False
         self._stop_safe = True
+        self._stop_cause = StopCause.OPERATOR
+        self._stop_detail = ""
+        self._notes: list[str] = []
+        self._link_down: str | None = None
+        self._index = 0
+        self._telemetry_failed = False
+        self._stopped_rows = False
         self._on_calibrated: list[Callable[[Runtime, CalibrationResult], None]] = []
         self._send_failed = False
         self._injections: list[_Injection] = []
-        self._sstate = initial_state()
+        self._supervisor = Supervisor(self.config.limits)
         self._running: Running = Active(IdleMode(), None)
         self._restart_request: tuple[Mode | None] | None = None
         self._pending_mode: Mode | None = None
@@ -194,14 +204,26 @@ class Runtime:
 
     # --- end of operator requests (issue 12)
 
-    def request_stop(self, *, safe: bool = True) -> None:
-        """End :meth:`run` at the next cycle (e.g. from a SIGINT handler).
+    def request_stop(
+        self, *, safe: bool = True, cause: StopCause = StopCause.OPERATOR, detail: str = ""
+    ) -> None:
+        """End :meth:`run` at the next cycle (e.g. from a signal handler).
 
         With ``safe`` (always, but to emulate a dead host) the run ends with a zero
-        set-point; ``safe=False`` ends it without another frame to the drive.
+        set-point; ``safe=False`` ends it without another frame to the drive. ``cause``
+        :attr:`StopCause.HOST_FAILURE` (SIGTERM, SIGHUP; ``detail`` says which) latches a
+        ``host-failure`` safe stop and stops the drive at once.
         """
+        if cause is StopCause.HOST_FAILURE or not self._stop_requested:
+            self._stop_cause = cause
+            self._stop_detail = detail
         self._stop_safe = self._stop_safe and safe
         self._stop_requested = True
+
+    def note_event(self, text: str) -> None:
+        """Record ``text`` in the events of the next logged row (e.g. an injection made by
+        the application layer from a :meth:`at` action)."""
+        self._notes.append(text)
 
     def on_calibrated(self, callback: Callable[[Runtime, CalibrationResult], None]) -> None:
         """Call ``callback(runtime, result)`` in the loop when the calibration completes."""
@@ -235,7 +257,11 @@ class Runtime:
     @property
     def supervisor_state(self) -> Any:
         """The supervisor's state (for inspection)."""
-        return self._sstate
+        return self._supervisor.state
+
+    @property
+    def _sstate(self) -> Any:
+        return self._supervisor.state
 
     # ------------------------------------------------------------------------------ running
 
@@ -321,66 +347,165 @@ class Runtime:
         index = round((now - self._t0_ns) / period)
         skipped_before = 0
         cycles = 0
-        stopped_by = "duration"
-        while True:
-            self.clock.sleep_until_ns(deadline)
-            start = self.clock.now_ns()
-            if t_end is not None and start >= t_end:
-                break
-            if self._stop_requested:
-                stopped_by = "operator"
-                break
-            row = self._cycle(deadline, start, skipped_before)
-            end = self.clock.now_ns()
-            nxt = next_deadline(deadline, end, period)
-            timing = CycleTiming(index, deadline, start, end, skipped_before)
-            self.stats.add(timing, nxt.skipped)
-            row["cycle"] = index
-            row["lateness_s"] = timing.lateness_s
-            row["compute_s"] = timing.compute_s
-            row["skipped_before"] = skipped_before
-            if self.telemetry is not None:
-                self.telemetry.append(row)
-            cycles += 1
-            if self._cal_state is not None and self._cal_state.phase is CalibrationPhase.FAILED:
-                stopped_by = "calibration"
-                break
-            index += 1 + nxt.skipped
-            skipped_before = nxt.skipped
-            deadline = nxt.deadline_ns
-            if self._restart_pending():
-                # A restart blocks on the drive (fault reset, enable): begin a fresh schedule.
-                self._do_restart()
-                deadline = self.clock.now_ns()
-                index = round((deadline - self._t0_ns) / period)
-                skipped_before = 0
-        if self._stop_safe:
-            self._hold(stopped_by)
+        stopped_by = StopCause.DURATION
+        failure = ""
+        try:
+            while True:
+                self.clock.sleep_until_ns(deadline)
+                start = self.clock.now_ns()
+                if t_end is not None and start >= t_end:
+                    break
+                if self._stop_requested:
+                    stopped_by = self._stop_cause
+                    failure = self._stop_detail
+                    self._stop_requested = False
+                    break
+                row = self._cycle(deadline, start, skipped_before)
+                end = self.clock.now_ns()
+                nxt = next_deadline(deadline, end, period)
+                timing = CycleTiming(index, deadline, start, end, skipped_before)
+                self.stats.add(timing, nxt.skipped)
+                row["cycle"] = index
+                row["lateness_s"] = timing.lateness_s
+                row["compute_s"] = timing.compute_s
+                row["skipped_before"] = skipped_before
+                self._index = index + 1
+                if self.telemetry is not None:
+                    self.telemetry.append(row)
+                cycles += 1
+                if self._cal_state is not None and self._cal_state.phase is CalibrationPhase.FAILED:
+                    stopped_by = StopCause.CALIBRATION
+                    break
+                index += 1 + nxt.skipped
+                skipped_before = nxt.skipped
+                deadline = nxt.deadline_ns
+                if self._restart_pending():
+                    # A restart blocks on the drive (fault reset, enable): a fresh schedule.
+                    self._do_restart()
+                    deadline = self.clock.now_ns()
+                    index = round((deadline - self._t0_ns) / period)
+                    skipped_before = 0
+        except InputError:
+            self._host_failure("refused input inside the loop")
+            raise
+        except BaseException as exc:
+            # A failure of the host (the log cannot be written, a defect): the drive is
+            # stopped before anything else; the caller reports it (exit code 4).
+            stopped_by = StopCause.HOST_FAILURE
+            failure = one_line(f"{type(exc).__name__}: {exc}")
+            self._host_failure(failure)
+            if not isinstance(exc, Exception):
+                raise
         else:
-            self._event(self.time_s, "run abandoned: nothing more sent to the drive")
+            if stopped_by is StopCause.HOST_FAILURE:
+                self._host_failure(failure or "host failure")
+            elif self._stop_safe:
+                self._hold(stopped_by.value)
+            else:
+                self._event(self.time_s, "run abandoned: nothing more sent to the drive")
+        st = self._supervisor.state
         return RunResult(
             cycles=cycles,
             timing=self.stats.summary(),
-            latched=self._sstate.latched,
+            latched=st.latched,
             stopped_by=stopped_by,
             calibration=self.calibration_result,
-            fault_code=self._sstate.fault_code,
+            fault_code=st.fault_code,
             events=tuple(self._events),
+            latched_time_s=st.latched_time_s,
+            latch_detail=st.latch_detail,
+            host_failure=failure if stopped_by is StopCause.HOST_FAILURE else "",
         )
 
-    def stop(self) -> None:
-        """End the session: zero set-point, quick stop, disable (idempotent, never raises)."""
-        if not self._started:
-            return
+    def _host_failure(self, what: str) -> None:
+        """Latch a ``host-failure`` stop and send the zero set-point and the quick stop now."""
+        if self.watchdog is not None:
+            self.watchdog.suspend()
+        decision = self._supervisor.latch(Reason.HOST_FAILURE, self.time_s, what)
         events: list[str] = []
         self._stop_drive(events)
-        try:
-            self.drive.disable()
-        except Exception as exc:  # the link may be gone; the drive stops on its own then
-            events.append(f"disable failed: {exc!r}")
+        if decision.newly_latched:
+            self._event(self.time_s, f"safe stop: host-failure ({what})")
         for e in events:
             self._event(self.time_s, e)
+        self._notes.append(f"host failure: {what}")
+
+    def stop(self) -> None:
+        """End the session: zero set-point and quick stop first, then — once the drive is at
+        rest, or after 0.25 s — disable; the log's last rows record each step (idempotent,
+        never raises).
+
+        Between the quick stop and the disable the drive's feedback is read once per period
+        and logged (zero command), so the log shows the motor coming to rest and the drive
+        ending disabled.
+        """
+        if not self._started:
+            return
         self._started = False
+        if self.watchdog is not None:
+            self.watchdog.suspend()
+        events: list[str] = []
+        self._stop_drive(events)
+        events.append("stop: zero set-point and quick stop sent")
+        period = self.config.period_ns
+        deadline = self.clock.now_ns() + round(_STOP_POLL_LIMIT_S * 1e9)
+        while True:
+            fb, link_ok = self._read(events)
+            self._record_stop_row(fb, link_ok, events)
+            events = []
+            at_rest = fb.motor_velocity_rad_s is None or abs(fb.motor_velocity_rad_s) < 1.0
+            if not link_ok or (fb.state is not DriveState.ENABLED and at_rest):
+                break
+            if self.clock.now_ns() >= deadline:
+                events.append("stop: drive not at rest after the quick stop; disabling")
+                break
+            self.clock.sleep_until_ns(self.clock.now_ns() + period)
+        try:
+            self.drive.disable()
+            events.append("stop: disable sent")
+        except Exception as exc:  # the link may be gone; the drive stops on its own then
+            events.append(f"disable failed: {exc!r}")
+        fb, link_ok = self._read(events)  # the drive's state after the disable
+        self._record_stop_row(fb, link_ok, events)
+
+    def _record_stop_row(self, fb: DriveFeedback, link_ok: bool, events: list[str]) -> None:
+        """Log one row of the stop sequence (nothing but a zero set-point is commanded)."""
+        t = self.time_s
+        for e in events:
+            self._event(t, e)
+        if self.telemetry is None or self._telemetry_failed:
+            return
+        st = self._supervisor.state
+        reasons = st.latched or (Reason.OPERATOR_STOP,)
+        notes, self._notes = self._notes, []
+        row: dict[str, Any] = {
+            "t_s": t,
+            "cycle": self._index,
+            "mode": ModeKind.IDLE.value,
+            "blend_weight": 1.0,
+            "calibrated": self.calibrated,
+            "motor_velocity_cmd_rad_s": 0.0,
+            "motor_counts": fb.motor_position_counts,
+            "output_counts": fb.output_position_counts,
+            "motor_velocity_rad_s": fb.motor_velocity_rad_s,
+            "current_a": fb.current_a,
+            "statusword": fb.statusword,
+            "drive_state": fb.state.value,
+            "sample_time_s": fb.timestamp_s,
+            "link_ok": link_ok,
+            "verdict": Verdict.SAFE_STOP.value,
+            "reasons": "|".join(r.value for r in reasons),
+            "fault_code": st.fault_code,
+            "faults": "|".join(f"{f.name}(0x{f.code:04X})" for f in fb.faults),
+            "events": "|".join([*notes, *events]),
+            "estop": self._estop,
+        }
+        self._index += 1
+        try:
+            self.telemetry.append(row)
+        except Exception as exc:  # the log is what failed: the stop itself stands
+            self._telemetry_failed = True
+            self._event(t, f"stop rows not logged: {one_line(repr(exc))}")
 
     def _event(self, t: float, text: str) -> None:
         self._events.append((t, text))
@@ -454,13 +579,23 @@ class Runtime:
         try:
             fb = self.drive.read_feedback()
         except DriveUnavailableError as exc:
-            events.append(f"link lost: {exc}")
+            self._link_lost(f"link lost: {exc}", events)
             return self._last_fb, False
         except Exception as exc:  # fail closed: any read failure is a lost link
-            events.append(f"feedback read failed: {exc!r}")
+            self._link_lost(f"feedback read failed: {exc!r}", events)
             return self._last_fb, False
+        if self._link_down is not None:
+            self._link_down = None
+            events.append("link restored")
         self._last_fb = fb
         return fb, True
+
+    def _link_lost(self, what: str, events: list[str]) -> None:
+        """Log a lost link when it is lost (or fails differently), not every cycle."""
+        kind = what.split(":", 1)[0]
+        if self._link_down != kind:
+            self._link_down = kind
+            events.append(what)
 
     def _cycle(self, due_ns: int, start_ns: int, skipped_before: int) -> dict[str, Any]:
         assert self._t0_ns is not None and self._est_state is not None
@@ -475,6 +610,9 @@ class Runtime:
         contact = self.foot_switch.read_contact() if self.foot_switch is not None else None
         inp = ModeInput(t, dt, meas.knee_angle_rad, meas.knee_velocity_rad_s, self._tau_f, contact)
         self._drain_requests(t, inp, events)
+        if self._notes:
+            notes, self._notes = self._notes, []
+            events[:0] = notes
 
         row: dict[str, Any] = {"t_s": t}
         cal_phase = ""
@@ -508,6 +646,7 @@ class Runtime:
         if self._last_stamp is None or fb.timestamp_s != self._last_stamp:
             self._last_stamp = fb.timestamp_s
             self._sample_t = (start_ns - self._t0_ns) * 1e-9 - fb.sample_age_s
+        tau_meas = float(self.torque_loop.estimator.torque(meas.deflection_rad))
         sfb = SafetyFeedback(
             time_s=t,
             sample_time_s=self._sample_t,
@@ -525,10 +664,10 @@ class Runtime:
             estop_pressed=self._estop,
             motor_velocity_rad_s=fb.motor_velocity_rad_s,
             output_sample_time_s=self._sample_t - fb.output_position_age_s,
+            measured_torque_nm=tau_meas,
         )
-        decision, self._sstate = check(sfb, command, self._sstate, c.limits)
+        decision = self._supervisor.check(sfb, command)
         velocity = math.nan
-        tau_meas = float(self.torque_loop.estimator.torque(meas.deflection_rad))
         tau_f = math.nan
         if decision.verdict.allows_motion:
             adm = decision.command
@@ -546,7 +685,7 @@ class Runtime:
             else:
                 self._tl_state = None
                 v = adm.value if adm.kind is CommandKind.MOTOR_VELOCITY else 0.0
-            out_dec, self._sstate = check_output(v, self._sstate, c.limits, t)
+            out_dec = self._supervisor.check_output(v, t)
             if out_dec.verdict is Verdict.SAFE_STOP:
                 decision = out_dec
             else:
@@ -654,9 +793,9 @@ class Runtime:
             )
             self._est_state = self._estimator.initial_state(fb, zeros)
             # The supervisor's memory holds unreferenced angles: start it afresh.
-            self._sstate = dataclasses.replace(
-                initial_state(), last_time_s=self._sstate.last_time_s
-            )
+            fresh = initial_state()
+            fresh.last_time_s = self._sstate.last_time_s
+            self._supervisor.state = fresh
             events.append(
                 f"calibration done: backlash ±{r.backlash_half_width_rad:.5f} rad "
                 f"in {r.duration_s:.2f} s"
@@ -717,7 +856,7 @@ class Runtime:
             drive_faults=fb.faults,
             estop_pressed=self._estop,
         )
-        result, self._sstate = restart(sfb, self._sstate, self.config.limits)
+        result = self._supervisor.restart(sfb)
         if not result.accepted:
             self._event(t, f"restart refused: {result.detail}")
             self._stop_drive([])

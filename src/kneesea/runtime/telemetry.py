@@ -26,6 +26,7 @@ Examples
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
@@ -45,6 +46,7 @@ from kneesea.model.validation import NO_VALUE, InputError, one_line
 
 __all__ = [
     "COLUMNS",
+    "LOCK_FILE",
     "PART_GLOB",
     "RUN_FILE",
     "Column",
@@ -56,6 +58,8 @@ __all__ = [
     "read_run_info",
 ]
 
+LOCK_FILE = ".lock"
+"""Name of the lock file a writer holds (``flock``) while its run lasts."""
 RUN_FILE = "_run.json"
 """Name of the run-information file inside a log directory."""
 PART_GLOB = "part-*.parquet"
@@ -184,6 +188,7 @@ class TelemetryWriter:
         self._queue: queue.Queue[pa.Table | None] = queue.Queue()
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
+        self._lock_fd: int | None = None
 
     @property
     def rows_written(self) -> int:
@@ -191,14 +196,45 @@ class TelemetryWriter:
         return self._rows
 
     def open(self) -> None:
-        """Create the directory, write ``_run.json`` and start the writer thread."""
-        self.path.mkdir(parents=True, exist_ok=True)
-        if holds_log(self.path):
-            raise FileExistsError(f"{self.path} already holds a log; choose a new --log path")
-        info = {"config": self.config, "config_hash": self.config_hash, "version": __version__}
-        tmp = self.path / ".run.json.tmp"
-        tmp.write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
-        os.replace(tmp, self.path / RUN_FILE)
+        """Create the directory, take its lock, write ``_run.json``, start the writer thread.
+
+        Raises
+        ------
+        LogError
+            The directory cannot be created or written, holds a log already, or another run
+            holds its lock (``.lock``, released when this writer closes or its process dies).
+        """
+        where = str(self.path)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            lock = os.open(self.path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise LogError(where, NO_VALUE, f"cannot be written ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(lock)
+            raise LogError(
+                where, NO_VALUE, "is in use by another run (its lock is held); choose another --log"
+            ) from None
+        self._lock_fd = lock
+        try:
+            if holds_log(self.path):
+                raise LogError(where, NO_VALUE, "holds a log already; choose a new --log path")
+            os.ftruncate(lock, 0)
+            os.write(lock, f"{os.getpid()}\n".encode())
+            info = {"config": self.config, "config_hash": self.config_hash, "version": __version__}
+            tmp = self.path / ".run.json.tmp"
+            try:
+                tmp.write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
+                os.replace(tmp, self.path / RUN_FILE)
+            except OSError as exc:
+                raise LogError(
+                    where, NO_VALUE, f"cannot be written ({exc.strerror or exc})"
+                ) from None
+        except BaseException:
+            self._release_lock()
+            raise
         # Warm up Arrow's conversion and the Parquet writer here: their first use takes a few
         # hundred milliseconds, which must not fall into a control cycle.
         warm = pa.Table.from_pydict({n: [v] for n, v in _DEFAULTS.items()}, schema=_SCHEMA)
@@ -242,8 +278,14 @@ class TelemetryWriter:
         self._queue.put(None)
         self._thread.join()
         self._thread = None
+        self._release_lock()
         if self._error is not None:
             raise RuntimeError(f"telemetry writer failed: {self._error!r}")
+
+    def _release_lock(self) -> None:
+        fd, self._lock_fd = self._lock_fd, None
+        if fd is not None:
+            os.close(fd)  # closing releases the flock
 
     def _writer(self) -> None:
         while True:

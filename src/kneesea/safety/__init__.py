@@ -15,6 +15,7 @@ from kneesea.safety.limits import SafetyLimits
 from kneesea.safety.supervisor import (
     RestartResult,
     SafetyFeedback,
+    Supervisor,
     SupervisorState,
     check,
     check_output,
@@ -32,6 +33,7 @@ __all__ = [
     "RestartResult",
     "SafetyFeedback",
     "SafetyLimits",
+    "Supervisor",
     "SupervisorState",
     "Verdict",
     "check",

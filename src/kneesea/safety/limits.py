@@ -99,6 +99,27 @@ class SafetyLimits(Validated):
         peaks at 77 rad/s² on the normal gait]. Also taken as the bound of its acceleration
         (the windowed speed may under-read the true one by ``knee_speed_uncertainty_rad_s``).
         :meth:`frozen_output_detection_speed_rad_s` is the detection limit these imply.
+    max_plausible_torque_request_nm
+        A torque request beyond this (N m) is a defect of the mode, not a request to clamp:
+        stop [10 000: no working mode asks more than k_v ≤ 1000 N m/rad × the 2.27 rad of the
+        hard range + b_v ≤ 100 N m s/rad × 2 × 5.76 rad/s ≈ 3.4 kN m].
+    max_measured_torque_nm
+        |spring torque| the encoders show (the deflection through the spring's stiffness,
+        once referenced) beyond this stops (N m) [16.5 = 1.1 × the 15 N m set-point limit:
+        the set-point never exceeds 15 N m, the loop's overshoot and the torque estimate's
+        quantisation (two output counts, 0.67 N m on the stiffer side of spring 3) stay below
+        the extra 1.5 N m in normal use, and the 1.5 N m left to 1.2 × the limit cover the
+        rise during the one cycle of detection and the braking (``docs/safety.md``)].
+    following_margin_rad_s, following_cycles
+        The drive does not follow the command when the motor's measured velocity lies more
+        than ``following_margin_rad_s`` outside the range of the last two velocity commands
+        sent (physical rad/s, see ``velocity_command_gain``) and is no closer to it than in the
+        previous sample, in ``following_cycles`` fresh samples in a row [60 rad/s, 2 samples:
+        see ``docs/safety.md`` for the margin, measured in normal use; two samples because a
+        sample may be dated one period wrong].
+    velocity_command_gain
+        Physical motor velocity per unit of commanded velocity (-) [1;
+        :attr:`~kneesea.units.VelocityUnitReading.loop_gain` of the as-built reading].
     max_motor_velocity_rad_s
         Largest motor-velocity command sent (rad/s) [8200 rpm]; beyond is clamped.
     max_direct_motor_velocity_rad_s
@@ -154,6 +175,15 @@ class SafetyLimits(Validated):
         "uncertainty of the windowed knee speed (rad/s)", NonNegative(), default=0.8
     )
     max_knee_deceleration_rad_s2: float = si("largest knee deceleration (rad/s^2)", default=100.0)
+    max_plausible_torque_request_nm: float = si(
+        "largest plausible torque request (N m)", default=10_000.0
+    )
+    max_measured_torque_nm: float = si("hard limit of the measured torque (N m)", default=16.5)
+    following_margin_rad_s: float = si(
+        "velocity-following margin (rad/s at the motor)", default=60.0
+    )
+    following_cycles: int = si("samples off the command that stop", IntRange(1, 1000), default=2)
+    velocity_command_gain: float = si("physical motor velocity per commanded unit (-)", default=1.0)
     max_motor_velocity_rad_s: float = si(
         "largest motor-velocity command (rad/s)", Positive(), default=rpm_to_rad_s(8200.0)
     )
@@ -203,5 +233,12 @@ class SafetyLimits(Validated):
             a, b = getattr(self, lo), getattr(self, hi)
             if not a < b:
                 raise ParameterError(owner, lo, a, f"must be below {hi} = {b!r}")
+        if not self.max_measured_torque_nm >= self.torque_limit_nm:
+            raise ParameterError(
+                owner,
+                "max_measured_torque_nm",
+                self.max_measured_torque_nm,
+                f"must be at least torque_limit_nm = {self.torque_limit_nm!r}",
+            )
         if not isinstance(self.drivetrain, DrivetrainBounds):
             raise ParameterError(owner, "drivetrain", self.drivetrain, "must be DrivetrainBounds")

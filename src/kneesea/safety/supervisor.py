@@ -1,9 +1,13 @@
-"""The pure safety supervisor: ``check(feedback, command, state, limits) -> (decision, state)``.
+"""The safety supervisor: ``check(feedback, command, state, limits) -> (decision, state)``.
 
 Called once per control cycle, before the torque loop turns the torque set-point into a motor
-velocity; :func:`check_output` then guards the velocity that is about to be sent. Both are
-pure: all memory (previous set-point, encoder history, counters, the latch) is in the frozen
-:class:`SupervisorState` they return. The supervisor fails closed: an exception inside a rule,
+velocity; :func:`check_output` then guards the velocity that is about to be sent. All memory
+(previous set-point, encoder history, counters, the latch) is in :class:`SupervisorState`.
+The functions :func:`check`, :func:`check_output` and :func:`restart` are pure: they judge a
+copy of the state they are given and return it. The runtime, which keeps one state for the
+whole run, uses :class:`Supervisor`, the same rules on its own state in place — scalar rules
+on slots, no copy, no per-cycle allocation beyond the decision (the budget is a few µs of a
+5 ms cycle, ``bench/bench_runtime.py``). The supervisor fails closed: an exception inside a rule,
 a value of a type it does not know, or a non-finite sensor reading ends in a latched
 ``SAFE_STOP`` — never in a command being sent. A latch is cleared only by :func:`restart`,
 which the runtime calls on an explicit operator command.
@@ -41,7 +45,8 @@ hard range (120°) is stopped in that very cycle, and the stop stays latched:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from collections import deque
+from dataclasses import dataclass
 
 from kneesea.hal import DriveFault, DriveState, FaultSeverity
 from kneesea.safety.limits import SafetyLimits
@@ -50,6 +55,7 @@ from kneesea.safety.verdict import Command, CommandKind, Decision, Reason, Verdi
 __all__ = [
     "RestartResult",
     "SafetyFeedback",
+    "Supervisor",
     "SupervisorState",
     "check",
     "check_output",
@@ -58,9 +64,13 @@ __all__ = [
 ]
 
 _IDLE = Command(CommandKind.IDLE, 0.0)
+_OK = (Reason.OK,)
+_ENABLED = DriveState.ENABLED
+_WARNING = FaultSeverity.WARNING
+_NUMBER = (float, int)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class SafetyFeedback:
     """What the supervisor sees each cycle, in SI units (the runtime converts the counts).
 
@@ -97,11 +107,15 @@ class SafetyFeedback:
         Level of the emergency-stop input.
     motor_velocity_rad_s
         Motor velocity measured by the drive (rad/s), ``None`` when it has none; checked
-        against the motor encoder's change (a jump the velocity does not show is a spike).
+        against the motor encoder's change (a jump the velocity does not show is a spike) and
+        against the velocity commands sent (the drive-not-following rule).
     output_sample_time_s
         When the output-encoder value was sampled (s), if not with ``sample_time_s`` (the
         EPOS reads the second encoder by SDO, possibly a cycle older): the output rules act
         only on fresh output samples.
+    measured_torque_nm
+        The spring torque the deflection shows (N m), ``None`` when not known; checked
+        against ``max_measured_torque_nm`` once referenced.
     """
 
     time_s: float
@@ -120,42 +134,117 @@ class SafetyFeedback:
     estop_pressed: bool = False
     motor_velocity_rad_s: float | None = None
     output_sample_time_s: float | None = None
+    measured_torque_nm: float | None = None
 
 
-@dataclass(frozen=True)
 class SupervisorState:
-    """Everything the supervisor remembers between cycles (see :func:`initial_state`)."""
+    """Everything the supervisor remembers between cycles (see :func:`initial_state`).
 
-    latched: tuple[Reason, ...] = ()
-    latched_time_s: float = math.nan
-    fault_code: int = 0
-    latch_detail: str = ""
-    prev_torque_nm: float = 0.0
-    prev_velocity_rad_s: float = 0.0
-    last_time_s: float | None = None
-    last_sample_time_s: float | None = None
-    stale_cycles: int = 0
-    last_output_time_s: float | None = None
-    output_stale_cycles: int = 0
-    prev_motor_angle_rad: float | None = None
-    prev_knee_angle_rad: float | None = None
-    prev_motor_velocity_rad_s: float | None = None
-    knee_history: tuple[tuple[float, float], ...] = ()
-    knee_speed_rad_s: float = 0.0
-    motor_frozen_cycles: int = 0
-    output_frozen_cycles: int = 0
-    knee_speed_at_change_rad_s: float = 0.0
-    knee_change_time_s: float = 0.0
-    overruns: tuple[tuple[float, int], ...] = field(default_factory=tuple)
-    consecutive_overruns: int = 0
-    ct_prev_speed_rad_s: float | None = None
-    ct_prev_accel_rad_s2: float = 0.0
-    ct_short: tuple[bool, ...] = ()
+    Mutable, with slots: :class:`Supervisor` updates it in place; the pure functions work on a
+    :meth:`copy`. Read it, do not write it (only the supervisor's rules do).
+    """
+
+    __slots__ = (
+        "consecutive_overruns",
+        "ct_count",
+        "ct_prev_accel_rad_s2",
+        "ct_prev_speed_rad_s",
+        "ct_window",
+        "fault_code",
+        "follow_cycles",
+        "follow_error_rad_s",
+        "knee_change_time_s",
+        "knee_history",
+        "knee_speed_at_change_rad_s",
+        "knee_speed_rad_s",
+        "last_output_time_s",
+        "last_sample_time_s",
+        "last_time_s",
+        "latch_detail",
+        "latched",
+        "latched_time_s",
+        "motor_frozen_cycles",
+        "output_frozen_cycles",
+        "output_stale_cycles",
+        "overrun_sum",
+        "overruns",
+        "prev_knee_angle_rad",
+        "prev_motor_angle_rad",
+        "prev_motor_velocity_rad_s",
+        "prev_torque_nm",
+        "prev_velocity2_rad_s",
+        "prev_velocity_rad_s",
+        "sent_count",
+        "stale_cycles",
+    )
+
+    def __init__(self) -> None:
+        self.latched: tuple[Reason, ...] = ()
+        self.latched_time_s = math.nan
+        self.fault_code = 0
+        self.latch_detail = ""
+        self.prev_torque_nm = 0.0
+        self.prev_velocity_rad_s = 0.0
+        self.prev_velocity2_rad_s = 0.0
+        self.sent_count = 0
+        self.last_time_s: float | None = None
+        self.last_sample_time_s: float | None = None
+        self.stale_cycles = 0
+        self.last_output_time_s: float | None = None
+        self.output_stale_cycles = 0
+        self.prev_motor_angle_rad: float | None = None
+        self.prev_knee_angle_rad: float | None = None
+        self.prev_motor_velocity_rad_s: float | None = None
+        self.knee_history: deque[tuple[float, float]] = deque()
+        self.knee_speed_rad_s = 0.0
+        self.motor_frozen_cycles = 0
+        self.output_frozen_cycles = 0
+        self.knee_speed_at_change_rad_s = 0.0
+        self.knee_change_time_s = 0.0
+        self.overruns: deque[tuple[float, int]] = deque()
+        self.overrun_sum = 0
+        self.consecutive_overruns = 0
+        self.ct_prev_speed_rad_s: float | None = None
+        self.ct_prev_accel_rad_s2 = 0.0
+        self.ct_window: deque[bool] = deque()
+        self.ct_count = 0
+        self.follow_error_rad_s: float | None = None
+        self.follow_cycles = 0
 
     @property
     def is_latched(self) -> bool:
         """True while in the latched safe state."""
         return bool(self.latched)
+
+    @property
+    def ct_short(self) -> tuple[bool, ...]:
+        """The current/torque rule's window: which recent samples fell short."""
+        return tuple(self.ct_window)
+
+    def copy(self) -> SupervisorState:
+        """An independent copy."""
+        new = SupervisorState.__new__(SupervisorState)
+        for name in self.__slots__:
+            setattr(new, name, getattr(self, name))
+        new.knee_history = deque(self.knee_history)
+        new.overruns = deque(self.overruns)
+        new.ct_window = deque(self.ct_window)
+        return new
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SupervisorState):
+            return NotImplemented
+        for n in self.__slots__:
+            a, b = getattr(self, n), getattr(other, n)
+            if a != b and not (a != a and b != b):  # NaN (no latch time) equals NaN
+                return False
+        return True
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        latched = ",".join(r.value for r in self.latched) or "-"
+        return f"SupervisorState(latched={latched}, last_time_s={self.last_time_s})"
 
 
 @dataclass(frozen=True)
@@ -180,42 +269,568 @@ def initial_state() -> SupervisorState:
 
 
 def _finite(*values: object) -> bool:
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+    for v in values:  # noqa: SIM110 - a plain loop is the fastest here
+        if type(v) not in _NUMBER or not math.isfinite(v):  # type: ignore[arg-type]
             return False
     return True
 
 
-def _latch(
-    state: SupervisorState,
-    reasons: list[Reason],
-    time_s: float,
-    *,
-    code: int = 0,
-    detail: str = "",
-    lower: float = 0.0,
-    upper: float = 0.0,
-) -> tuple[Decision, SupervisorState]:
-    new = replace(
-        state,
-        latched=tuple(reasons),
-        latched_time_s=time_s,
-        fault_code=code,
-        latch_detail=detail,
-        prev_torque_nm=0.0,
-        prev_velocity_rad_s=0.0,
-    )
-    decision = Decision(
-        Verdict.SAFE_STOP,
-        tuple(reasons),
-        _IDLE,
-        lower,
-        upper,
-        newly_latched=True,
-        fault_code=code,
-        detail=detail,
-    )
-    return decision, new
+class Supervisor:
+    """The supervisor of one run: the rules applied to its own :class:`SupervisorState`.
+
+    Parameters
+    ----------
+    limits
+        The limits to enforce.
+    state
+        The state to start from (default :func:`initial_state`); updated in place.
+    """
+
+    __slots__ = ("limits", "state")
+
+    def __init__(self, limits: SafetyLimits, state: SupervisorState | None = None) -> None:
+        if not isinstance(limits, SafetyLimits):
+            raise TypeError(f"limits of type {type(limits).__name__}")
+        self.limits = limits
+        self.state = state if state is not None else initial_state()
+
+    # ------------------------------------------------------------------ the three calls
+
+    def check(self, feedback: SafetyFeedback, command: Command) -> Decision:
+        """Judge one cycle's feedback and requested command (see :func:`check`)."""
+        try:
+            if type(feedback) is not SafetyFeedback:
+                raise TypeError(f"feedback of type {type(feedback).__name__}")
+            return self._check(feedback, command)
+        except Exception as exc:  # fail closed: whatever went wrong, stop
+            t = getattr(feedback, "time_s", math.nan)
+            return self._latch(
+                [Reason.COMMAND_NOT_UNDERSTOOD],
+                t if _finite(t) else math.nan,
+                detail=f"supervisor could not judge the cycle: {exc!r}",
+            )
+
+    def check_output(self, motor_velocity_rad_s: float, time_s: float) -> Decision:
+        """Guard the motor-velocity command about to be sent (see :func:`check_output`)."""
+        s = self.state
+        if s.latched:
+            self._remember_sent(0.0)
+            return Decision(Verdict.SAFE_STOP, s.latched, _IDLE, fault_code=s.fault_code)
+        if not _finite(motor_velocity_rad_s):
+            return self._latch(
+                [Reason.SETPOINT_NOT_FINITE],
+                time_s,
+                detail=f"motor-velocity command {motor_velocity_rad_s!r} rejected",
+            )
+        vmax = self.limits.max_motor_velocity_rad_s
+        v = float(motor_velocity_rad_s)
+        if v > vmax:
+            v = vmax
+        elif v < -vmax:
+            v = -vmax
+        self._remember_sent(v)
+        if v != motor_velocity_rad_s:
+            return Decision(
+                Verdict.CLAMP, (Reason.VELOCITY_LIMIT,), Command(CommandKind.MOTOR_VELOCITY, v)
+            )
+        return Decision(Verdict.OK, _OK, Command(CommandKind.MOTOR_VELOCITY, v))
+
+    def restart(self, feedback: SafetyFeedback) -> RestartResult:
+        """Clear the latch on an explicit restart command (see :func:`restart`)."""
+        s = self.state
+        if not s.latched:
+            return RestartResult(True, "not latched")
+        problems = []
+        if feedback.estop_pressed:
+            problems.append("emergency stop still pressed")
+        if not feedback.link_ok:
+            problems.append("no link to the drive")
+        if feedback.drive_state is not DriveState.ENABLED:
+            problems.append(f"drive is {feedback.drive_state.value}")
+        if any(f.severity is not FaultSeverity.WARNING for f in feedback.drive_faults):
+            problems.append("drive still reports a fault")
+        if problems:
+            return RestartResult(False, "; ".join(problems))
+        self.state = initial_state()
+        return RestartResult(True)
+
+    def latch(self, reason: Reason, time_s: float, detail: str = "") -> Decision:
+        """Latch a safe stop decided outside the rules (a host failure); no-op when latched."""
+        if self.state.latched:
+            s = self.state
+            return Decision(
+                Verdict.SAFE_STOP, s.latched, _IDLE, fault_code=s.fault_code, detail=s.latch_detail
+            )
+        return self._latch([reason], time_s, detail=detail)
+
+    # ------------------------------------------------------------------ internals
+
+    def _remember_sent(self, v: float) -> None:
+        s = self.state
+        s.prev_velocity2_rad_s = s.prev_velocity_rad_s
+        s.prev_velocity_rad_s = v
+        s.sent_count += 1
+
+    def _latch(
+        self,
+        reasons: list[Reason],
+        time_s: float,
+        *,
+        code: int = 0,
+        detail: str = "",
+        lower: float = 0.0,
+        upper: float = 0.0,
+    ) -> Decision:
+        s = self.state
+        s.latched = tuple(reasons)
+        s.latched_time_s = time_s
+        s.fault_code = code
+        s.latch_detail = detail
+        s.prev_torque_nm = 0.0
+        s.prev_velocity_rad_s = 0.0
+        s.prev_velocity2_rad_s = 0.0
+        s.sent_count = 0
+        s.follow_cycles = 0
+        s.follow_error_rad_s = None
+        return Decision(
+            Verdict.SAFE_STOP,
+            tuple(reasons),
+            _IDLE,
+            lower,
+            upper,
+            newly_latched=True,
+            fault_code=code,
+            detail=detail,
+        )
+
+    def _check(self, fb: SafetyFeedback, cmd: Command) -> Decision:
+        s = self.state
+        lim = self.limits
+        dt = fb.period_s if s.last_time_s is None else fb.time_s - s.last_time_s
+        if s.latched:
+            # Keep watching (so the log shows what the sensors do) but send nothing.
+            self._monitor(fb)
+            s.last_time_s = fb.time_s
+            s.prev_velocity_rad_s = 0.0
+            return Decision(
+                Verdict.SAFE_STOP, s.latched, _IDLE, fault_code=s.fault_code, detail=s.latch_detail
+            )
+
+        found = self._monitor(fb)
+        s.last_time_s = fb.time_s
+        kind = cmd.kind if type(cmd) is Command else None
+        if found is None and kind is not CommandKind.IDLE:
+            if type(kind) is not CommandKind:
+                found = ([Reason.COMMAND_NOT_UNDERSTOOD], [f"command {cmd!r}"], 0)
+            elif not _finite(cmd.value):
+                found = (
+                    [Reason.SETPOINT_NOT_FINITE],
+                    [f"{kind.value} set-point {cmd.value!r} rejected"],
+                    0,
+                )
+            elif fb.drive_state is not _ENABLED:
+                found = ([Reason.DRIVE_STATE], [f"drive is {fb.drive_state.value}, not enabled"], 0)
+        elif found is not None:
+            reasons, details, code = found
+            if type(kind) is not CommandKind:
+                reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
+                details.append(f"command {cmd!r}")
+            elif kind is not CommandKind.IDLE and not _finite(cmd.value):
+                reasons.append(Reason.SETPOINT_NOT_FINITE)
+                details.append(f"{kind.value} set-point {cmd.value!r} rejected")
+            elif (
+                kind is not CommandKind.IDLE
+                and fb.drive_state is not _ENABLED
+                and Reason.DRIVE_FAULT not in reasons
+            ):
+                reasons.append(Reason.DRIVE_STATE)
+                details.append(f"drive is {fb.drive_state.value}, not enabled")
+        if found is not None:
+            reasons, details, code = found
+            return self._latch(reasons, fb.time_s, code=code, detail="; ".join(details))
+
+        limit = lim.torque_limit_nm
+        lo, hi = -limit, limit
+        if kind is CommandKind.IDLE:
+            s.prev_torque_nm = 0.0
+            return Decision(Verdict.OK, _OK, _IDLE, lo, hi)
+
+        if kind is CommandKind.MOTOR_VELOCITY:
+            vmax = lim.max_direct_motor_velocity_rad_s
+            v = min(max(cmd.value, -vmax), vmax)
+            s.prev_torque_nm = 0.0
+            if v != cmd.value:
+                return Decision(
+                    Verdict.CLAMP,
+                    (Reason.VELOCITY_LIMIT,),
+                    Command(CommandKind.MOTOR_VELOCITY, v),
+                    lo,
+                    hi,
+                )
+            return Decision(Verdict.OK, _OK, cmd, lo, hi)
+
+        tau = cmd.value
+        if abs(tau) > lim.max_plausible_torque_request_nm:
+            return self._latch(
+                [Reason.SETPOINT_IMPLAUSIBLE],
+                fb.time_s,
+                detail=f"torque request {tau:g} N m beyond any mode's "
+                f"(±{lim.max_plausible_torque_request_nm:g} N m)",
+            )
+        if fb.referenced:
+            if fb.knee_angle_rad > lim.soft_max_knee_rad:
+                hi = min(hi, 0.0)
+            if fb.knee_angle_rad < lim.soft_min_knee_rad:
+                lo = max(lo, 0.0)
+        mag = min(max(tau, -limit), limit)
+        step = lim.torque_slew_nm_per_s * max(dt, 0.0)
+        prev = s.prev_torque_nm
+        slewed = min(max(mag, prev - step), prev + step)
+        # The previous set-point lies within ±limit, so only the soft range can act here;
+        # it wins over the slew limit (no torque pushing further out, at once).
+        bounded = min(max(slewed, lo), hi)
+        s.prev_torque_nm = bounded
+        if bounded == tau:
+            return Decision(Verdict.OK, _OK, cmd, lo, hi)
+        clamps: list[Reason] = []
+        if mag != tau:
+            clamps.append(Reason.TORQUE_LIMIT)
+        if slewed != mag:
+            clamps.append(Reason.SLEW_LIMIT)
+        if bounded != slewed:
+            clamps.append(Reason.SOFT_RANGE)
+        return Decision(Verdict.CLAMP, tuple(clamps), Command(CommandKind.TORQUE, bounded), lo, hi)
+
+    def _monitor(self, fb: SafetyFeedback) -> tuple[list[Reason], list[str], int] | None:
+        """Every stop rule; updates the memory. ``None`` when no rule trips, else
+        (reasons, details, EMCY code)."""
+        s = self.state
+        lim = self.limits
+        reasons: list[Reason] = []
+        details: list[str] = []
+        code = 0
+        t = fb.time_s
+        link_ok = fb.link_ok
+
+        if fb.estop_pressed:
+            reasons.append(Reason.ESTOP)
+        if not link_ok:
+            reasons.append(Reason.LINK_LOST)
+            details.append("no feedback from the drive")
+        missed = fb.missed_cycles
+        if fb.watchdog_tripped:
+            reasons.append(Reason.LOOP_STALL)
+            details.append("host watchdog tripped")
+        elif missed >= lim.stall_missed_cycles:
+            reasons.append(Reason.LOOP_STALL)
+            details.append(f"{missed} cycles missed in one stall")
+        overruns = s.overruns
+        if missed > 0:
+            overruns.append((t, missed))
+            s.overrun_sum += missed
+        window = lim.overrun_window_s
+        while overruns and t - overruns[0][0] >= window:
+            s.overrun_sum -= overruns.popleft()[1]
+        period = fb.period_s
+        run = s.consecutive_overruns + 1 if missed > 0 else 0
+        s.consecutive_overruns = run
+        if s.overrun_sum:
+            due = window / period if _finite(period) and period > 0 else 1.0
+            if s.overrun_sum > lim.max_skipped_fraction * due:
+                reasons.append(Reason.OVERRUNS)
+                details.append(
+                    f"{s.overrun_sum} of {due:.0f} deadlines skipped within {window:g} s"
+                )
+            elif run >= lim.max_consecutive_overruns:
+                reasons.append(Reason.OVERRUNS)
+                details.append(f"{run} overrunning cycles in a row")
+
+        for fault in fb.drive_faults:
+            if not isinstance(fault, DriveFault) or fault.severity is not _WARNING:
+                if Reason.DRIVE_FAULT not in reasons:
+                    reasons.append(Reason.DRIVE_FAULT)
+                if isinstance(fault, DriveFault):
+                    code = code or fault.code
+                    details.append(f"drive fault {fault.name} (0x{fault.code:04X})")
+                else:
+                    details.append(f"unknown fault object {fault!r}")
+        state = fb.drive_state
+        if state is DriveState.FAULT:
+            if Reason.DRIVE_FAULT not in reasons:
+                reasons.append(Reason.DRIVE_FAULT)
+            details.append("drive in fault state")
+        elif type(state) is not DriveState:
+            reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
+            details.append(f"drive state {state!r}")
+
+        if not link_ok:
+            return reasons, details, code
+        w1 = fb.motor_velocity_rad_s
+        tau = fb.measured_torque_nm
+        if not _finite(
+            fb.time_s,
+            fb.sample_time_s,
+            period,
+            fb.motor_angle_rad,
+            fb.knee_angle_rad,
+            fb.deflection_rad,
+            fb.current_a,
+        ) or any(v is not None and not _finite(v) for v in (w1, fb.output_sample_time_s, tau)):
+            reasons.append(Reason.SENSOR_NOT_FINITE)
+            details.append("non-finite sensor value")
+            return reasons, details, code
+
+        # ---- freshness: the motor sample (PDO) and the output sample (SDO) age separately
+        last = s.last_sample_time_s
+        fresh = last is None or fb.sample_time_s > last
+        t_out = fb.sample_time_s if fb.output_sample_time_s is None else fb.output_sample_time_s
+        last_out = s.last_output_time_s
+        fresh_out = last_out is None or t_out > last_out
+        stale = 0 if fresh else s.stale_cycles + 1
+        stale_out = 0 if fresh_out else s.output_stale_cycles + 1
+        s.stale_cycles = stale
+        s.output_stale_cycles = stale_out
+        if stale > lim.max_stale_cycles or stale_out > lim.max_stale_cycles:
+            reasons.append(Reason.FEEDBACK_STALE)
+            which = "feedback" if stale >= stale_out else "output-encoder samples"
+            details.append(f"{max(stale, stale_out)} cycles without fresh {which}")
+
+        if fresh:
+            prev_motor = s.prev_motor_angle_rad
+            self._motor_rules(fb, last, reasons, details)
+            self._current_torque_rule(fb, last, prev_motor, reasons, details)
+        if fresh_out:
+            self._output_rules(fb, t_out, last_out, reasons, details)
+
+        if fb.referenced:
+            if abs(fb.deflection_rad) > lim.max_deflection_rad:
+                reasons.append(Reason.ENCODER_DISAGREEMENT)
+                details.append(
+                    f"deflection {fb.deflection_rad:+.3f} rad beyond ±{lim.max_deflection_rad:g}"
+                )
+            if tau is not None and abs(tau) > lim.max_measured_torque_nm:
+                reasons.append(Reason.MEASURED_TORQUE)
+                details.append(
+                    f"measured torque {tau:+.2f} N m beyond ±{lim.max_measured_torque_nm:g}"
+                )
+            if not lim.hard_min_knee_rad <= fb.knee_angle_rad <= lim.hard_max_knee_rad:
+                reasons.append(Reason.HARD_RANGE)
+                details.append(f"knee at {math.degrees(fb.knee_angle_rad):.1f} deg")
+        return (reasons, details, code) if reasons else None
+
+    def _motor_rules(
+        self, fb: SafetyFeedback, last: float | None, reasons: list[Reason], details: list[str]
+    ) -> None:
+        """Spike, consistency, frozen and following rules of the motor on a fresh sample."""
+        s = self.state
+        lim = self.limits
+        ts, tm = fb.sample_time_s, fb.motor_angle_rad
+        w1 = fb.motor_velocity_rad_s
+        w0 = s.prev_motor_velocity_rad_s
+        mf = 0
+        if s.prev_motor_angle_rad is not None and last is not None:
+            dt = ts - last
+            dm = tm - s.prev_motor_angle_rad
+            if abs(dm) > lim.max_plausible_motor_speed_rad_s * dt:
+                reasons.append(Reason.MOTOR_ENCODER_SPIKE)
+                details.append(f"motor angle jumped {dm:+.3f} rad in {dt * 1e3:.1f} ms")
+            elif w0 is not None and w1 is not None:
+                # The travel over the sample lies between the velocities at its ends times its
+                # length, within a margin and the uncertainty of the sampling instants.
+                margin = lim.motor_velocity_consistency_rad_s * dt + lim.sample_jitter_s * max(
+                    abs(w0), abs(w1)
+                )
+                if not min(w0, w1) * dt - margin <= dm <= max(w0, w1) * dt + margin:
+                    reasons.append(Reason.MOTOR_ENCODER_SPIKE)
+                    details.append(
+                        f"motor angle changed {dm:+.3f} rad in {dt * 1e3:.1f} ms while the "
+                        f"drive measured {w0:+.1f} … {w1:+.1f} rad/s"
+                    )
+            # Frozen: no count while the drive drives the motor (commanded velocity, current).
+            if (
+                dm == 0.0
+                and abs(s.prev_velocity_rad_s) * dt >= lim.frozen_min_expected_motor_travel_rad
+                and abs(fb.current_a) >= lim.frozen_min_current_a
+            ):
+                mf = s.motor_frozen_cycles + 1
+            if mf >= lim.frozen_cycles:
+                reasons.append(Reason.MOTOR_ENCODER_FROZEN)
+                details.append(
+                    f"motor encoder still for {mf} samples at {s.prev_velocity_rad_s:+.1f} rad/s"
+                )
+        if w1 is not None and fb.drive_state is _ENABLED and s.sent_count >= 2:
+            self._following_rule(w1, w0, reasons, details)
+        else:
+            s.follow_cycles = 0
+            s.follow_error_rad_s = None
+        s.last_sample_time_s = ts
+        s.prev_motor_angle_rad = tm
+        s.prev_motor_velocity_rad_s = w1
+        s.motor_frozen_cycles = mf
+
+    def _following_rule(
+        self, w1: float, w0: float | None, reasons: list[Reason], details: list[str]
+    ) -> None:
+        """The drive follows the command: the measured velocity lies near the range of the
+        last two commands sent (a sample reflects the set-point of one or the other), or the
+        motor is on its way there (its velocity changed towards that range since the previous
+        sample)."""
+        s = self.state
+        lim = self.limits
+        g = lim.velocity_command_gain
+        c1 = s.prev_velocity_rad_s * g
+        c2 = s.prev_velocity2_rad_s * g
+        lo, hi = (c1, c2) if c1 <= c2 else (c2, c1)
+        if w1 > hi:
+            err = w1 - hi
+            away = w0 is None or w1 >= w0
+        elif w1 < lo:
+            err = lo - w1
+            away = w0 is None or w1 <= w0
+        else:
+            err = 0.0
+            away = False
+        s.follow_error_rad_s = err
+        if away and err > lim.following_margin_rad_s:
+            s.follow_cycles += 1
+        else:
+            s.follow_cycles = 0
+        if s.follow_cycles >= lim.following_cycles:
+            reasons.append(Reason.DRIVE_NOT_FOLLOWING)
+            details.append(
+                f"motor at {w1:+.1f} rad/s, {err:.1f} rad/s off the commanded "
+                f"{lo:+.1f} … {hi:+.1f} rad/s for {s.follow_cycles} samples"
+            )
+
+    def _current_torque_rule(
+        self,
+        fb: SafetyFeedback,
+        last: float | None,
+        prev_motor_angle_rad: float | None,
+        reasons: list[Reason],
+        details: list[str],
+    ) -> None:
+        """The current/torque consistency rule on a fresh motor sample (``safety.drivetrain``).
+
+        The motor's speed is the drive's measured velocity (or, without one, the motor encoder's
+        change over the sample); its acceleration, the change of that speed over the sample, is
+        bounded by the larger of the last two such changes (a current transient may lead the
+        velocity by a sample). Counts only while referenced and enabled.
+        """
+        s = self.state
+        b = self.limits.drivetrain
+        if last is None or prev_motor_angle_rad is None or not fb.sample_time_s > last:
+            s.ct_prev_speed_rad_s = None
+            s.ct_prev_accel_rad_s2 = 0.0
+            return
+        dt = fb.sample_time_s - last
+        if fb.motor_velocity_rad_s is not None:
+            speed = fb.motor_velocity_rad_s
+        else:
+            speed = (fb.motor_angle_rad - prev_motor_angle_rad) / dt
+        w0 = s.ct_prev_speed_rad_s
+        accel = 0.0 if w0 is None else (speed - w0) / dt
+        prev_accel = s.ct_prev_accel_rad_s2
+        s.ct_prev_speed_rad_s = speed
+        s.ct_prev_accel_rad_s2 = accel
+        window = s.ct_window
+        if w0 is None or not (fb.referenced and fb.drive_state is _ENABLED):
+            window.clear()
+            s.ct_count = 0
+            return
+        shortfall = b.shortfall_nm(
+            current_a=fb.current_a,
+            motor_speed_rad_s=speed,
+            motor_accel_rad_s2=max(abs(accel), abs(prev_accel)),
+            deflection_rad=fb.deflection_rad,
+        )
+        short = shortfall > b.margin_nm
+        window.append(short)
+        s.ct_count += short
+        if len(window) > b.window_cycles:
+            s.ct_count -= window.popleft()
+        if s.ct_count >= b.min_cycles:
+            reasons.append(Reason.CURRENT_TORQUE_MISMATCH)
+            details.append(
+                f"current {fb.current_a:+.2f} A implies {shortfall:.1f} N m more spring torque "
+                f"than the deflection {fb.deflection_rad:+.4f} rad shows, in {s.ct_count} of "
+                f"the last {len(window)} samples (margin {b.margin_nm:.2f} N m)"
+            )
+
+    def _output_rules(
+        self,
+        fb: SafetyFeedback,
+        t_out: float,
+        last_out: float | None,
+        reasons: list[Reason],
+        details: list[str],
+    ) -> None:
+        """Spike, speed and frozen rules of the output (knee) encoder on a fresh sample."""
+        s = self.state
+        lim = self.limits
+        th = fb.knee_angle_rad
+        hist = s.knee_history
+        if s.prev_knee_angle_rad is None or last_out is None:
+            s.last_output_time_s = t_out
+            s.prev_knee_angle_rad = th
+            hist.clear()
+            hist.append((t_out, th))
+            s.knee_change_time_s = t_out
+            return
+        dt = t_out - last_out
+        dk = th - s.prev_knee_angle_rad
+        spike = abs(dk) > lim.max_plausible_knee_speed_rad_s * dt
+        if spike:
+            reasons.append(Reason.OUTPUT_ENCODER_SPIKE)
+            details.append(f"output angle jumped {dk:+.4f} rad in {dt * 1e3:.1f} ms")
+
+        # Knee speed: finite difference over a window of at least knee_speed_window_s.
+        window = lim.knee_speed_window_s
+        ref = hist[0]
+        for sample in reversed(hist):
+            if t_out - sample[0] >= window:
+                ref = sample
+                break
+        hist.append((t_out, th))
+        keep = window * 2 + dt
+        while t_out - hist[0][0] > keep:
+            hist.popleft()
+        speed = abs(th - ref[1]) / (t_out - ref[0]) if t_out > ref[0] else 0.0
+        if not spike and speed > lim.max_knee_speed_rad_s:
+            reasons.append(Reason.OVERSPEED)
+            details.append(f"knee speed {speed:.2f} rad/s > {lim.max_knee_speed_rad_s:.2f}")
+
+        # Frozen: since the last count change the knee, decelerating at most at
+        # max_knee_deceleration from (its speed then − the estimate's uncertainty), must have
+        # travelled far enough to cross an encoder edge.
+        if dk == 0.0:
+            a = lim.max_knee_deceleration_rad_s2
+            v_low = max(0.0, s.knee_speed_at_change_rad_s - lim.knee_speed_uncertainty_rad_s)
+            tau = t_out - s.knee_change_time_s
+            travel = v_low * tau - 0.5 * a * tau**2 if v_low > a * tau else v_low**2 / (2 * a)
+            s.output_frozen_cycles = (
+                s.output_frozen_cycles + 1 if travel >= lim.frozen_min_knee_travel_rad else 0
+            )
+        else:
+            s.output_frozen_cycles = 0
+            s.knee_speed_at_change_rad_s = speed
+            s.knee_change_time_s = t_out
+        if s.output_frozen_cycles >= lim.frozen_cycles:
+            reasons.append(Reason.OUTPUT_ENCODER_FROZEN)
+            details.append(
+                f"output encoder still for {s.output_frozen_cycles} samples after "
+                f"{s.knee_speed_at_change_rad_s:.2f} rad/s"
+            )
+        s.last_output_time_s = t_out
+        s.prev_knee_angle_rad = th
+        s.knee_speed_rad_s = speed
+
+
+# ---------------------------------------------------------------------- the pure functions
+
+
+def _working_copy(state: object) -> SupervisorState:
+    return state.copy() if isinstance(state, SupervisorState) else initial_state()
 
 
 def check(
@@ -233,7 +848,7 @@ def check(
     command
         What the active mode requests.
     state
-        The state returned by the previous call (or :func:`initial_state`).
+        The state returned by the previous call (or :func:`initial_state`); not changed.
     limits
         The limits to enforce.
 
@@ -242,377 +857,18 @@ def check(
     decision, state
         The verdict with the admissible command, and the new state.
     """
-    try:
-        if not isinstance(feedback, SafetyFeedback):
-            raise TypeError(f"feedback of type {type(feedback).__name__}")
-        if not isinstance(limits, SafetyLimits):
-            raise TypeError(f"limits of type {type(limits).__name__}")
-        return _check(feedback, command, state, limits)
-    except Exception as exc:  # fail closed: whatever went wrong, stop
+    work = _working_copy(state)
+    if not isinstance(limits, SafetyLimits):
         t = getattr(feedback, "time_s", math.nan)
-        base = state if isinstance(state, SupervisorState) else initial_state()
-        return _latch(
-            base,
+        sup = Supervisor(SafetyLimits(), work)
+        decision = sup._latch(
             [Reason.COMMAND_NOT_UNDERSTOOD],
             t if _finite(t) else math.nan,
-            detail=f"supervisor could not judge the cycle: {exc!r}",
+            detail=f"supervisor could not judge the cycle: limits of type {type(limits).__name__}",
         )
-
-
-def _monitor(
-    fb: SafetyFeedback, state: SupervisorState, lim: SafetyLimits
-) -> tuple[list[Reason], int, list[str], SupervisorState]:
-    """Every stop rule; returns the reasons, an EMCY code, details and the updated memory."""
-    reasons: list[Reason] = []
-    details: list[str] = []
-    code = 0
-    t = fb.time_s
-
-    if fb.estop_pressed:
-        reasons.append(Reason.ESTOP)
-    if not fb.link_ok:
-        reasons.append(Reason.LINK_LOST)
-        details.append("no feedback from the drive")
-    if fb.watchdog_tripped:
-        reasons.append(Reason.LOOP_STALL)
-        details.append("host watchdog tripped")
-    elif fb.missed_cycles >= lim.stall_missed_cycles:
-        reasons.append(Reason.LOOP_STALL)
-        details.append(f"{fb.missed_cycles} cycles missed in one stall")
-    overruns = state.overruns
-    if fb.missed_cycles > 0:
-        overruns = (*overruns, (t, fb.missed_cycles))
-    overruns = tuple(x for x in overruns if t - x[0] < lim.overrun_window_s)
-    skipped = sum(n for _, n in overruns)
-    due = lim.overrun_window_s / fb.period_s if _finite(fb.period_s) and fb.period_s > 0 else 1.0
-    run = state.consecutive_overruns + 1 if fb.missed_cycles > 0 else 0
-    if skipped > lim.max_skipped_fraction * due:
-        reasons.append(Reason.OVERRUNS)
-        details.append(
-            f"{skipped} of {due:.0f} deadlines skipped within {lim.overrun_window_s:g} s"
-        )
-    elif run >= lim.max_consecutive_overruns:
-        reasons.append(Reason.OVERRUNS)
-        details.append(f"{run} overrunning cycles in a row")
-    state = replace(state, overruns=overruns, consecutive_overruns=run)
-
-    for fault in fb.drive_faults:
-        if not isinstance(fault, DriveFault) or fault.severity is not FaultSeverity.WARNING:
-            if Reason.DRIVE_FAULT not in reasons:
-                reasons.append(Reason.DRIVE_FAULT)
-            if isinstance(fault, DriveFault):
-                code = code or fault.code
-                details.append(f"drive fault {fault.name} (0x{fault.code:04X})")
-            else:
-                details.append(f"unknown fault object {fault!r}")
-    if fb.drive_state is DriveState.FAULT:
-        if Reason.DRIVE_FAULT not in reasons:
-            reasons.append(Reason.DRIVE_FAULT)
-        details.append("drive in fault state")
-    elif not isinstance(fb.drive_state, DriveState):
-        reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
-        details.append(f"drive state {fb.drive_state!r}")
-
-    if not fb.link_ok:
-        return reasons, code, details, state
-    if not _finite(
-        fb.time_s,
-        fb.sample_time_s,
-        fb.period_s,
-        fb.motor_angle_rad,
-        fb.knee_angle_rad,
-        fb.deflection_rad,
-        fb.current_a,
-    ) or any(
-        v is not None and not _finite(v) for v in (fb.motor_velocity_rad_s, fb.output_sample_time_s)
-    ):
-        reasons.append(Reason.SENSOR_NOT_FINITE)
-        details.append("non-finite sensor value")
-        return reasons, code, details, state
-
-    # ---- freshness: the motor sample (PDO) and the output sample (SDO) age separately
-    last = state.last_sample_time_s
-    fresh = last is None or fb.sample_time_s > last
-    t_out = fb.sample_time_s if fb.output_sample_time_s is None else fb.output_sample_time_s
-    last_out = state.last_output_time_s
-    fresh_out = last_out is None or t_out > last_out
-    stale = 0 if fresh else state.stale_cycles + 1
-    stale_out = 0 if fresh_out else state.output_stale_cycles + 1
-    state = replace(state, stale_cycles=stale, output_stale_cycles=stale_out)
-    if max(stale, stale_out) > lim.max_stale_cycles:
-        reasons.append(Reason.FEEDBACK_STALE)
-        which = "feedback" if stale >= stale_out else "output-encoder samples"
-        details.append(f"{max(stale, stale_out)} cycles without fresh {which}")
-
-    if fresh:
-        prev_motor = state.prev_motor_angle_rad
-        reasons_m, details_m, state = _motor_rules(fb, state, lim, last)
-        reasons += reasons_m
-        details += details_m
-        reasons_c, details_c, state = _current_torque_rule(fb, state, lim, last, prev_motor)
-        reasons += reasons_c
-        details += details_c
-    if fresh_out:
-        reasons_o, details_o, state = _output_rules(fb, state, lim, t_out, last_out)
-        reasons += reasons_o
-        details += details_o
-
-    if fb.referenced:
-        if abs(fb.deflection_rad) > lim.max_deflection_rad:
-            reasons.append(Reason.ENCODER_DISAGREEMENT)
-            details.append(
-                f"deflection {fb.deflection_rad:+.3f} rad beyond ±{lim.max_deflection_rad:g}"
-            )
-        if not lim.hard_min_knee_rad <= fb.knee_angle_rad <= lim.hard_max_knee_rad:
-            reasons.append(Reason.HARD_RANGE)
-            details.append(f"knee at {math.degrees(fb.knee_angle_rad):.1f} deg")
-    return reasons, code, details, state
-
-
-def _motor_rules(
-    fb: SafetyFeedback, state: SupervisorState, lim: SafetyLimits, last: float | None
-) -> tuple[list[Reason], list[str], SupervisorState]:
-    """Spike, consistency and frozen rules of the motor encoder on a fresh sample."""
-    reasons: list[Reason] = []
-    details: list[str] = []
-    ts, tm = fb.sample_time_s, fb.motor_angle_rad
-    w1 = fb.motor_velocity_rad_s
-    mf = 0
-    if state.prev_motor_angle_rad is not None and last is not None:
-        dt = ts - last
-        dm = tm - state.prev_motor_angle_rad
-        w0 = state.prev_motor_velocity_rad_s
-        if abs(dm) > lim.max_plausible_motor_speed_rad_s * dt:
-            reasons.append(Reason.MOTOR_ENCODER_SPIKE)
-            details.append(f"motor angle jumped {dm:+.3f} rad in {dt * 1e3:.1f} ms")
-        elif w0 is not None and w1 is not None:
-            # The travel over the sample lies between the velocities at its ends times its
-            # length, within a margin and the uncertainty of the sampling instants.
-            margin = lim.motor_velocity_consistency_rad_s * dt + lim.sample_jitter_s * max(
-                abs(w0), abs(w1)
-            )
-            if not min(w0, w1) * dt - margin <= dm <= max(w0, w1) * dt + margin:
-                reasons.append(Reason.MOTOR_ENCODER_SPIKE)
-                details.append(
-                    f"motor angle changed {dm:+.3f} rad in {dt * 1e3:.1f} ms while the drive "
-                    f"measured {w0:+.1f} … {w1:+.1f} rad/s"
-                )
-        # Frozen: no count while the drive drives the motor (commanded velocity, current).
-        expected = abs(state.prev_velocity_rad_s) * dt
-        if (
-            dm == 0.0
-            and expected >= lim.frozen_min_expected_motor_travel_rad
-            and abs(fb.current_a) >= lim.frozen_min_current_a
-        ):
-            mf = state.motor_frozen_cycles + 1
-        if mf >= lim.frozen_cycles:
-            reasons.append(Reason.MOTOR_ENCODER_FROZEN)
-            details.append(
-                f"motor encoder still for {mf} samples at {state.prev_velocity_rad_s:+.1f} rad/s"
-            )
-    state = replace(
-        state,
-        last_sample_time_s=ts,
-        prev_motor_angle_rad=tm,
-        prev_motor_velocity_rad_s=w1 if w1 is not None else None,
-        motor_frozen_cycles=mf,
-    )
-    return reasons, details, state
-
-
-def _current_torque_rule(
-    fb: SafetyFeedback,
-    state: SupervisorState,
-    lim: SafetyLimits,
-    last: float | None,
-    prev_motor_angle_rad: float | None,
-) -> tuple[list[Reason], list[str], SupervisorState]:
-    """The current/torque consistency rule on a fresh motor sample (``safety.drivetrain``).
-
-    The motor's speed is the drive's measured velocity (or, without one, the motor encoder's
-    change over the sample); its acceleration, the change of that speed over the sample, is
-    bounded by the larger of the last two such changes (a current transient may lead the
-    velocity by a sample). Counts only while referenced and enabled.
-    """
-    b = lim.drivetrain
-    if last is None or prev_motor_angle_rad is None or not fb.sample_time_s > last:
-        return [], [], replace(state, ct_prev_speed_rad_s=None, ct_prev_accel_rad_s2=0.0)
-    dt = fb.sample_time_s - last
-    if fb.motor_velocity_rad_s is not None:
-        speed = fb.motor_velocity_rad_s
-    else:
-        speed = (fb.motor_angle_rad - prev_motor_angle_rad) / dt
-    w0 = state.ct_prev_speed_rad_s
-    accel = 0.0 if w0 is None else (speed - w0) / dt
-    if w0 is None or not (fb.referenced and fb.drive_state is DriveState.ENABLED):
-        return (
-            [],
-            [],
-            replace(state, ct_prev_speed_rad_s=speed, ct_prev_accel_rad_s2=accel, ct_short=()),
-        )
-    shortfall = b.shortfall_nm(
-        current_a=fb.current_a,
-        motor_speed_rad_s=speed,
-        motor_accel_rad_s2=max(abs(accel), abs(state.ct_prev_accel_rad_s2)),
-        deflection_rad=fb.deflection_rad,
-    )
-    short = (*state.ct_short, shortfall > b.margin_nm)[-b.window_cycles :]
-    state = replace(state, ct_prev_speed_rad_s=speed, ct_prev_accel_rad_s2=accel, ct_short=short)
-    if sum(short) >= b.min_cycles:
-        return (
-            [Reason.CURRENT_TORQUE_MISMATCH],
-            [
-                f"current {fb.current_a:+.2f} A implies {shortfall:.1f} N m more spring torque "
-                f"than the deflection {fb.deflection_rad:+.4f} rad shows, in {sum(short)} of "
-                f"the last {len(short)} samples (margin {b.margin_nm:.2f} N m)"
-            ],
-            state,
-        )
-    return [], [], state
-
-
-def _output_rules(
-    fb: SafetyFeedback,
-    state: SupervisorState,
-    lim: SafetyLimits,
-    t_out: float,
-    last_out: float | None,
-) -> tuple[list[Reason], list[str], SupervisorState]:
-    """Spike, speed and frozen rules of the output (knee) encoder on a fresh sample."""
-    reasons: list[Reason] = []
-    details: list[str] = []
-    th = fb.knee_angle_rad
-    if state.prev_knee_angle_rad is None or last_out is None:
-        state = replace(
-            state,
-            last_output_time_s=t_out,
-            prev_knee_angle_rad=th,
-            knee_history=((t_out, th),),
-            knee_change_time_s=t_out,
-        )
-        return reasons, details, state
-    dt = t_out - last_out
-    dk = th - state.prev_knee_angle_rad
-    spike = abs(dk) > lim.max_plausible_knee_speed_rad_s * dt
-    if spike:
-        reasons.append(Reason.OUTPUT_ENCODER_SPIKE)
-        details.append(f"output angle jumped {dk:+.4f} rad in {dt * 1e3:.1f} ms")
-
-    # Knee speed: finite difference over a window of at least knee_speed_window_s.
-    hist = (*state.knee_history, (t_out, th))
-    ref = hist[0]
-    for sample in reversed(hist[:-1]):
-        if t_out - sample[0] >= lim.knee_speed_window_s:
-            ref = sample
-            break
-    hist = tuple(x for x in hist if t_out - x[0] <= lim.knee_speed_window_s * 2 + dt)
-    speed = abs(th - ref[1]) / (t_out - ref[0]) if t_out > ref[0] else 0.0
-    if not spike and speed > lim.max_knee_speed_rad_s:
-        reasons.append(Reason.OVERSPEED)
-        details.append(f"knee speed {speed:.2f} rad/s > {lim.max_knee_speed_rad_s:.2f}")
-
-    # Frozen: since the last count change the knee, decelerating at most at
-    # max_knee_deceleration from (its speed then − the estimate's uncertainty), must have
-    # travelled far enough to cross an encoder edge.
-    if dk == 0.0:
-        a = lim.max_knee_deceleration_rad_s2
-        v_low = max(0.0, state.knee_speed_at_change_rad_s - lim.knee_speed_uncertainty_rad_s)
-        tau = t_out - state.knee_change_time_s
-        travel = v_low * tau - 0.5 * a * tau**2 if v_low > a * tau else v_low**2 / (2 * a)
-        of = state.output_frozen_cycles + 1 if travel >= lim.frozen_min_knee_travel_rad else 0
-        state = replace(state, output_frozen_cycles=of)
-    else:
-        state = replace(
-            state,
-            output_frozen_cycles=0,
-            knee_speed_at_change_rad_s=speed,
-            knee_change_time_s=t_out,
-        )
-    if state.output_frozen_cycles >= lim.frozen_cycles:
-        reasons.append(Reason.OUTPUT_ENCODER_FROZEN)
-        details.append(
-            f"output encoder still for {state.output_frozen_cycles} samples after "
-            f"{state.knee_speed_at_change_rad_s:.2f} rad/s"
-        )
-    state = replace(
-        state,
-        last_output_time_s=t_out,
-        prev_knee_angle_rad=th,
-        knee_history=hist,
-        knee_speed_rad_s=speed,
-    )
-    return reasons, details, state
-
-
-def _check(
-    fb: SafetyFeedback, cmd: Command, state: SupervisorState, lim: SafetyLimits
-) -> tuple[Decision, SupervisorState]:
-    dt = fb.period_s if state.last_time_s is None else fb.time_s - state.last_time_s
-    if state.is_latched:
-        # Keep watching (so the log shows what the sensors do) but send nothing.
-        _, code, details, watched = _monitor(fb, state, lim)
-        watched = replace(watched, last_time_s=fb.time_s, prev_velocity_rad_s=0.0)
-        return Decision(
-            Verdict.SAFE_STOP,
-            state.latched,
-            _IDLE,
-            fault_code=state.fault_code,
-            detail=state.latch_detail,
-        ), watched
-
-    reasons, code, details, state = _monitor(fb, state, lim)
-    state = replace(state, last_time_s=fb.time_s)
-    if not isinstance(cmd, Command) or not isinstance(cmd.kind, CommandKind):
-        reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
-        details.append(f"command {cmd!r}")
-    elif cmd.kind is not CommandKind.IDLE and not _finite(cmd.value):
-        reasons.append(Reason.SETPOINT_NOT_FINITE)
-        details.append(f"{cmd.kind.value} set-point {cmd.value!r} rejected")
-    elif (
-        cmd.kind is not CommandKind.IDLE
-        and fb.drive_state is not DriveState.ENABLED
-        and Reason.DRIVE_FAULT not in reasons
-    ):
-        reasons.append(Reason.DRIVE_STATE)
-        details.append(f"drive is {fb.drive_state.value}, not enabled")
-    if reasons:
-        return _latch(state, reasons, fb.time_s, code=code, detail="; ".join(details))
-
-    lo, hi = -lim.torque_limit_nm, lim.torque_limit_nm
-    if cmd.kind is CommandKind.IDLE:
-        state = replace(state, prev_torque_nm=0.0)
-        return Decision(Verdict.OK, (Reason.OK,), _IDLE, lo, hi), state
-
-    clamps: list[Reason] = []
-    if cmd.kind is CommandKind.MOTOR_VELOCITY:
-        vmax = lim.max_direct_motor_velocity_rad_s
-        v = min(max(cmd.value, -vmax), vmax)
-        if v != cmd.value:
-            clamps.append(Reason.VELOCITY_LIMIT)
-        state = replace(state, prev_torque_nm=0.0)
-        out = Command(CommandKind.MOTOR_VELOCITY, v)
-    else:
-        tau = cmd.value
-        if fb.referenced and fb.knee_angle_rad > lim.soft_max_knee_rad:
-            hi = min(hi, 0.0)
-        if fb.referenced and fb.knee_angle_rad < lim.soft_min_knee_rad:
-            lo = max(lo, 0.0)
-        mag = min(max(tau, -lim.torque_limit_nm), lim.torque_limit_nm)
-        if mag != tau:
-            clamps.append(Reason.TORQUE_LIMIT)
-        step = lim.torque_slew_nm_per_s * max(dt, 0.0)
-        slewed = min(max(mag, state.prev_torque_nm - step), state.prev_torque_nm + step)
-        if slewed != mag:
-            clamps.append(Reason.SLEW_LIMIT)
-        # The previous set-point lies within ±limit, so only the soft range can act here;
-        # it wins over the slew limit (no torque pushing further out, at once).
-        bounded = min(max(slewed, lo), hi)
-        if bounded != slewed:
-            clamps.append(Reason.SOFT_RANGE)
-        state = replace(state, prev_torque_nm=bounded)
-        out = Command(CommandKind.TORQUE, bounded)
-    verdict = Verdict.CLAMP if clamps else Verdict.OK
-    return Decision(verdict, tuple(clamps) or (Reason.OK,), out, lo, hi), state
+        return decision, sup.state
+    sup = Supervisor(limits, work)
+    return sup.check(feedback, command), sup.state
 
 
 def check_output(
@@ -621,26 +877,10 @@ def check_output(
     """Guard the motor-velocity command about to be sent (after the torque loop).
 
     Non-finite → latched safe stop (never sent); beyond ``max_motor_velocity_rad_s`` →
-    clamped. The sent value is remembered for the frozen-encoder rule.
+    clamped. The sent value is remembered for the frozen-encoder and following rules.
     """
-    if state.is_latched:
-        return Decision(
-            Verdict.SAFE_STOP, state.latched, _IDLE, fault_code=state.fault_code
-        ), replace(state, prev_velocity_rad_s=0.0)
-    if not _finite(motor_velocity_rad_s):
-        return _latch(
-            state,
-            [Reason.SETPOINT_NOT_FINITE],
-            time_s,
-            detail=f"motor-velocity command {motor_velocity_rad_s!r} rejected",
-        )
-    vmax = limits.max_motor_velocity_rad_s
-    v = min(max(float(motor_velocity_rad_s), -vmax), vmax)
-    reasons = (Reason.VELOCITY_LIMIT,) if v != motor_velocity_rad_s else (Reason.OK,)
-    verdict = Verdict.CLAMP if v != motor_velocity_rad_s else Verdict.OK
-    return Decision(verdict, reasons, Command(CommandKind.MOTOR_VELOCITY, v)), replace(
-        state, prev_velocity_rad_s=v
-    )
+    sup = Supervisor(limits, _working_copy(state))
+    return sup.check_output(motor_velocity_rad_s, time_s), sup.state
 
 
 def restart(
@@ -652,18 +892,5 @@ def restart(
     (the runtime resets and enables it first) or the drive still reports a fault. The memory
     of previous samples is cleared, so the next cycle starts afresh from a zero set-point.
     """
-    del limits  # the same limits apply after a restart; kept for a uniform signature
-    if not state.is_latched:
-        return RestartResult(True, "not latched"), state
-    problems = []
-    if feedback.estop_pressed:
-        problems.append("emergency stop still pressed")
-    if not feedback.link_ok:
-        problems.append("no link to the drive")
-    if feedback.drive_state is not DriveState.ENABLED:
-        problems.append(f"drive is {feedback.drive_state.value}")
-    if any(f.severity is not FaultSeverity.WARNING for f in feedback.drive_faults):
-        problems.append("drive still reports a fault")
-    if problems:
-        return RestartResult(False, "; ".join(problems)), state
-    return RestartResult(True), initial_state()
+    sup = Supervisor(limits, _working_copy(state))
+    return sup.restart(feedback), sup.state

@@ -832,6 +832,15 @@ class SimulatedEpos:
             self._setpoint_timed_out = False
             if previous is not DeviceState.QUICK_STOP_ACTIVE:
                 self._ramp_rad_s = 0.0
+        elif (
+            result.state
+            in (DeviceState.QUICK_STOP_ACTIVE, DeviceState.FAULT_REACTION_ACTIVE_ENABLED)
+            and previous is DeviceState.OPERATION_ENABLE
+        ):
+            # The quick-stop ramp (0x6085) starts from the motor's actual velocity (DSP-402;
+            # for mode -2 on the EPOS 24/5 NOT CONFIRMED, see docs/runtime.md), whatever the
+            # set-point was; the plant's current limit bounds the deceleration it reaches.
+            self._ramp_rad_s = float(self._plant.readout().motor_velocity_rad_s)
         elif result.state is DeviceState.SWITCH_ON_DISABLED and previous is DeviceState.FAULT:
             self._error_register = 0
             self._emit_emcy(ERRORS_CLEARED)

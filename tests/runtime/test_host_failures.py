@@ -1,0 +1,146 @@
+"""Failures of the host are stops too (issue 11, item 4), and every run says how it ended
+(item 5): on the fake drive and the simulated clock, deterministic.
+
+A host failure — the log cannot be written, an exception in the loop, SIGTERM/SIGHUP (a stop
+request with cause ``HOST_FAILURE``) — latches a ``host-failure`` stop; the zero set-point
+and the quick stop go to the drive before anything else, the caller's ``stop()`` disables it
+once at rest, and the log's last rows record each step.
+"""
+
+from __future__ import annotations
+
+import pytest
+from fake_rig import ListSink, make_rig
+
+from kneesea.app.errors import ExitCode
+from kneesea.app.run_backend import RunReport, run_exit_code
+from kneesea.model.validation import InputError
+from kneesea.runtime import StopCause, Zeros, ZeroTorqueMode
+from kneesea.safety import Reason
+
+
+class FailingSink(ListSink):
+    """A log that fails (disk full) at its ``fail_at``-th row."""
+
+    def __init__(self, fail_at: int) -> None:
+        super().__init__()
+        self.fail_at = fail_at
+
+    def append(self, row: dict) -> None:
+        if len(self.rows) >= self.fail_at:
+            raise RuntimeError("telemetry writer failed: OSError(28, 'No space left on device')")
+        super().append(row)
+
+
+def _stop_calls(rig, after_s: float) -> list[str]:
+    return [what for t, what in rig.drive.calls if t >= after_s - 1e-9 and what != "read_feedback"]
+
+
+def test_a_log_that_cannot_be_written_stops_the_drive_first():
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    rig.runtime.telemetry = sink = FailingSink(fail_at=100)
+    result = rig.runtime.run(2.0, mode=ZeroTorqueMode())
+    t_fail = result.latched_time_s
+    assert result.stopped_by is StopCause.HOST_FAILURE
+    assert result.latched == (Reason.HOST_FAILURE,)
+    assert "No space left on device" in result.host_failure
+    assert result.cycles == 100 and t_fail == pytest.approx(100 * 0.005, abs=0.006)
+    # First the zero set-point and the quick stop, at once; the disable follows in stop().
+    assert _stop_calls(rig, t_fail)[-2:] == ["send_velocity", "quick_stop"]
+    assert rig.drive.cmd == 0.0
+    rig.runtime.stop()
+    assert _stop_calls(rig, t_fail)[-1] == "disable"
+    assert len(sink.rows) == 100  # the log is what failed: nothing more could be recorded
+    assert any("stop rows not logged" in text for _, text in rig.runtime._events)
+    assert run_exit_code(result) is ExitCode.HOST_FAILURE
+
+
+def test_an_exception_in_the_loop_stops_the_drive_and_the_log_records_the_stop():
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+
+    def boom(rt):
+        raise ZeroDivisionError("a defect in a mode")
+
+    rig.runtime.at(0.5, boom)
+    result = rig.runtime.run(2.0, mode=ZeroTorqueMode())
+    assert result.stopped_by is StopCause.HOST_FAILURE
+    assert result.host_failure == "ZeroDivisionError: a defect in a mode"
+    assert _stop_calls(rig, 0.5)[-2:] == ["send_velocity", "quick_stop"]
+    rig.runtime.stop()
+    df = rig.sink.frame()
+    stop_rows = df.iloc[result.cycles :]
+    assert len(stop_rows) >= 2
+    assert "host failure: ZeroDivisionError: a defect in a mode" in stop_rows.events.iloc[0]
+    assert "stop: zero set-point and quick stop sent" in stop_rows.events.iloc[0]
+    assert "stop: disable sent" in df.events.iloc[-1]
+    assert (stop_rows.verdict == "safe-stop").all() and (stop_rows.reasons == "host-failure").all()
+    assert df.drive_state.iloc[-1] == "disabled"
+    assert (stop_rows.motor_velocity_cmd_rad_s == 0.0).all()
+    assert list(df.cycle) == list(range(len(df)))  # the stop rows continue the numbering
+
+
+def test_sigterm_is_a_host_failure_and_sigint_a_clean_stop():
+    for cause, detail, code in (
+        (StopCause.HOST_FAILURE, "SIGTERM received", ExitCode.HOST_FAILURE),
+        (StopCause.OPERATOR, "", ExitCode.OK),
+    ):
+        rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+        rig.runtime.at(0.3, lambda rt, c=cause, d=detail: rt.request_stop(cause=c, detail=d))
+        result = rig.runtime.run(2.0, mode=ZeroTorqueMode())
+        rig.runtime.stop()
+        df = rig.sink.frame()
+        assert result.stopped_by is cause and run_exit_code(result) is code
+        assert df.drive_state.iloc[-1] == "disabled" and "stop: disable sent" in df.events.iloc[-1]
+        report = RunReport(result, "pi", None, ())
+        line = report.final_line()
+        if cause is StopCause.HOST_FAILURE:
+            assert result.latched == (Reason.HOST_FAILURE,)
+            assert line.startswith("host failure at t = 0.3") and "SIGTERM received" in line
+            assert line.endswith("(exit 4)")
+        else:
+            assert result.latched == () and line == "stopped: operator stop, clean stop (exit 0)"
+            assert (df.reasons.iloc[result.cycles :] == "operator-stop").all()
+
+
+def test_refused_input_inside_the_loop_still_raises_after_the_stop():
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+
+    def refuse(rt):
+        raise InputError("--stiffness", 1e9, "must lie in [0, 1000]")
+
+    rig.runtime.at(0.2, refuse)
+    with pytest.raises(InputError):
+        rig.runtime.run(1.0, mode=ZeroTorqueMode())
+    assert _stop_calls(rig, 0.2)[-2:] == ["send_velocity", "quick_stop"]
+    assert rig.runtime.supervisor_state.latched == (Reason.HOST_FAILURE,)
+
+
+def test_exit_codes_of_the_ways_a_run_ends():
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    result = rig.runtime.run(0.2, mode=ZeroTorqueMode())
+    assert run_exit_code(result) is ExitCode.OK
+    rig.runtime.set_estop(True)
+    result = rig.runtime.run(0.2)
+    assert run_exit_code(result) is ExitCode.SAFE_STOP
+    line = RunReport(result, "pi", None, ()).final_line()
+    assert line.startswith("safe stop (estop) at t = 0.2") and line.endswith("(exit 3)")
+    assert [int(c) for c in ExitCode] == [0, 1, 2, 3, 4]
+
+
+def test_a_lost_link_is_logged_when_lost_and_when_restored_not_every_cycle():
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    rig.runtime.at(0.2, lambda rt: setattr(rig.drive, "bus_unplugged", True))
+    rig.runtime.at(0.4, lambda rt: setattr(rig.drive, "bus_unplugged", False))
+    rig.runtime.run(0.6, mode=ZeroTorqueMode())
+    events = [e for e in rig.sink.frame().events if e]
+    lost = [e for e in events if "link lost" in e]
+    assert len(lost) == 1 and sum("link restored" in e for e in events) == 1
+
+
+def test_an_application_injection_is_an_event_of_the_log():
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    rig.runtime.at(0.1, lambda rt: rt.note_event("inject overspeed: overspeed"))
+    rig.runtime.run(0.2, mode=ZeroTorqueMode())
+    df = rig.sink.frame()
+    row = df[df.events.str.contains("inject overspeed")]
+    assert len(row) == 1 and float(row.t_s.iloc[0]) == pytest.approx(0.1)
