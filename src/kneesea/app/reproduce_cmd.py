@@ -101,6 +101,7 @@ def reproduce(
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from kneesea.app.report import write_report
+    from kneesea.app.report_calibration import calibration_report
     from kneesea.app.report_figures import build_figures
     from kneesea.app.report_limits import limiting_factors
     from kneesea.app.report_text import report_preamble, report_sections
@@ -160,12 +161,14 @@ def reproduce(
         )
         bar.update(rep, advance=1)
         figures = build_figures(outcomes)
+        # issue 13: ranges, sensitivity and calibration of the unpublished parameters
+        calib = calibration_report(out_dir)
         elapsed = time.perf_counter() - t0
         write_report(
             out_dir / "index.html",
             records,
-            figures,
-            report_sections(records, outcomes, config, designs),
+            figures + list(calib.figures),
+            report_sections(records, outcomes, config, designs) + list(calib.sections),
             preamble=report_preamble(records, quick=quick),
             footer=_footer(quick, overrides or {}, elapsed, workers),
             limits=limiting_factors(outcomes, records, config),
