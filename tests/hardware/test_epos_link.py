@@ -26,7 +26,7 @@ def _pair(link: DriveLink, counts: int, *, tpdo1: bool = True, tpdo2: bool = Tru
 
 def _link() -> tuple[DriveLink, Clock]:
     clock = Clock()
-    link = DriveLink(clock, period_s=PERIOD)
+    link = DriveLink(clock)
     link.start(0x0337, 0, 0, 0)
     return link, clock
 
@@ -65,30 +65,43 @@ def test_a_backlog_answered_in_a_burst_is_dated_sync_by_sync():
     assert link.syncs_unanswered == 0
 
 
-def test_after_a_lost_answer_the_pairs_are_matched_again_at_the_second_regular_pair():
-    """Lost answer: the next pair is taken for the lost SYNC's (dated a period early, the
-    safe side); the one after finds the backlog again, a period later: the older SYNCs are
-    given up and from then on each pair is its own SYNC's."""
+def test_after_a_lost_answer_the_second_read_that_finds_it_matches_again():
+    """Lost answer: the next pair is taken for the lost SYNC's, and the read of the next
+    SYNC is late with it (dated a period early, the safe side); the read after, again late
+    though a pair came, takes the newest pair for the newest SYNC's and gives the older up."""
     link, clock = _link()
     a = link.arm(0.0)  # its answer never comes
+    assert not link.wait_sample(a, 0.0)
     clock.t_s = PERIOD
     b = link.arm(PERIOD)
-    clock.t_s = PERIOD + 0.0004
     _pair(link, 30)
-    assert link.wait_sample(a, 0.0) and not link.wait_sample(b, 0.0)
-    assert link.snapshot().sample_sync_s == 0.0
+    assert not link.wait_sample(b, 0.0)
+    assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (30, 0.0)
     clock.t_s = 2 * PERIOD
     c = link.arm(2 * PERIOD)
-    clock.t_s = 2 * PERIOD + 0.0004
     _pair(link, 31)
     assert link.wait_sample(c, 0.0)
     assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (31, 2 * PERIOD)
     assert link.syncs_unanswered == 1
     clock.t_s = 3 * PERIOD
     d = link.arm(3 * PERIOD)
-    clock.t_s = 3 * PERIOD + 0.0004
     _pair(link, 32)
     assert link.wait_sample(d, 0.0) and link.snapshot().sample_sync_s == 3 * PERIOD
+
+
+def test_a_late_burst_is_not_taken_for_lost_answers():
+    """A starved node: one read finds only part of the backlog answered; the next finds the
+    rest: no pair is moved to a newer SYNC."""
+    link, _ = _link()
+    numbers = [link.arm(0.0), link.arm(PERIOD)]
+    _pair(link, 1)
+    assert not link.wait_sample(numbers[1], 0.0)  # one lagging read
+    numbers.append(link.arm(2 * PERIOD))
+    _pair(link, 2)
+    _pair(link, 3)
+    assert link.wait_sample(numbers[2], 0.0)
+    assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (3, 2 * PERIOD)
+    assert link.syncs_unanswered == 0
 
 
 def test_a_pair_with_a_frame_missing_answers_its_sync_without_a_sample():

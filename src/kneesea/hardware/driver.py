@@ -753,4 +753,4 @@ class EposDrive:
         self._pending_sync = None
 
     def _new_link(self) -> DriveLink:
-        return DriveLink(self._clock, period_s=self._config.loop_period_s)
+        return DriveLink(self._clock)

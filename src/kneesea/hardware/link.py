@@ -12,17 +12,17 @@ each complete pair to the oldest of them, dated by that SYNC. A pair with a fram
 — a starved node answering a backlog of SYNCs in a burst — is thus dated by its own SYNC,
 never by a later one.
 
-A SYNC whose whole answer is lost would shift every later pair by one SYNC. The two cases
-look different on the wire: a backlog arrives in a burst and drains, while after a lost
-answer the pairs keep coming once per period and each finds an older SYNC still waiting.
-So when :data:`RESYNC_PAIRS` pairs in a row, each at least half a period after the one
-before, have found a newer SYNC outstanding behind the oldest, every SYNC but the newest is
-given up (``syncs_unanswered``) and the pair is the newest's. The pair in between is dated
-too early (older than it is: the safe side for the supervisor's checks). The case this rule
-cannot tell from a lost answer is a drive that answers every SYNC late by more than a
-period: its pairs are then taken for the newest SYNC's, as fresh (the supervisor's checks on
-the measurements must catch a drive that lags, as without a SYNC counter they always had
-to).
+A SYNC whose whole answer is lost would shift every later pair by one SYNC: each read would
+find its own SYNC unanswered while a pair did come, taken for an older SYNC's. A starved
+node answering a backlog does that at most once (its burst drains), so when
+:data:`RESYNC_READS` reads in a row are like that, the newest pair is taken for the newest
+SYNC's and every SYNC before it is given up (``syncs_unanswered``). The read in between
+returns a sample dated too early (older than it is: the safe side for the supervisor's
+checks). The case this cannot tell from a lost answer is a drive that answers every SYNC
+late by more than a period: its pairs are then taken for the newest SYNC's, as fresh (the
+supervisor's checks on the measurements must catch a drive that lags, as without a SYNC
+counter they always had to). The rule counts reads and pairs, not time, so it behaves the
+same on a simulated clock.
 """
 
 from __future__ import annotations
@@ -39,14 +39,14 @@ from kneesea.hal.epos.emcy import ERRORS_CLEARED, EmcyMessage, decode_emcy, pars
 from kneesea.hal.epos.od import NmtState
 from kneesea.hardware.pdo import STATUS_TPDO, VELOCITY_TPDO
 
-__all__ = ["RESYNC_PAIRS", "DriveLink", "LinkSnapshot"]
+__all__ = ["RESYNC_READS", "DriveLink", "LinkSnapshot"]
 
 _STATUS_BIT = 1
 _VELOCITY_BIT = 2
 _ALL_TPDOS = _STATUS_BIT | _VELOCITY_BIT
 _EMCY_LOG_LENGTH = 64
-RESYNC_PAIRS = 2
-"""Regularly spaced pairs in a row that found a newer SYNC outstanding: the older are lost."""
+RESYNC_READS = 2
+"""Reads in a row that found their SYNC unanswered though a pair came: the older are lost."""
 
 
 @dataclass(frozen=True)
@@ -87,15 +87,13 @@ class DriveLink:
     ----------
     clock
         Host clock (s).
-    period_s
-        The SYNC period (s); pairs closer than half of it are a burst (module docstring).
     """
 
-    def __init__(self, clock: Callable[[], float], period_s: float = 0.0) -> None:
+    def __init__(self, clock: Callable[[], float]) -> None:
         self._clock = clock
-        self._spacing_s = 0.5 * period_s
-        self._last_pair_s = -float("inf")
-        self._backlog_pairs = 0
+        self._pairs_since_read = 0
+        """Complete pairs matched since the last :meth:`wait_sample`."""
+        self._lagging_reads = 0
         self._cond = threading.Condition()
         self._partial = 0
         self._partial_values = (0, 0, 0, 0)
@@ -152,7 +150,21 @@ class DriveLink:
         it or a newer SYNC (the snapshot then holds the newest answered sample)."""
         with self._cond:
             self._cond.wait_for(lambda: self._settled >= number, timeout=timeout_s)
-            return self._answered >= number
+            came, self._pairs_since_read = self._pairs_since_read, 0
+            if self._answered >= number or not came:
+                self._lagging_reads = 0
+                return self._answered >= number
+            self._lagging_reads += 1
+            if self._lagging_reads < RESYNC_READS:
+                return False
+            self._lagging_reads = 0
+            # Answers were lost: the newest pair is the newest SYNC's (module docstring); the
+            # SYNC it had been given to, and the ones up to this, are unanswered.
+            while self._outstanding and self._outstanding[0][0] <= number:
+                self._sample_sync_s = self._outstanding.popleft()[1]
+                self.syncs_unanswered += 1
+            self._answered = self._settled = number
+            return True
 
     def heartbeat_silence_s(self) -> float:
         """Time since the drive's last heartbeat (or since :meth:`start`) (s)."""
@@ -216,17 +228,6 @@ class DriveLink:
         self._partial = 0
         now = self._clock()
         pending = self._outstanding
-        regular = now - self._last_pair_s >= self._spacing_s * (1.0 - 1e-9)
-        self._last_pair_s = now
-        if len(pending) < 2:
-            self._backlog_pairs = 0
-        elif regular:
-            self._backlog_pairs += 1
-            if self._backlog_pairs >= RESYNC_PAIRS:  # the older answers were lost
-                while len(pending) > 1:
-                    self._settled = pending.popleft()[0]
-                    self.syncs_unanswered += 1
-                self._backlog_pairs = 0
         if not pending:
             self.pairs_unmatched += complete
             return
@@ -234,6 +235,7 @@ class DriveLink:
         self._settled = number
         if complete:
             self._answered = number
+            self._pairs_since_read += 1
             self._values = self._partial_values
             self._sample_s = now
             self._sample_sync_s = sync_s
