@@ -1,9 +1,14 @@
 """Benchmark of the runtime: compute per cycle, and the rate achievable over the simulated bus.
 
-1. ``runtime.cycle_compute_*`` — wall time of one control cycle's own work (sensor
+1. ``runtime.cycle_compute_s`` — median wall time of one control cycle's own work (sensor
    conversion, the mode, the supervisor, the H∞ torque loop, the output guard and the
-   telemetry row), against a drive whose calls cost nothing; and of its parts. The anchor is
-   the 200 Hz period, so ``ratio`` is how many such cycles fit in one period.
+   telemetry row), the drive's calls excluded, with the runtime on the simulated orthosis
+   (:class:`~kneesea.sim.plant_drive.PlantDrive`, lock-step) in variable impedance along a
+   gait, so every part does real work and no safe stop is latched;
+   ``runtime.cycle_compute_without_supervisor_s`` the same without the supervisor's rules,
+   and ``runtime.cycle_part_<part>_s`` the median of each part (each call timed by a thin
+   wrapper, about 0.2 µs). The anchor is the 200 Hz period, so ``ratio`` is how many such
+   cycles fit in one period.
 2. ``runtime.sim_bus_period_*hz`` — the mean period actually achieved by the real-time loop
    (``MonotonicClock``) driving the simulated EPOS over CAN (its own process, UDP-multicast
    bus) at 200 Hz, 500 Hz and 1 kHz, for a few seconds in zero-torque mode; the anchor is the
@@ -35,8 +40,6 @@ from kneesea.runtime import (
 )
 from kneesea.runtime.clock import MonotonicClock
 from kneesea.runtime.sensors import SensorModel
-from kneesea.safety import Command, CommandKind, SafetyFeedback, SafetyLimits, check, check_output
-from kneesea.safety import initial_state as sup_initial
 
 __all__ = ["run"]
 
@@ -89,59 +92,141 @@ def _median_per_call(fn, n: int) -> float:
     return float(np.median(times))
 
 
-def _compute_records() -> list[dict]:
+class _Timed:
+    """Wraps a callable; keeps the wall time of each call of the current cycle."""
+
+    def __init__(self, fn, sink: list[float]) -> None:
+        self.fn = fn
+        self.sink = sink
+
+    def __call__(self, *args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.sink[-1] += time.perf_counter() - t0
+
+
+class _TimedLoop:
+    """A torque loop whose ``step`` is timed (everything else is the loop's)."""
+
+    def __init__(self, loop, sink: list[float]) -> None:
+        self._loop = loop
+        self.step = _Timed(loop.step, sink)
+
+    def __getattr__(self, name):
+        return getattr(self._loop, name)
+
+
+PARTS = ("drive", "sensors", "mode", "supervisor", "guard", "torque_loop", "telemetry")
+
+
+def _walking_runtime(telemetry):
+    """The runtime on the simulated orthosis (PlantDrive, lock-step) in variable impedance
+    along a person's gait: every part of a cycle does real work."""
+    from kneesea.control.gait_phase import KneeAnglePhaseDetector
+    from kneesea.control.trajectory import normal_gait
+    from kneesea.control.variable_impedance import ImpedanceSchedule
+    from kneesea.experiments.config import ExperimentConfig
+    from kneesea.model.gait import gait_trajectory
+    from kneesea.runtime.modes import VariableImpedanceMode
+    from kneesea.sim.loads import HumanLeg
+    from kneesea.sim.plant_drive import PlantDrive
+    from kneesea.sim.signals import SampledSignal
+
+    cfg_e = ExperimentConfig()
+    rate = 200.0
+    t = np.arange(int(60 * rate)) / rate
+    gait = gait_trajectory(cycle_duration_s=2.2, body_mass_kg=cfg_e.people.body_mass_kg)
+    load = HumanLeg(
+        leg=cfg_e.people.leg,
+        human=cfg_e.people.walking,
+        trajectory=SampledSignal(np.asarray(gait.angle_rad(t)), rate),
+    )
+    clk = SimulatedClock()
+    sea = paper_sea(3)
+    drive = PlantDrive.build(sea, load, paper_control_loop(), clk, seed=1)
+    loop = _hinf_loop(rate)
+    cfg = RuntimeConfig(sensors=SensorModel.from_sea(sea), blend_s=0.0)
+    rt = Runtime(drive, clk, loop, cfg, telemetry=telemetry, zeros=Zeros(referenced=True))
+    mode = VariableImpedanceMode(ImpedanceSchedule(), normal_gait(), KneeAnglePhaseDetector())
+    return rt, clk, mode
+
+
+def _cycle_parts(cycles: int = 2000) -> dict[str, float]:
+    """Median time (s) per cycle of each part of the runtime's cycle, and of the whole loop
+    iteration without the drive's calls (the plant's integration is the drive's work)."""
     import tempfile
     from pathlib import Path
 
-    loop = _hinf_loop(200.0)
-    clk = SimulatedClock()
-    drive = _FreeDrive(clk)
-    cfg = RuntimeConfig(sensors=SensorModel.from_sea(paper_sea(3)))
-    tmp = Path(tempfile.mkdtemp()) / "log"
-    writer = TelemetryWriter(tmp, config=cfg.as_dict())
+    import kneesea.runtime.runtime as rtmod
+
+    times: dict[str, list[float]] = {p: [] for p in PARTS}
+    marks: list[float] = []
+    writer = TelemetryWriter(Path(tempfile.mkdtemp()) / "log", config={})
     writer.open()
-    rt = Runtime(drive, clk, loop, cfg, telemetry=writer, zeros=Zeros(referenced=True))
-    rt.run(2.0, mode=ZeroTorqueMode())  # warm up: 400 cycles
-    n = 2000
-    t0 = time.perf_counter()
-    rt.run(n * PERIOD_200)
-    cycle = (time.perf_counter() - t0) / n
-    writer.close()
+    rt, clk, mode = _walking_runtime(writer)
+    rt.run(1.0, mode=mode)  # warm up; the torque loop runs, no stop is latched
+    assert not rt.supervisor_state.is_latched, rt._events
+    saved = (rtmod.check, rtmod.check_output, rtmod.step)
+    drive = rt.drive
+    timed_drive = type("TimedDrive", (), {})()
+    for name in ("enable", "disable", "quick_stop", "fault_reset", "close"):
+        setattr(timed_drive, name, getattr(drive, name))
+    timed_drive.read_feedback = _Timed(drive.read_feedback, times["drive"])
+    timed_drive.send_velocity = _Timed(drive.send_velocity, times["drive"])
+    rt.drive = timed_drive
+    rt._estimator.step = _Timed(rt._estimator.step, times["sensors"])
+    rt.torque_loop = _TimedLoop(rt.torque_loop, times["torque_loop"])
+    sink = type("TimedSink", (), {})()
+    sink.append = _Timed(writer.append, times["telemetry"])
+    rt.telemetry = sink
+    sleep = clk.sleep_until_ns
 
-    state = loop.initial_state()
-    t_loop = _median_per_call(lambda: loop.step(state, 1.0, 0.1, 0.0), 2000)
-    lim = SafetyLimits()
-    fb = SafetyFeedback(
-        time_s=1.0,
-        sample_time_s=1.0,
-        period_s=PERIOD_200,
-        drive_state=DriveState.ENABLED,
-        motor_angle_rad=0.0,
-        knee_angle_rad=0.3,
-        deflection_rad=0.0,
-        current_a=0.2,
-        motor_velocity_rad_s=0.0,
-    )
-    s0 = sup_initial()
-    _, s1 = check(fb, Command(CommandKind.TORQUE, 0.0), s0, lim)
-    fb2 = dataclasses.replace(fb, time_s=1.005, sample_time_s=1.005)
+    def mark(t_ns: int) -> None:  # one call per loop iteration: the cycle boundary
+        marks.append(time.perf_counter())
+        for p in PARTS:
+            times[p].append(0.0)
+        sleep(t_ns)
 
-    def sup() -> None:
-        _, s = check(fb2, Command(CommandKind.TORQUE, 1.0), s1, lim)
-        check_output(10.0, s, lim, 1.005)
+    clk.sleep_until_ns = mark
+    rtmod.step = _Timed(saved[2], times["mode"])
+    rtmod.check = _Timed(saved[0], times["supervisor"])
+    rtmod.check_output = _Timed(saved[1], times["guard"])
+    try:
+        gc.collect()
+        rt.run(cycles * PERIOD_200)
+    finally:
+        rtmod.check, rtmod.check_output, rtmod.step = saved
+        clk.sleep_until_ns = sleep
+        writer.close()
+    assert not rt.supervisor_state.is_latched, rt._events
+    k = len(marks) - 1  # full iterations between marks
+    it = np.diff(np.asarray(marks))
+    own = it - np.asarray(times["drive"][:k])
+    sup = np.asarray(times["supervisor"][:k]) + np.asarray(times["guard"][:k])
+    out = {p: float(np.median(times[p][:k])) for p in PARTS}
+    out["own"] = float(np.median(own))
+    out["own_without_supervisor"] = float(np.median(own - sup))
+    return out
 
-    t_sup = _median_per_call(sup, 2000)
-    w2 = TelemetryWriter(Path(tempfile.mkdtemp()) / "log", config={}, flush_interval_s=1e9)
-    w2.open()
-    row = {"t_s": 0.0, "cycle": 0, "mode": "zero-torque", "verdict": "ok", "knee_angle_rad": 0.1}
-    t_log = _median_per_call(lambda: w2.append(row), 2000)
-    w2.close()
-    return [
-        record("runtime.cycle_compute_s", cycle, "s", anchor_value=PERIOD_200),
-        record("runtime.torque_loop_step_s", t_loop, "s", anchor_value=PERIOD_200),
-        record("runtime.supervisor_check_s", t_sup, "s", anchor_value=PERIOD_200),
-        record("runtime.telemetry_append_s", t_log, "s", anchor_value=PERIOD_200),
+
+def _compute_records() -> list[dict]:
+    """The runtime's own work per cycle, by part (see the module docstring)."""
+    parts = _cycle_parts()
+    recs = [
+        record("runtime.cycle_compute_s", parts["own"], "s", anchor_value=PERIOD_200),
+        record(
+            "runtime.cycle_compute_without_supervisor_s",
+            parts["own_without_supervisor"],
+            "s",
+            anchor_value=PERIOD_200,
+        ),
     ]
+    for p in ("sensors", "mode", "supervisor", "guard", "torque_loop", "telemetry"):
+        recs.append(record(f"runtime.cycle_part_{p}_s", parts[p], "s", anchor_value=PERIOD_200))
+    recs.append(record("runtime.cycle_drive_calls_s", parts["drive"], "s"))
+    return recs
 
 
 def _bus_records(duration_s: float = 4.0) -> list[dict]:

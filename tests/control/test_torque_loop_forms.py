@@ -88,7 +88,7 @@ def test_step_flat_is_the_state_space_step():
     x = rng.normal(size=3)
     u = rng.normal(size=4)
     xn = [0.0] * 3
-    y = step_flat(f.a, f.b, f.c, f.d, 3, 4, tuple(x), tuple(u), xn)
+    y = step_flat(f.a, f.b, f.c, f.d, tuple(x), tuple(u), xn)
     x_ref, y_ref = sys.step(x, u)
     np.testing.assert_allclose(xn, x_ref, rtol=1e-14)
     assert y == pytest.approx(float(y_ref[0]), rel=1e-14)

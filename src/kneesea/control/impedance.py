@@ -18,7 +18,7 @@ from kneesea.model import ranges
 from kneesea.model.params import si
 from kneesea.model.validation import Validated
 
-__all__ = ["ImpedanceLaw"]
+__all__ = ["ImpedanceLaw", "impedance_torque"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -36,6 +36,17 @@ class ImpedanceLaw(Validated):
         self, *, theta_d: float, omega_d: float, theta: float, omega: float
     ) -> float:
         """τ_l^d (N m) for desired/actual angle (rad) and velocity (rad/s) of the output."""
-        return self.stiffness_nm_per_rad * (theta_d - theta) + self.damping_nm_s_per_rad * (
-            omega_d - omega
+        return impedance_torque(
+            self.stiffness_nm_per_rad, self.damping_nm_s_per_rad, theta_d, omega_d, theta, omega
         )
+
+
+def impedance_torque(
+    stiffness: float, damping: float, theta_d: float, omega_d: float, theta: float, omega: float
+) -> float:
+    """Eq. (17), k_v (θ_d − θ) + b_v (θ̇_d − θ̇) (N m): the one implementation of the law.
+
+    The runtime's modes and :meth:`ImpedanceLaw.desired_torque` call it; the compiled kernel
+    compiles it (its stiffness and damping per sample being the modes' exported tables).
+    """
+    return stiffness * (theta_d - theta) + damping * (omega_d - omega)

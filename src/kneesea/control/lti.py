@@ -24,12 +24,14 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["DiscreteStateSpace", "FlatStateSpace", "series", "step_flat"]
+__all__ = ["DiscreteStateSpace", "FlatStateSpace", "rest_state_gain", "series", "step_flat"]
 
 FloatArray = NDArray[np.float64]
 Vector = Sequence[float] | FloatArray
 """Numbers in a row: tuples or lists in the runtime, arrays in the compiled kernel."""
 MutableVector = MutableSequence[float] | FloatArray
+Rows = Sequence[Sequence[float]] | FloatArray
+"""A matrix row by row: tuples of tuples in the runtime, a 2-D array in the kernel."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,8 +103,8 @@ class DiscreteStateSpace:
         return FlatStateSpace(
             n_states=self.n_states,
             n_inputs=self.n_inputs,
-            a=tuple(float(v) for v in self.a.ravel()),
-            b=tuple(float(v) for v in self.b.ravel()),
+            a=tuple(tuple(float(v) for v in row) for row in self.a),
+            b=tuple(tuple(float(v) for v in row) for row in self.b),
             c=tuple(float(v) for v in self.c.ravel()),
             d=tuple(float(v) for v in self.d.ravel()),
         )
@@ -164,37 +166,36 @@ class DiscreteStateSpace:
 
 @dataclass(frozen=True)
 class FlatStateSpace:
-    """A single-output :class:`DiscreteStateSpace` as flat row-major tuples of floats.
+    """A single-output :class:`DiscreteStateSpace` as tuples of floats, row by row.
 
     The form in which both engines step a controller or filter with :func:`step_flat`: the
     runtime with these tuples, the compiled kernel with the same numbers as arrays
-    (:meth:`arrays`). ``a`` holds n·n entries, ``b`` n·m, ``c`` n and ``d`` m.
+    (:meth:`arrays`). ``a`` holds n rows of n, ``b`` n rows of m, ``c`` n and ``d`` m numbers.
     """
 
     n_states: int
     n_inputs: int
-    a: tuple[float, ...]
-    b: tuple[float, ...]
+    a: tuple[tuple[float, ...], ...]
+    b: tuple[tuple[float, ...], ...]
     c: tuple[float, ...]
     d: tuple[float, ...]
 
     def arrays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """(a, b, c, d) as contiguous 1-D float arrays (for the compiled kernel)."""
+        """(a, b, c, d) as contiguous float arrays of shapes (n, n), (n, m), (n,), (m,)."""
+        n, m = self.n_states, self.n_inputs
         return (
-            np.array(self.a, dtype=np.float64),
-            np.array(self.b, dtype=np.float64),
-            np.array(self.c, dtype=np.float64),
-            np.array(self.d, dtype=np.float64),
+            np.array(self.a, dtype=np.float64).reshape(n, n),
+            np.array(self.b, dtype=np.float64).reshape(n, m),
+            np.array(self.c, dtype=np.float64).reshape(n),
+            np.array(self.d, dtype=np.float64).reshape(m),
         )
 
 
 def step_flat(
-    a: Vector,
-    b: Vector,
+    a: Rows,
+    b: Rows,
     c: Vector,
     d: Vector,
-    n: int,
-    m: int,
     x: Vector,
     u: Vector,
     x_next: MutableVector,
@@ -204,25 +205,39 @@ def step_flat(
 
     This is the one implementation of a controller or filter step: the runtime calls it with
     tuples and lists, the compiled kernel (:mod:`kneesea.sim.kernel`) compiles this very
-    function and calls it with arrays. The sums run inputs first, then states, left to right,
-    so a zero entry adds an exact zero (the error form below runs bit for bit as the SISO
-    controller it came from). ``m`` ≥ 1.
+    function and calls it with arrays. Each sum runs inputs first, then states, left to right,
+    from −0 (which adds nothing, not even to a −0), so an exact zero entry adds an exact zero:
+    the error form of :mod:`kneesea.control.torque_loop` runs bit for bit as the SISO
+    controller it came from.
     """
-    y = d[0] * u[0]
-    for j in range(1, m):
-        y += d[j] * u[j]
-    for i in range(n):
-        y += c[i] * x[i]
-    for i in range(n):
-        row = i * m
-        acc = b[row] * u[0]
-        for j in range(1, m):
-            acc += b[row + j] * u[j]
-        row = i * n
-        for j in range(n):
-            acc += a[row + j] * x[j]
+    # zip without strict=: numba, which compiles this, has no such argument
+    y = -0.0
+    for dj, uj in zip(d, u):  # noqa: B905
+        y += dj * uj
+    for ci, xi in zip(c, x):  # noqa: B905
+        y += ci * xi
+    for i, (arow, brow) in enumerate(zip(a, b)):  # noqa: B905
+        acc = -0.0
+        for bj, uj in zip(brow, u):  # noqa: B905
+            acc += bj * uj
+        for aj, xj in zip(arow, x):  # noqa: B905
+            acc += aj * xj
         x_next[i] = acc
     return y
+
+
+def rest_state_gain(sys: DiscreteStateSpace) -> tuple[float, ...]:
+    """g with x = g u the state at rest under a constant scalar input u (a SISO filter's
+    bumpless start): both engines start a filter at ``g[i] * u``, so they start alike.
+
+    Raises
+    ------
+    ValueError
+        If the system is not single-input or has a pole at z = 1.
+    """
+    if sys.n_inputs != 1:
+        raise ValueError(f"rest_state_gain needs one input; this system has {sys.n_inputs}")
+    return tuple(float(v) for v in sys.steady_state([1.0]))
 
 
 def series(first: DiscreteStateSpace, second: DiscreteStateSpace) -> DiscreteStateSpace:

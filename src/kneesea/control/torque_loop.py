@@ -43,6 +43,7 @@ from kneesea.control.lti import (
     DiscreteStateSpace,
     FlatStateSpace,
     MutableVector,
+    Rows,
     Vector,
     step_flat,
 )
@@ -163,16 +164,14 @@ class TorqueLoopTables:
 
 
 def torque_loop_cycle(
-    ka: Vector,
-    kb: Vector,
+    ka: Rows,
+    kb: Rows,
     kc: Vector,
     kd: Vector,
-    nk: int,
-    fa: Vector,
-    fb: Vector,
+    fa: Rows,
+    fb: Rows,
     fc: Vector,
     fd: Vector,
-    nf: int,
     lower: Vector,
     slope: Vector,
     offset: Vector,
@@ -201,9 +200,9 @@ def torque_loop_cycle(
     theta_ww = theta_m / gear
     delta = theta_m / gear - theta_l
     tau = piecewise_linear(lower, slope, offset, delta)
-    tau_f = step_flat(fa, fb, fc, fd, nf, 1, xf, (tau,), xf_next)
+    tau_f = step_flat(fa, fb, fc, fd, xf, (tau,), xf_next)
     u = (tau_d - tau_f, tau_f, theta_l, theta_ww)
-    raw = step_flat(ka, kb, kc, kd, nk, 4, xc, u, xc_next)
+    raw = step_flat(ka, kb, kc, kd, xc, u, xc_next)
     cmd = min(max(raw, -clamp), clamp)
     return cmd, raw, tau, tau_f, delta
 
@@ -321,7 +320,7 @@ class TorqueLoop:
         t = self._tables
         c, f, e = t.controller, t.torque_filter, t.estimator
         return (
-            c.a, c.b, c.c, c.d, c.n_states, f.a, f.b, f.c, f.d, f.n_states,
+            c.a, c.b, c.c, c.d, f.a, f.b, f.c, f.d,
             e.lower, e.slope, e.offset, t.gear_ratio, t.clamp_rad_s,
         )  # fmt: skip
 
@@ -340,31 +339,12 @@ class TorqueLoop:
         """One cycle. Pure: returns the next state and what was computed."""
         xc = [0.0] * len(state.controller)
         xf = [0.0] * len(state.torque_filter)
-        ka, kb, kc, kd, nk, fa, fb, fc, fd, nf, lower, slope, offset, gear, clamp = self._args
+        ka, kb, kc, kd, fa, fb, fc, fd, lower, slope, offset, gear, clamp = self._args
         cmd, raw, tau, tau_f, delta = torque_loop_cycle(
-            ka,
-            kb,
-            kc,
-            kd,
-            nk,
-            fa,
-            fb,
-            fc,
-            fd,
-            nf,
-            lower,
-            slope,
-            offset,
-            gear,
-            clamp,
-            state.controller,
-            state.torque_filter,
-            xc,
-            xf,
-            torque_reference_nm,
-            motor_angle_rad,
-            output_angle_rad,
-        )
+            ka, kb, kc, kd, fa, fb, fc, fd, lower, slope, offset, gear, clamp,
+            state.controller, state.torque_filter, xc, xf,
+            torque_reference_nm, motor_angle_rad, output_angle_rad,
+        )  # fmt: skip
         return TorqueLoopState(tuple(xc), tuple(xf)), TorqueLoopOutput(
             motor_velocity_command_rad_s=cmd,
             unclamped_command_rad_s=raw,

@@ -104,15 +104,21 @@ class FourierTrajectory:
         if not self.coefficients_rad:
             raise ValueError("FourierTrajectory.coefficients_rad must not be empty")
 
+    @functools.cached_property
+    def _harmonics(self) -> tuple[tuple[float, float, float], ...]:
+        """(k w, a_k, b_k) for k ≥ 1, w = 2π/T."""
+        w = 2.0 * math.pi / self.cycle_s
+        return tuple((k * w, a, b) for k, (a, b) in enumerate(self.coefficients_rad[1:], start=1))
+
     def at(self, time_s: float) -> TrajectoryPoint:
         """Angle and its exact time derivative."""
-        w = 2.0 * math.pi / self.cycle_s
         angle = self.coefficients_rad[0][0]
         vel = 0.0
-        for k, (a, b) in enumerate(self.coefficients_rad[1:], start=1):
-            c, s = math.cos(k * w * time_s), math.sin(k * w * time_s)
+        cos, sin = math.cos, math.sin
+        for kw, a, b in self._harmonics:
+            c, s = cos(kw * time_s), sin(kw * time_s)
             angle += a * c + b * s
-            vel += k * w * (-a * s + b * c)
+            vel += kw * (-a * s + b * c)
         return TrajectoryPoint(angle, vel)
 
     def phase(self, time_s: float) -> float:

@@ -74,15 +74,18 @@ class ImpedanceSchedule(Validated):
         self, state: ScheduleState, phase: GaitPhase, *, dt_s: float
     ) -> tuple[ScheduleState, ImpedanceLaw]:
         """Move towards the law of ``phase`` by one sample of ``dt_s`` (s)."""
-        goal = self.target(phase)
-        span_k = abs(self.stance.stiffness_nm_per_rad - self.swing.stiffness_nm_per_rad)
-        span_b = abs(self.stance.damping_nm_s_per_rad - self.swing.damping_nm_s_per_rad)
+        goal = self.stance if phase is GaitPhase.STANCE else self.swing
+        gk, gb = goal.stiffness_nm_per_rad, goal.damping_nm_s_per_rad
+        if state.stiffness_nm_per_rad == gk and state.damping_nm_s_per_rad == gb:
+            return state, goal  # on the phase's law: nothing moves (the common case)
         if self.transition_s <= 0.0:
-            k, b = goal.stiffness_nm_per_rad, goal.damping_nm_s_per_rad
+            k, b = gk, gb
         else:
+            span_k = abs(self.stance.stiffness_nm_per_rad - self.swing.stiffness_nm_per_rad)
+            span_b = abs(self.stance.damping_nm_s_per_rad - self.swing.damping_nm_s_per_rad)
             frac = dt_s / self.transition_s
-            k = _toward(state.stiffness_nm_per_rad, goal.stiffness_nm_per_rad, span_k * frac)
-            b = _toward(state.damping_nm_s_per_rad, goal.damping_nm_s_per_rad, span_b * frac)
+            k = _toward(state.stiffness_nm_per_rad, gk, span_k * frac)
+            b = _toward(state.damping_nm_s_per_rad, gb, span_b * frac)
         law = ImpedanceLaw(stiffness_nm_per_rad=k, damping_nm_s_per_rad=b)
         return ScheduleState(k, b), law
 

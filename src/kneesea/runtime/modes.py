@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from kneesea.control.gait_phase import FootSwitchPhaseDetector, GaitPhase, KneeAnglePhaseDetector
-from kneesea.control.impedance import ImpedanceLaw
+from kneesea.control.impedance import ImpedanceLaw, impedance_torque
 from kneesea.control.trajectory import Trajectory
 from kneesea.control.variable_impedance import ImpedanceSchedule
 from kneesea.safety import Command, CommandKind
@@ -243,21 +243,15 @@ class TorqueMode:
         return state, ModeOutput(_torque(self.profile.torque_at(inp.time_s - state)))
 
 
-def _impedance(law: ImpedanceLaw, traj: Trajectory, inp: ModeInput) -> ModeOutput:
+def _impedance(
+    law: ImpedanceLaw, traj: Trajectory, inp: ModeInput, phase: GaitPhase | None = None
+) -> ModeOutput:
     p = traj.at(inp.time_s)
-    tau = law.desired_torque(
-        theta_d=p.angle_rad,
-        omega_d=p.velocity_rad_s,
-        theta=inp.knee_angle_rad,
-        omega=inp.knee_velocity_rad_s,
+    k, b = law.stiffness_nm_per_rad, law.damping_nm_s_per_rad
+    tau = impedance_torque(
+        k, b, p.angle_rad, p.velocity_rad_s, inp.knee_angle_rad, inp.knee_velocity_rad_s
     )
-    return ModeOutput(
-        _torque(tau),
-        p.angle_rad,
-        p.velocity_rad_s,
-        law.stiffness_nm_per_rad,
-        law.damping_nm_s_per_rad,
-    )
+    return ModeOutput(Command(CommandKind.TORQUE, tau), p.angle_rad, p.velocity_rad_s, k, b, phase)
 
 
 @dataclass(frozen=True)
@@ -361,13 +355,7 @@ class VariableImpedanceMode:
                 velocity_rad_s=inp.knee_velocity_rad_s,
             )
         sstate, law = self.schedule.step(state.schedule, phase, dt_s=inp.dt_s)
-        out = _impedance(law, self.trajectory, inp)
-        out = ModeOutput(
-            out.command,
-            out.desired_angle_rad,
-            out.desired_velocity_rad_s,
-            out.stiffness_nm_per_rad,
-            out.damping_nm_s_per_rad,
-            phase,
-        )
+        out = _impedance(law, self.trajectory, inp, phase)
+        if dstate is state.detector and sstate is state.schedule:
+            return state, out
         return VariableImpedanceState(dstate, sstate), out

@@ -20,10 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from kneesea.control.filters import velocity_filter
-from kneesea.control.lti import DiscreteStateSpace, FloatArray
+from kneesea.control.lti import DiscreteStateSpace, rest_state_gain, step_flat
 from kneesea.hal import DriveFeedback
 from kneesea.model.params import SEAParams, si
 from kneesea.model.validation import Finite, IntRange, Validated
@@ -113,7 +111,7 @@ class EstimatorState:
     """Zeros and the differentiator state."""
 
     zeros: Zeros
-    filter_state: FloatArray
+    filter_state: tuple[float, ...]
 
 
 class SensorEstimator:
@@ -125,16 +123,22 @@ class SensorEstimator:
         self._filter: DiscreteStateSpace = velocity_filter(
             min(model.velocity_cutoff_hz, 0.45 * rate_hz), rate_hz
         )
+        self._flat = self._filter.flat()
+        self._rest = rest_state_gain(self._filter)
+        self._rad_per_count_m = 2.0 * math.pi / model.motor_counts_per_rev
+        self._rad_per_count_l = 2.0 * math.pi / model.output_counts_per_rev
+
+    @property
+    def velocity_filter(self) -> DiscreteStateSpace:
+        """The knee-velocity differentiator (rad → rad/s) at ``rate_hz``."""
+        return self._filter
 
     def angles(self, feedback: DriveFeedback, zeros: Zeros) -> tuple[float, float]:
         """(motor angle, knee angle) in rad for ``feedback`` and ``zeros``."""
-        m = self.model
-        theta_m = (feedback.motor_position_counts - zeros.motor_counts) * (
-            2.0 * math.pi / m.motor_counts_per_rev
-        )
-        theta_l = (feedback.output_position_counts - zeros.output_counts) * (
-            2.0 * math.pi / m.output_counts_per_rev
-        ) + zeros.knee_angle_at_zero_rad
+        theta_m = (feedback.motor_position_counts - zeros.motor_counts) * self._rad_per_count_m
+        theta_l = (
+            feedback.output_position_counts - zeros.output_counts
+        ) * self._rad_per_count_l + zeros.knee_angle_at_zero_rad
         return theta_m, theta_l
 
     def initial_state(self, feedback: DriveFeedback, zeros: Zeros | None = None) -> EstimatorState:
@@ -144,18 +148,19 @@ class SensorEstimator:
             output_counts=feedback.output_position_counts,
         )
         _, theta_l = self.angles(feedback, z)
-        return EstimatorState(z, self._filter.steady_state(np.array([theta_l])))
+        return EstimatorState(z, tuple(g * theta_l for g in self._rest))
 
     def step(
         self, state: EstimatorState, feedback: DriveFeedback
     ) -> tuple[EstimatorState, Measurement]:
         """One sample. Pure."""
-        theta_m, theta_l = self.angles(feedback, state.zeros)
-        xf, y = self._filter.step(state.filter_state, np.array([theta_l]))
-        meas = Measurement(
-            motor_angle_rad=theta_m,
-            knee_angle_rad=theta_l,
-            knee_velocity_rad_s=float(y[0]),
-            deflection_rad=theta_m / self.model.gear_ratio - theta_l,
-        )
-        return EstimatorState(state.zeros, xf), meas
+        zeros = state.zeros
+        theta_m = (feedback.motor_position_counts - zeros.motor_counts) * self._rad_per_count_m
+        theta_l = (
+            feedback.output_position_counts - zeros.output_counts
+        ) * self._rad_per_count_l + zeros.knee_angle_at_zero_rad
+        f = self._flat
+        xn = [0.0] * f.n_states
+        w = step_flat(f.a, f.b, f.c, f.d, state.filter_state, (theta_l,), xn)
+        meas = Measurement(theta_m, theta_l, w, theta_m / self.model.gear_ratio - theta_l)
+        return EstimatorState(zeros, tuple(xn)), meas

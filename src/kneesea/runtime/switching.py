@@ -86,10 +86,10 @@ def step(running: Running, inp: ModeInput) -> tuple[Running, ModeOutput, float]:
     """One cycle: the new tree, the (blended) output and the incoming weight (1 when none)."""
     if isinstance(running, Active):
         state, out = running.mode.step(running.state, inp)
-        return replace(running, state=state), out, 1.0
+        return Active(running.mode, state), out, 1.0
     old, old_out, _ = step(running.old, inp)
     new_state, new_out = running.new.mode.step(running.new.state, inp)
-    new = replace(running.new, state=new_state)
+    new = Active(running.new.mode, new_state)
     w = blend_weight(inp.time_s - running.started_s, running.duration_s)
     if new_out.command.kind is not CommandKind.TORQUE:
         return new, new_out, 1.0

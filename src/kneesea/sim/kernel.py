@@ -647,6 +647,7 @@ def run_closed_loop(
     vb: Arr,
     vc: Arr,
     vd: Arr,
+    vrest: Arr,
     est_lower: Arr,
     est_slope: Arr,
     est_offset: Arr,
@@ -664,7 +665,8 @@ def run_closed_loop(
 
     ``ka``…``kd``, ``fa``…``fd``: the torque loop's controller and filter in the flat form of
     :class:`kneesea.control.torque_loop.TorqueLoopTables`; ``va``…``vd``: the velocity
-    filter's flat form; ``est_*``: the estimator's segments. Returns (status, sample, state):
+    filter's flat form and ``vrest`` its rest-state gain (it starts at rest at the first
+    measured angle); ``est_*``: the estimator's segments. Returns (status, sample, state):
     status 0 when done, 1 when the state ``state`` diverged in controller period ``sample``.
     """
     n_samples = out.shape[0]
@@ -693,6 +695,8 @@ def run_closed_loop(
     human = F[F_HUMAN] != 0
     has_prescribed = prescribed.size > 0
     two_pi = 2.0 * math.pi
+    rad_per_count_m = two_pi / cpr_m
+    rad_per_count_l = two_pi / cpr_l
     s, q, i_held, z_s, tick, clamped, i2t_tick, cut = _load_aux(x, aux)
     cur = aux[A_CURRENT]
     fine_k = 0
@@ -704,9 +708,9 @@ def run_closed_loop(
         theta_l = s[X_LOAD]
         cm = _counts(theta_m, cpr_m, phase_m)
         cl = _counts(theta_l, cpr_l, phase_l)
-        if quant:
-            meas_m = cm * two_pi / cpr_m
-            meas_l = cl * two_pi / cpr_l
+        if quant:  # counts × (2π/cpr), as the runtime's SensorEstimator converts them
+            meas_m = cm * rad_per_count_m
+            meas_l = cl * rad_per_count_l
         else:
             meas_m = theta_m
             meas_l = theta_l
@@ -731,11 +735,14 @@ def run_closed_loop(
                 theta_ref = ref0[k]
                 omega_filt = 0.0
                 if has_vfilter:
-                    omega_filt = step_flat(va, vb, vc, vd, nv, 1, xv, (meas_l,), xv_next)
+                    if k == 0:  # at rest at the first angle (the runtime's bumpless start)
+                        for i in range(nv):
+                            xv[i] = vrest[i] * meas_l
+                    omega_filt = step_flat(va, vb, vc, vd, xv, (meas_l,), xv_next)
                     xv, xv_next = xv_next, xv
                 tau_ref = stiff[k] * (theta_ref - meas_l) + damping * (ref1[k] - omega_filt)
             cmd, _raw, tau_meas, tau_filt, delta_meas = torque_loop_cycle(
-                ka, kb, kc, kd, nk, fa, fb, fc, fd, nf, est_lower, est_slope, est_offset,
+                ka, kb, kc, kd, fa, fb, fc, fd, est_lower, est_slope, est_offset,
                 gear, clamp, xc, xf, xc_next, xf_next, tau_ref, meas_m, meas_l,
             )  # fmt: skip
             xc, xc_next = xc_next, xc

@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneesea.control.filters import velocity_filter as make_velocity_filter
-from kneesea.control.lti import DiscreteStateSpace
+from kneesea.control.lti import DiscreteStateSpace, rest_state_gain
 from kneesea.control.torque_estimation import LinearSpring, PiecewiseLinear
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.model.params import ControlLoopParams, SEAParams
@@ -144,7 +144,7 @@ class Scenario:
 def _flat(sys: DiscreteStateSpace | None) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The flat arrays of ``sys`` (a system with no state and no input when ``None``)."""
     if sys is None:
-        return np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(1)
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros(0), np.zeros(1)
     return sys.flat().arrays()
 
 
@@ -289,6 +289,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
         ka, kb, kc, kd = _flat(None)
         fa, fb, fc, fd = _flat(None)
     va, vb, vc, vd = _flat(vf)
+    vrest = np.array(rest_state_gain(vf) if vf is not None else (), dtype=np.float64)
     est_lower, est_slope, est_offset = (
         np.array(v, dtype=np.float64) for v in (est.lower, est.slope, est.offset)
     )
@@ -296,7 +297,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
     fine = np.empty((n * n_sub if opts.record_fine else 0, K.N_FINE_OUT))
     status, k_bad, state = K.run_closed_loop(
         x, aux, model.params, model.flags, model.mats, kind, cf,
-        ka, kb, kc, kd, fa, fb, fc, fd, va, vb, vc, vd, est_lower, est_slope, est_offset,
+        ka, kb, kc, kd, fa, fb, fc, fd, va, vb, vc, vd, vrest, est_lower, est_slope, est_offset,
         ref0, ref1, stiff, pres, th_h, thd_h, tau_h, out, fine,
     )  # fmt: skip
     if status != 0:
