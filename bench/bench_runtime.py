@@ -118,6 +118,22 @@ class _TimedLoop:
         return getattr(self._loop, name)
 
 
+class _TimedSupervisor:
+    """The run's supervisor with its ``check`` (the rules) and ``check_output`` (the output
+    guard) timed; everything else, the state included, is the supervisor's own."""
+
+    def __init__(self, sup, rules: list[float], guard: list[float]) -> None:
+        object.__setattr__(self, "_sup", sup)
+        object.__setattr__(self, "check", _Timed(sup.check, rules))
+        object.__setattr__(self, "check_output", _Timed(sup.check_output, guard))
+
+    def __getattr__(self, name):
+        return getattr(self._sup, name)
+
+    def __setattr__(self, name, value) -> None:
+        setattr(self._sup, name, value)
+
+
 PARTS = ("drive", "sensors", "mode", "supervisor", "guard", "torque_loop", "telemetry")
 
 
@@ -168,7 +184,8 @@ def _cycle_parts(cycles: int = 2000) -> dict[str, float]:
     rt, clk, mode = _walking_runtime(writer)
     rt.run(1.0, mode=mode)  # warm up; the torque loop runs, no stop is latched
     assert not rt.supervisor_state.is_latched, rt._events
-    saved = (rtmod.check, rtmod.check_output, rtmod.step)
+    saved = rtmod.step
+    rt._supervisor = _TimedSupervisor(rt._supervisor, times["supervisor"], times["guard"])
     drive = rt.drive
     timed_drive = type("TimedDrive", (), {})()
     for name in ("enable", "disable", "quick_stop", "fault_reset", "close"):
@@ -190,14 +207,12 @@ def _cycle_parts(cycles: int = 2000) -> dict[str, float]:
         sleep(t_ns)
 
     clk.sleep_until_ns = mark
-    rtmod.step = _Timed(saved[2], times["mode"])
-    rtmod.check = _Timed(saved[0], times["supervisor"])
-    rtmod.check_output = _Timed(saved[1], times["guard"])
+    rtmod.step = _Timed(saved, times["mode"])
     try:
         gc.collect()
         rt.run(cycles * PERIOD_200)
     finally:
-        rtmod.check, rtmod.check_output, rtmod.step = saved
+        rtmod.step = saved
         clk.sleep_until_ns = sleep
         writer.close()
     assert not rt.supervisor_state.is_latched, rt._events
