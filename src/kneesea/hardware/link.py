@@ -3,6 +3,26 @@
 :class:`DriveLink` is updated by network callbacks on python-canopen's notifier thread and read
 by the control loop; all its state sits behind one condition variable. It also tells the
 cycle when both TPDOs of a SYNC have arrived. Time stamps come from the injected clock.
+
+**Matching answers to SYNCs.** An EPOS SYNC carries no counter, but the drive answers each
+SYNC with its TPDO pair (TPDO1 then TPDO2) in order, and CAN keeps that order. So the link
+keeps the SYNCs sent and not yet answered (:meth:`DriveLink.arm` numbers them) and gives
+each complete pair to the oldest of them, dated by that SYNC. A pair with a frame missing
+(a TPDO1 after a TPDO1, or a TPDO2 alone) answers its SYNC without a sample. A late answer
+— a starved node answering a backlog of SYNCs in a burst — is thus dated by its own SYNC,
+never by a later one.
+
+A SYNC whose whole answer is lost would shift every later pair by one SYNC: each read would
+find its own SYNC unanswered while a pair did come, taken for an older SYNC's. A starved
+node answering a backlog does that at most once (its burst drains), so when
+:data:`RESYNC_READS` reads in a row are like that, the newest pair is taken for the newest
+SYNC's and every SYNC before it is given up (``syncs_unanswered``). The read in between
+returns a sample dated too early (older than it is: the safe side for the supervisor's
+checks). The case this cannot tell from a lost answer is a drive that answers every SYNC
+late by more than a period: its pairs are then taken for the newest SYNC's, as fresh (the
+supervisor's checks on the measurements must catch a drive that lags, as without a SYNC
+counter they always had to). The rule counts reads and pairs, not time, so it behaves the
+same on a simulated clock.
 """
 
 from __future__ import annotations
@@ -19,12 +39,14 @@ from kneesea.hal.epos.emcy import ERRORS_CLEARED, EmcyMessage, decode_emcy, pars
 from kneesea.hal.epos.od import NmtState
 from kneesea.hardware.pdo import STATUS_TPDO, VELOCITY_TPDO
 
-__all__ = ["DriveLink", "LinkSnapshot"]
+__all__ = ["RESYNC_READS", "DriveLink", "LinkSnapshot"]
 
 _STATUS_BIT = 1
 _VELOCITY_BIT = 2
 _ALL_TPDOS = _STATUS_BIT | _VELOCITY_BIT
 _EMCY_LOG_LENGTH = 64
+RESYNC_READS = 2
+"""Reads in a row that found their SYNC unanswered though a pair came: the older are lost."""
 
 
 @dataclass(frozen=True)
@@ -69,9 +91,23 @@ class DriveLink:
 
     def __init__(self, clock: Callable[[], float]) -> None:
         self._clock = clock
+        self._pairs_since_read = 0
+        """Complete pairs matched since the last :meth:`wait_sample`."""
+        self._lagging_reads = 0
         self._cond = threading.Condition()
-        self._fresh = 0
-        self._complete_s = 0.0
+        self._partial = 0
+        self._partial_values = (0, 0, 0, 0)
+        self._outstanding: deque[tuple[int, float]] = deque()  # (number, clock s) of SYNCs
+        self._sent = 0
+        """SYNCs numbered by :meth:`arm`."""
+        self._settled = 0
+        """The newest SYNC answered or given up (SYNCs settle in order)."""
+        self._answered = 0
+        """The newest SYNC answered by a complete pair."""
+        self.pairs_unmatched = 0
+        """Complete pairs that came with no SYNC outstanding (another master's SYNC)."""
+        self.syncs_unanswered = 0
+        """SYNCs given up: answer lost or incomplete."""
         self._sample_s = 0.0
         self._sample_sync_s = 0.0
         self._values = (0, 0, 0, 0)  # statusword, counts, mA, rpm
@@ -102,19 +138,33 @@ class DriveLink:
 
     # -- the cycle ----------------------------------------------------------------------------
 
-    def arm(self) -> None:
-        """Before a SYNC: wait for a new pair of TPDOs."""
+    def arm(self, sync_s: float) -> int:
+        """Just before a SYNC is sent at ``sync_s`` (host clock): its number (1, 2, …)."""
         with self._cond:
-            self._fresh = 0
+            self._sent += 1
+            self._outstanding.append((self._sent, sync_s))
+            return self._sent
 
-    def wait_sample(self, sync_s: float, timeout_s: float) -> bool:
-        """Wait (wall time) for both TPDOs of the SYNC sent at ``sync_s``; True if they came."""
+    def wait_sample(self, number: int, timeout_s: float) -> bool:
+        """Wait (wall time) until SYNC ``number`` is settled; True if a complete pair answered
+        it or a newer SYNC (the snapshot then holds the newest answered sample)."""
         with self._cond:
-            complete = self._cond.wait_for(lambda: self._fresh == _ALL_TPDOS, timeout=timeout_s)
-            if complete:
-                self._sample_s = self._complete_s
-                self._sample_sync_s = sync_s
-            return complete
+            self._cond.wait_for(lambda: self._settled >= number, timeout=timeout_s)
+            came, self._pairs_since_read = self._pairs_since_read, 0
+            if self._answered >= number or not came:
+                self._lagging_reads = 0
+                return self._answered >= number
+            self._lagging_reads += 1
+            if self._lagging_reads < RESYNC_READS:
+                return False
+            self._lagging_reads = 0
+            # Answers were lost: the newest pair is the newest SYNC's (module docstring); the
+            # SYNC it had been given to, and the ones up to this, are unanswered.
+            while self._outstanding and self._outstanding[0][0] <= number:
+                self._sample_sync_s = self._outstanding.popleft()[1]
+                self.syncs_unanswered += 1
+            self._answered = self._settled = number
+            return True
 
     def heartbeat_silence_s(self) -> float:
         """Time since the drive's last heartbeat (or since :meth:`start`) (s)."""
@@ -157,8 +207,10 @@ class DriveLink:
         except struct.error:
             return
         with self._cond:
-            self._values = (statusword, position, current, self._values[3])
-            self._mark_fresh(_STATUS_BIT)
+            if self._partial & _STATUS_BIT:  # the previous pair's TPDO2 was lost
+                self._settle(complete=False)
+            self._partial_values = (statusword, position, current, self._partial_values[3])
+            self._partial |= _STATUS_BIT
 
     def on_velocity_tpdo(self, can_id: int, data: Any, timestamp: float) -> None:
         """TPDO2: velocity."""
@@ -167,14 +219,29 @@ class DriveLink:
         except struct.error:
             return
         with self._cond:
-            self._values = (*self._values[:3], velocity)
-            self._mark_fresh(_VELOCITY_BIT)
+            self._partial_values = (*self._partial_values[:3], velocity)
+            self._partial |= _VELOCITY_BIT
+            self._settle(complete=self._partial == _ALL_TPDOS)
 
-    def _mark_fresh(self, bit: int) -> None:
-        self._fresh |= bit
-        if self._fresh == _ALL_TPDOS:
-            self._complete_s = self._clock()
-            self._cond.notify_all()
+    def _settle(self, *, complete: bool) -> None:
+        """A pair (complete or not) has come: it answers the oldest outstanding SYNC."""
+        self._partial = 0
+        now = self._clock()
+        pending = self._outstanding
+        if not pending:
+            self.pairs_unmatched += complete
+            return
+        number, sync_s = pending.popleft()
+        self._settled = number
+        if complete:
+            self._answered = number
+            self._pairs_since_read += 1
+            self._values = self._partial_values
+            self._sample_s = now
+            self._sample_sync_s = sync_s
+        else:
+            self.syncs_unanswered += 1
+        self._cond.notify_all()
 
     def on_heartbeat(self, can_id: int, data: Any, timestamp: float) -> None:
         """The drive's heartbeat (0x700 + node ID); state 0 is a boot-up message."""
