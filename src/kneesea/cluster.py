@@ -32,7 +32,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 from kneesea.model.validation import InputError, ParameterError, Rule, one_line
@@ -41,6 +41,7 @@ __all__ = [
     "MAX_WORKERS",
     "SCHEDULER_TIMEOUT_S",
     "SchedulerAddress",
+    "as_completed",
     "check_scheduler_address",
     "dask_client",
     "default_workers",
@@ -81,6 +82,16 @@ def check_scheduler_address(value: object, option: str = "--scheduler") -> str:
         raise InputError(
             option, value, "must be a Dask scheduler address " + SchedulerAddress().describe()
         ) from None
+
+
+def as_completed(futures: Iterable[Any]) -> Iterator[Any]:
+    """The ``futures`` of a :func:`dask_client` client in the order they finish.
+
+    (So that code running tasks on the client need not import Dask itself.)
+    """
+    from distributed import as_completed as completed
+
+    yield from completed(list(futures))
 
 
 def default_workers() -> int:

@@ -573,7 +573,7 @@ def run_robustness(
     """
     import time
 
-    from distributed import as_completed
+    from kneesea.cluster import as_completed
 
     cfg = config if config is not None else ExperimentConfig()
     rg = ranges if ranges is not None else UncertaintyRanges()
