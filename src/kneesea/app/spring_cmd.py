@@ -9,6 +9,9 @@
 * ``kneesea spring select --stiffness K [--out DIR]`` — the lowest-stress design within 3 % of
   K with safety factor ≥ 1.8, from ``DIR/results.jsonl``; if the sweep there is absent or
   incomplete it is run (or resumed) first.
+* ``kneesea spring inverse [--out FILE] [--cache FILE] [--json]`` — the dimensions Table 1 and
+  Fig. 4 do not give, fitted to the paper's FEM stiffness and stress and Table 2's masses
+  (:mod:`kneesea.spring.inverse`), and Fig. 5's trends checked on the result.
 """
 
 from __future__ import annotations
@@ -167,6 +170,49 @@ def register(app: typer.Typer) -> None:
             typer.echo(a.convergence.to_text())
         if plots is not None:
             typer.echo(f"wrote {out['plot']}")
+
+    @spring.command("inverse")
+    def inverse_cmd(
+        out: Annotated[
+            Path | None,
+            typer.Option(
+                "--out", help="Write the record (JSON) here.", callback=K.OUTPUT_FILE.callback
+            ),
+        ] = None,
+        cache: Annotated[
+            Path | None,
+            typer.Option(
+                "--cache",
+                help="FEM cache (JSON), reused across runs.",
+                callback=K.OUTPUT_FILE.callback,
+            ),
+        ] = None,
+        as_json: bool = typer.Option(False, "--json", help="Print the record as JSON."),
+        quiet: bool = typer.Option(False, "--quiet", help="No progress lines."),
+    ) -> None:
+        """Fit the spring's unpublished dimensions to the paper's FEM numbers and masses."""
+        from kneesea.model.files import write_text_atomic
+        from kneesea.spring.inverse import FemCache, inverse_record
+
+        fem = FemCache(cache)
+        record = inverse_record(fem, progress=None if quiet else lambda s: typer.echo(s, err=True))
+        if out is not None:
+            write_text_atomic(out, dumps_json(record, indent=1) + "\n", what="inverse record")
+        if as_json:
+            typer.echo(dumps_json(record, indent=2))
+            return
+        for name in ("default", "fitted"):
+            g, m = record[name]["geometry"], record[name]["converged"]
+            f5 = record[name]["fig5"]
+            typer.echo(
+                f"{name:>8}: {g['n_elements']} elements, connectors at r = "
+                f"{g['inner_level_mm']:.2f} / {g['outer_level_mm']:.2f} mm, bore "
+                f"{g['bore_radius_mm']:.2f} mm: k(8 mm) = {m['stiffness_at_8mm_nm_per_rad']:.1f} "
+                f"N m/rad (paper 200), σ = {m['stress_at_8mm_mpa']:.0f} MPa (paper 541), "
+                f"area {m['area_mm2']:.0f} mm² (Table 2: {record['targets']['area_mm2']:.0f}); "
+                f"Fig. 5: k rises with R4 {f5['stiffness_rises']}, R² {f5['stiffness_r2']:.3f}, "
+                f"σ falls {f5['stress_falls']}"
+            )
 
     @spring.command("sweep")
     def sweep_cmd(

@@ -57,7 +57,7 @@ import numpy as np
 
 from kneesea.model import ranges
 from kneesea.model.params import si
-from kneesea.model.validation import IntRange, ParameterError, Validated
+from kneesea.model.validation import Finite, IntRange, ParameterError, Validated
 from kneesea.spring.outline import (
     Arc,
     Feature,
@@ -150,6 +150,11 @@ class SpringGeometry(Validated):
         :class:`FlexureShape` of each element.
     min_gap_m
         Narrowest window (gap between material) accepted (m); 0.5 mm by default.
+    inner_level_offset_m, outer_level_offset_m
+        Meander: radial offsets of the inner (D1, D3) and outer (D2) connectors' centre lines
+        from the rule of :attr:`meander_levels_m` (m; 0 by default). Not in Table 1 or Fig. 4;
+        :mod:`kneesea.spring.inverse` finds them from the paper's FEM numbers. As offsets the
+        levels follow R4 the way the rule does, so the R4 sweep keeps the topology.
     """
 
     thickness_m: float = si("thickness E (m)", ranges.SPRING_THICKNESS_M)
@@ -170,6 +175,12 @@ class SpringGeometry(Validated):
         default=FlexureShape.MEANDER, metadata={"enum": FlexureShape, "doc": "element shape"}
     )
     min_gap_m: float = si("narrowest window accepted (m)", default=0.5e-3)
+    inner_level_offset_m: float = si(
+        "radial offset of the inner connectors from the rule (m)", Finite(), default=0.0
+    )
+    outer_level_offset_m: float = si(
+        "radial offset of the outer connector from the rule (m)", Finite(), default=0.0
+    )
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -286,7 +297,8 @@ class SpringGeometry(Validated):
 
         The stub from the inner ring to the first corner is just long enough for the root
         fillet R5 and the first bend; the outer connector keeps the same clearance to the
-        outer ring as the inner connectors keep to the inner ring.
+        outer ring as the inner connectors keep to the inner ring; then
+        :attr:`inner_level_offset_m` and :attr:`outer_level_offset_m` are added.
         """
         half = 0.5 * self.flexure_width_m
         rb = self.bend_radius_m
@@ -297,7 +309,8 @@ class SpringGeometry(Validated):
             tangent = rb * math.tan(math.pi / 4.0 + a1 / 4.0)
             r_in = self.hub_radius_m + r4 + tangent
         clearance = r_in - half - self.hub_radius_m
-        return r_in, self.ring_inner_radius_m - half - clearance
+        r_out = self.ring_inner_radius_m - half - clearance
+        return r_in + self.inner_level_offset_m, r_out + self.outer_level_offset_m
 
     def centre_line_local(self) -> list[Point]:
         """Vertices of one element's centre line, element axis along +x (m)."""
