@@ -52,6 +52,18 @@ def test_misfit_is_zero_on_its_own_numbers_and_plane_stress_scales(tmp_path: Pat
     assert all(x > 0 for x in paper.stiffness + paper.stress) and paper.area < 0
 
 
+def test_a_corrupt_cache_is_refused_in_one_line(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from kneesea.app.cli import build_app
+
+    bad = tmp_path / "cache.json"
+    bad.write_text("[1, 2", encoding="utf-8")
+    r = CliRunner().invoke(build_app(), ["spring", "inverse", "--cache", str(bad), "--quiet"])
+    assert r.exit_code == 2 and "is not a FEM cache" in r.output
+    assert len(r.output.strip().splitlines()) == 1
+
+
 def test_best_bore_solves_the_area_and_stays_in_range() -> None:
     g = table1_geometry(8e-3)
     t = paper_targets()

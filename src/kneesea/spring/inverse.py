@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from kneesea.model.params import paper_spring
-from kneesea.model.validation import ParameterError
+from kneesea.model.validation import NO_VALUE, InputError, ParameterError
 from kneesea.spring.analysis import CONVERGED_MESH, analyse
 from kneesea.spring.geometry import SpringGeometry, table1_geometry
 from kneesea.spring.material import Material, aisi_6150
@@ -49,6 +49,7 @@ from kneesea.spring.mesh import MeshSettings
 __all__ = [
     "BORE_RANGE_M",
     "COARSE_MESH",
+    "CacheFileError",
     "FemCache",
     "Fig5Check",
     "InverseResult",
@@ -142,6 +143,10 @@ class Misfit:
         return float(sum(x * x for x in (*self.stiffness, *self.stress, self.area)))
 
 
+class CacheFileError(InputError):
+    """A ``--cache`` file that is not a FEM cache."""
+
+
 @dataclass
 class FemCache:
     """FEM results (stiffness, peak stress at E_ref) by geometry, optionally kept in a JSON file.
@@ -156,8 +161,13 @@ class FemCache:
 
     def __post_init__(self) -> None:
         if self.path is not None and self.path.exists():
-            data = json.loads(self.path.read_text(encoding="utf-8"))
-            self.entries = {k: (float(v[0]), float(v[1])) for k, v in data.items()}
+            try:
+                data = json.loads(self.path.read_text(encoding="utf-8"))
+                self.entries = {k: (float(v[0]), float(v[1])) for k, v in data.items()}
+            except (OSError, UnicodeDecodeError, ValueError, TypeError, AttributeError, IndexError):
+                raise CacheFileError(
+                    str(self.path), NO_VALUE, "is not a FEM cache written by kneesea spring inverse"
+                ) from None
 
     @staticmethod
     def key(geometry: SpringGeometry, mesh: MeshSettings, torque_nm: float) -> str:
