@@ -35,8 +35,7 @@ from kneesea.runtime import (
 )
 from kneesea.runtime.clock import MonotonicClock
 from kneesea.runtime.sensors import SensorModel
-from kneesea.safety import Command, CommandKind, SafetyFeedback, SafetyLimits, check, check_output
-from kneesea.safety import initial_state as sup_initial
+from kneesea.safety import Command, CommandKind, SafetyFeedback, SafetyLimits, Supervisor
 
 __all__ = ["run"]
 
@@ -89,6 +88,17 @@ def _median_per_call(fn, n: int) -> float:
     return float(np.median(times))
 
 
+def _median_of_calls(fn, n: int) -> float:
+    """Median wall time of single calls (s): a call preempted by the shared machine is an
+    outlier, not the cost of the call."""
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
 def _compute_records() -> list[dict]:
     import tempfile
     from pathlib import Path
@@ -110,27 +120,34 @@ def _compute_records() -> list[dict]:
 
     state = loop.initial_state()
     t_loop = _median_per_call(lambda: loop.step(state, 1.0, 0.1, 0.0), 2000)
+    # The supervisor as the runtime calls it: one Supervisor, in place, on fresh samples of a
+    # slowly moving orthosis (every rule evaluated, none tripping).
     lim = SafetyLimits()
-    fb = SafetyFeedback(
-        time_s=1.0,
-        sample_time_s=1.0,
-        period_s=PERIOD_200,
-        drive_state=DriveState.ENABLED,
-        motor_angle_rad=0.0,
-        knee_angle_rad=0.3,
-        deflection_rad=0.0,
-        current_a=0.2,
-        motor_velocity_rad_s=0.0,
-    )
-    s0 = sup_initial()
-    _, s1 = check(fb, Command(CommandKind.TORQUE, 0.0), s0, lim)
-    fb2 = dataclasses.replace(fb, time_s=1.005, sample_time_s=1.005)
+    feedbacks = [
+        SafetyFeedback(
+            time_s=1.0 + k * PERIOD_200,
+            sample_time_s=1.0 + k * PERIOD_200,
+            period_s=PERIOD_200,
+            drive_state=DriveState.ENABLED,
+            motor_angle_rad=0.01 * k,
+            knee_angle_rad=0.3 + 1e-4 * k,
+            deflection_rad=0.001,
+            current_a=0.2,
+            motor_velocity_rad_s=2.0,
+            measured_torque_nm=0.1,
+        )
+        for k in range(5 * 2000 + 1)
+    ]
+    supervisor = Supervisor(lim)
+    torque = Command(CommandKind.TORQUE, 1.0)
+    it = iter(feedbacks)
 
     def sup() -> None:
-        _, s = check(fb2, Command(CommandKind.TORQUE, 1.0), s1, lim)
-        check_output(10.0, s, lim, 1.005)
+        f = next(it)
+        supervisor.check(f, torque)
+        supervisor.check_output(2.0, f.time_s)
 
-    t_sup = _median_per_call(sup, 2000)
+    t_sup = _median_of_calls(sup, 5 * 2000)
     w2 = TelemetryWriter(Path(tempfile.mkdtemp()) / "log", config={}, flush_interval_s=1e9)
     w2.open()
     row = {"t_s": 0.0, "cycle": 0, "mode": "zero-torque", "verdict": "ok", "knee_angle_rad": 0.1}
