@@ -144,3 +144,17 @@ def test_an_application_injection_is_an_event_of_the_log():
     df = rig.sink.frame()
     row = df[df.events.str.contains("inject overspeed")]
     assert len(row) == 1 and float(row.t_s.iloc[0]) == pytest.approx(0.1)
+
+
+def test_log_summary_reports_the_timing_figures_the_run_printed():
+    from kneesea.runtime import RuntimeFault
+    from kneesea.runtime.summary import summarize_frame
+
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    rig.runtime.at(0.5, lambda rt: rt.inject(RuntimeFault.OVERRUNS))  # 1.2 periods per cycle
+    result = rig.runtime.run(2.0, mode=ZeroTorqueMode())
+    rig.runtime.stop()
+    summary = summarize_frame(rig.sink.frame(), 200.0)
+    assert result.timing.skipped > 0 and result.timing.compute_s.max > 0
+    assert summary.timing.lines() == result.timing.lines()
+    assert summary.timing.cycles == result.cycles < len(rig.sink.rows)

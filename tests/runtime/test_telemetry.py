@@ -91,22 +91,22 @@ CHILD = textwrap.dedent(
     """
     import sys, time
     from kneesea.runtime.telemetry import TelemetryWriter
-    w = TelemetryWriter(sys.argv[1], config={"child": True}, flush_interval_s=1.0)
+    w = TelemetryWriter(sys.argv[1], config={"child": True})
     w.open()
-    t0 = time.monotonic_ns()
-    print(t0, flush=True)
     k = 0
-    while True:
-        t = (time.monotonic_ns() - t0) * 1e-9
-        w.append({"t_s": t, "cycle": k, "mode": "zero-torque", "verdict": "ok",
+    while True:  # a 200 Hz loop: loop time k * 5 ms, paced in real time
+        w.append({"t_s": k * 0.005, "cycle": k, "mode": "zero-torque", "verdict": "ok",
                   "knee_angle_rad": 0.1 * k})
+        print(k, flush=True)  # after the append: the last line is the last row appended
         k += 1
-        time.sleep(0.001)
+        time.sleep(0.005)
     """
 )
 
 
-def test_kill_9_loses_at_most_the_last_second_and_leaves_the_log_readable(tmp_path):
+def test_kill_9_loses_at_most_a_quarter_second_and_leaves_the_log_readable(tmp_path):
+    """The loss is counted in loop time: the child prints each row's cycle once appended, and
+    its last line before the SIGKILL is the last row the loop handed to the writer."""
     log = tmp_path / "log"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
     with subprocess.Popen(
@@ -114,10 +114,11 @@ def test_kill_9_loses_at_most_the_last_second_and_leaves_the_log_readable(tmp_pa
     ) as child:
         try:
             assert child.stdout is not None
-            t0 = int(child.stdout.readline())
-            time.sleep(2.6)
-            t_kill = time.monotonic_ns()
+            for line in child.stdout:
+                if int(line) >= 500:
+                    break
             child.send_signal(signal.SIGKILL)
+            last = max([int(line)] + [int(x) for x in child.stdout.read().split()])
             child.wait(timeout=10)
         finally:
             if child.poll() is None:
@@ -126,6 +127,6 @@ def test_kill_9_loses_at_most_the_last_second_and_leaves_the_log_readable(tmp_pa
     df = read_log(log)  # readable: only complete parts are visible
     assert len(pd.read_parquet(log)) == len(df) > 0
     assert (df.cycle.to_numpy() == range(len(df))).all()  # no gap, nothing half-written
-    lost_s = (t_kill - t0) * 1e-9 - df.t_s.iloc[-1]
-    # One flush interval (1 s) of buffered rows, plus the part being written on a busy host.
-    assert lost_s <= 1.0 + 0.3, lost_s
+    lost_s = (last - int(df.cycle.iloc[-1])) * 0.005
+    # One flush interval (0.1 s) of buffered rows, plus the part being written.
+    assert lost_s <= 0.25, lost_s

@@ -147,7 +147,7 @@ class Runtime:
         self._link_down: str | None = None
         self._index = 0
         self._telemetry_failed = False
-        self._stopped_rows = False
+        self._skipped_after_last = 0
         self._on_calibrated: list[Callable[[Runtime, CalibrationResult], None]] = []
         self._send_failed = False
         self._injections: list[_Injection] = []
@@ -378,6 +378,7 @@ class Runtime:
                     break
                 index += 1 + nxt.skipped
                 skipped_before = nxt.skipped
+                self._skipped_after_last = nxt.skipped
                 deadline = nxt.deadline_ns
                 if self._restart_pending():
                     # A restart blocks on the drive (fault reset, enable): a fresh schedule.
@@ -499,7 +500,10 @@ class Runtime:
             "faults": "|".join(f"{f.name}(0x{f.code:04X})" for f in fb.faults),
             "events": "|".join([*notes, *events]),
             "estop": self._estop,
+            # deadlines skipped after the loop's last cycle (Runtime.stats counts them)
+            "skipped_before": self._skipped_after_last,
         }
+        self._skipped_after_last = 0
         self._index += 1
         try:
             self.telemetry.append(row)

@@ -165,19 +165,25 @@ def summarize_frame(df: Any, rate_hz: float) -> LogSummary:
         for tk, es in zip(t, df["events"].astype(str), strict=True)
         for e in filter(None, es.split("|"))
     ]
-    late = df["lateness_s"].to_numpy(dtype=float)
+    # The loop's own rows carry their lateness; the stop sequence's rows (after the loop) do
+    # not, but the first of them carries the deadlines skipped after the last cycle: the
+    # figures are the ones ``kneesea run`` printed (Runtime.stats).
+    late_all = df["lateness_s"].to_numpy(dtype=float)
+    loop = np.isfinite(late_all)
+    late = late_all[loop]
     skipped = df["skipped_before"].to_numpy(dtype=int)
     threshold = 0.25 / rate_hz
+    started = (t + np.where(loop, late_all, 0.0))[loop]
     timing = TimingSummary(
         rate_hz=rate_hz,
-        cycles=n,
+        cycles=int(loop.sum()),
         skipped=int(skipped.sum()),
         overruns=int((skipped > 0).sum()),
         late_cycles=int((late > threshold).sum()),
         late_threshold_s=threshold,
         lateness_s=summarize(late),
-        compute_s=summarize(df["compute_s"].to_numpy(dtype=float)),
-        interval_s=summarize(np.diff(t)) if n > 1 else Percentiles(np.nan, np.nan, np.nan),
+        compute_s=summarize(df["compute_s"].to_numpy(dtype=float)[loop]),
+        interval_s=summarize(np.diff(started)) if len(started) > 1 else summarize([]),
     )
     return LogSummary(
         duration_s=float(t[-1] - t[0]) if n else 0.0,

@@ -1,12 +1,15 @@
 """Crash-safe per-cycle telemetry: a directory of rolling Parquet parts.
 
 Every cycle appends one row (the columns of :data:`COLUMNS`). Rows are buffered in memory
-and handed, at least once per ``flush_interval_s`` of loop time (1 s by default), to a writer
-thread that writes them as one Parquet file ``part-NNNNNN.parquet``: first under a name
-starting with a dot, then renamed (``os.replace``, atomic on POSIX). A reader therefore only
-ever sees complete parts — readers of Parquet datasets (pyarrow, pandas) skip names starting
-with ``.`` or ``_`` — so a crash, even ``kill -9``, loses at most the rows of the last second
-(plus any part being written) and leaves the log readable by ``pandas.read_parquet(dir)``.
+and handed, at least once per ``flush_interval_s`` of loop time (0.1 s by default), to a
+writer thread that writes them as one Parquet file ``part-NNNNNN.parquet``: first under a
+name starting with a dot, then renamed (``os.replace``, atomic on POSIX). A reader therefore
+only ever sees complete parts — readers of Parquet datasets (pyarrow, pandas) skip names
+starting with ``.`` or ``_`` — so a crash, even ``kill -9``, loses at most the rows of the
+last 0.1 s (plus the part being written, a few milliseconds of work) and leaves the log
+readable by ``pandas.read_parquet(dir)``. :meth:`TelemetryWriter.close` compacts the parts
+into one (written, renamed, then the small parts removed; a crash in between leaves
+duplicate rows, which :func:`read_log` drops).
 The run's configuration, its hash and the software version are in ``_run.json`` and, per
 row, in the ``config_hash`` and ``version`` columns.
 
@@ -169,11 +172,11 @@ class TelemetryWriter:
     config
         The run configuration (JSON-serialisable), stored and hashed.
     flush_interval_s
-        Longest loop time between two parts (s) [1.0]; the loss bound on a crash.
+        Longest loop time between two parts (s) [0.1]; the loss bound on a crash.
     """
 
     def __init__(
-        self, path: str | os.PathLike[str], config: Mapping[str, Any], flush_interval_s: float = 1.0
+        self, path: str | os.PathLike[str], config: Mapping[str, Any], flush_interval_s: float = 0.1
     ) -> None:
         if not flush_interval_s > 0:
             raise ValueError(f"TelemetryWriter.flush_interval_s = {flush_interval_s!r} must be > 0")
@@ -278,9 +281,27 @@ class TelemetryWriter:
         self._queue.put(None)
         self._thread.join()
         self._thread = None
-        self._release_lock()
+        try:
+            if self._error is None:
+                self._compact()
+        finally:
+            self._release_lock()
         if self._error is not None:
             raise RuntimeError(f"telemetry writer failed: {self._error!r}")
+
+    def _compact(self) -> None:
+        """Merge the parts of this run into one part (see the module docstring)."""
+        parts = sorted(self.path.glob(PART_GLOB))
+        if len(parts) < 2:
+            return
+        table = pa.concat_tables([pq.read_table(f, schema=_SCHEMA) for f in parts])
+        name = f"part-{self._parts:06d}.parquet"
+        tmp = self.path / f".{name}.tmp"
+        pq.write_table(table, tmp)
+        os.replace(tmp, self.path / name)
+        self._parts += 1
+        for f in parts:
+            f.unlink()
 
     def _release_lock(self) -> None:
         fd, self._lock_fd = self._lock_fd, None
@@ -345,6 +366,8 @@ def read_log(path: str | os.PathLike[str]) -> Any:
     df = pd.concat(frames, ignore_index=True)
     if "cycle" not in df.columns:
         raise LogError(str(p), NO_VALUE, "is not a kneesea telemetry log (no 'cycle' column)")
+    if len(frames) > 1:  # a crash during the compaction at close leaves rows twice
+        df = df.drop_duplicates(subset=["cycle", "t_s", "events"], keep="last")
     return df.sort_values("cycle", kind="stable").reset_index(drop=True)
 
 
