@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from kneesea.model.validation import NO_VALUE
-from kneesea.runtime.timing import Percentiles, TimingSummary, summarize
+from kneesea.runtime.timing import TimingSummary, summarize
 
 __all__ = [
     "SUMMARY_COLUMNS",
