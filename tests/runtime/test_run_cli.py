@@ -124,8 +124,11 @@ def test_log_summary_of_a_missing_path():
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_a_real_time_run_safely(tmp_path):
-    """A real-time ``kneesea run`` in a child process; SIGINT → safe stop, log closed."""
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path, sig):
+    """A real-time ``kneesea run`` in a child process. SIGINT: a clean stop (exit 0; 3 if the
+    loaded machine made the run latch a stop first). SIGTERM, SIGHUP: a host failure (exit
+    4). Either way the drive is stopped and disabled, and the log's last rows say so."""
     log = tmp_path / "log"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
     cmd = [sys.executable, "-m", "kneesea", "run", "--backend", "sim", "--duration", "60"]
@@ -138,15 +141,25 @@ def test_ctrl_c_stops_a_real_time_run_safely(tmp_path):
             while not (log / "part-000000.parquet").exists() and time.monotonic() < deadline:
                 time.sleep(0.2)
             time.sleep(1.0)
-            p.send_signal(signal.SIGINT)
+            p.send_signal(sig)
             out, _ = p.communicate(timeout=60)
         finally:
             if p.poll() is None:
                 p.kill()
-    assert p.returncode == 0, out
-    assert "stopping safely" in out and "ended by operator" in out
+    last = out.strip().splitlines()[-1]
+    if sig == signal.SIGINT:
+        assert p.returncode in (0, 3), out
+        assert "stopping safely" in out
+        if p.returncode == 0:
+            assert "ended by operator" in out and last.endswith("clean stop (exit 0)")
+    else:
+        assert p.returncode == 4, out
+        name = signal.Signals(sig).name
+        assert last.startswith("error: host failure at t = ") and f"{name} received" in last
     df = read_log(log)  # closed cleanly: every row up to the stop is there
     assert df.t_s.iloc[-1] < 30.0 and (df.cycle.diff().dropna() >= 1).all()
+    assert "stop: disable sent" in df.events.iloc[-1] and df.drive_state.iloc[-1] == "disabled"
+    assert df.motor_velocity_cmd_rad_s.iloc[-1] == 0.0
     assert "failed" not in "|".join(df.events)
 
 
@@ -219,3 +232,26 @@ def test_host_side_faults_through_the_real_time_simulated_node(tmp_path):
     assert "overruns" in first or any(r in first for r in machine_stall), first
     if "overruns" in first:
         assert first_t >= 4.0
+
+
+def test_exit_code_and_last_line_of_a_latched_stop(tmp_path, monkeypatch):
+    """``kneesea run`` on the simulated clock: an e-stop → exit 3, and the last line names the
+    stop, its reason and its time; ``--help`` documents the codes."""
+    import kneesea.app.run_backend as run_backend
+
+    monkeypatch.setattr(
+        run_backend, "execute_run", functools.partial(run_backend.execute_run, lock_step=True)
+    )
+    argv = ["run", "--duration", "3", "--inject", "estop@2.5", "--design", str(design_file())]
+    argv += ["--log", str(tmp_path / "log")]
+    result = CliRunner().invoke(build_app(), argv)
+    assert result.exit_code == 3, result.output
+    last = result.output.strip().splitlines()[-1]
+    assert last.startswith("safe stop (estop) at t = 2.500 s") and last.endswith("(exit 3)")
+    df = read_log(tmp_path / "log")
+    assert any("inject estop" in e for e in df.events)
+    again = CliRunner().invoke(build_app(), argv)  # the path holds a log now: refused
+    assert again.exit_code == 2 and "holds a log already" in again.output
+    helptext = CliRunner().invoke(build_app(), ["run", "--help"]).output
+    assert all(f" {c} " in " ".join(helptext.split()) for c in ("0", "2", "3", "4"))
+    assert "host failure" in " ".join(helptext.split())
