@@ -66,7 +66,7 @@ from kneesea.sim.programs import TorqueControl
 from kneesea.sim.scenario import Scenario, SimulationResult, simulate
 from kneesea.sim.signals import SampledSignal
 from kneesea.synthesis.controllers import ControllerKind, TorqueController
-from kneesea.synthesis.general_loop import is_stable, port_impedance, z_width
+from kneesea.synthesis.general_loop import port_impedance, z_width
 
 __all__ = [
     "MULTISINE_HZ",
@@ -339,9 +339,9 @@ def run_sample(
     if linear:
         p = perturbed_linear(spec.plant_params, config.sea_with(spring), s)
         lp = sc.loop
-        lin_stable = is_stable(spec.controller, p, lp)
+        port = port_impedance(spec.controller, p, lp, points=Z_POINTS)  # poles included
+        lin_stable = port.stable
         if lin_stable:
-            port = port_impedance(spec.controller, p, lp, points=Z_POINTS)
             zw = z_width(port, s.wearer_damping_nm_s_per_rad)
     try:
         r = simulate(sc)
