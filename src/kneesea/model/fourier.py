@@ -155,7 +155,7 @@ class FourierSeries:
         w = 2.0 * np.pi * np.arange(1, harmonics + 1)
         arg = np.multiply.outer(phi, w)
         design = np.hstack([np.ones((n, 1)), np.cos(arg), np.sin(arg)])
-        coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+        coef = np.asarray(np.linalg.lstsq(design, y, rcond=None)[0], dtype=np.float64)
         series = FourierSeries(
             mean=float(coef[0]), cosine=coef[1 : harmonics + 1], sine=coef[harmonics + 1 :]
         )
