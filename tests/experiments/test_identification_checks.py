@@ -25,7 +25,7 @@ from kneesea.experiments.common import (
     measured_output_angle,
     torque_identification,
 )
-from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.config import ExperimentConfig, apply_overrides
 from kneesea.experiments.designs import make_design
 from kneesea.experiments.impedance_control import operator_run
 from kneesea.experiments.outcome import TaskOutcome
@@ -41,7 +41,8 @@ RID = "torque_bandwidth.spring1.as_built"
 
 @pytest.fixture(scope="module")
 def config() -> ExperimentConfig:
-    return ExperimentConfig()
+    # identification checks on the kernel's records (the runtime engine: test_engine.py)
+    return apply_overrides(ExperimentConfig(), {"engine": "kernel"})
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +58,7 @@ def stiffness(config: ExperimentConfig) -> SimulationResult:
     """Table 5's k_v = 30 N m/rad run, spring 3, as built (160 s operator record)."""
     design = make_design(config, 3, LoopVariant.AS_BUILT)
     law = ImpedanceLaw(stiffness_nm_per_rad=30.0, damping_nm_s_per_rad=0.0)
-    return operator_run(config, 3, design, law, 1)
+    return operator_run(config, 3, design, law, 1).result
 
 
 def _with_segment(settings: IdentificationSettings, segment: int) -> IdentificationSettings:

@@ -34,7 +34,8 @@ from kneesea.sim import SimOptions
 
 @pytest.fixture(scope="module")
 def quick() -> ExperimentConfig:
-    return ExperimentConfig.quick()
+    # the experiments' physics, on the kernel (the runtime engine: tests/experiments/test_engine.py)
+    return apply_overrides(ExperimentConfig.quick(), {"engine": "kernel"})
 
 
 @pytest.fixture(scope="module")

@@ -4,6 +4,7 @@
 
     kneesea reproduce [--out DIR] [--quick] [--workers N] [--set PATH=VALUE ...]
                       [--config FILE.toml] [--format parquet|csv]
+                      [--engine runtime|kernel] [--only PREFIX ...]
 
 writes
 
@@ -13,6 +14,11 @@ writes
 * ``DIR/data/`` — the raw time series of every run (Parquet or CSV, columns named with units);
 * ``DIR/config.json`` — every parameter the run used, as dotted paths;
 * ``DIR/designs/`` — the torque-controller designs the experiments ran.
+
+``--engine runtime`` (the default) runs every experiment through the runtime of ``kneesea run``
+on the simulated orthosis (:mod:`kneesea.experiments.engine`); ``--engine kernel`` on the
+compiled kernel. ``--only torque_bandwidth.spring3`` (repeatable) runs only the experiments
+whose result ids start with the prefix; the other ids are "Not run." in ``results.json``.
 
 ``--set sea.drive.peak_current_a=20`` (repeatable) or ``--config FILE.toml`` (nested tables of
 the same paths) change any parameter of :class:`~kneesea.experiments.config.ExperimentConfig`.
@@ -24,6 +30,7 @@ import json
 import math
 import os
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -96,6 +103,7 @@ def reproduce(
     quick: bool = False,
     overrides: dict[str, Any] | None = None,
     progress: bool = True,
+    only: Sequence[str] = (),
 ) -> ReproduceSummary:
     """Run every registry task and write results.json, index.html, data/, config.json, designs/."""
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -107,7 +115,7 @@ def reproduce(
     from kneesea.experiments.config import flatten
     from kneesea.experiments.designs import make_designs
     from kneesea.experiments.records import check_complete, write_records
-    from kneesea.experiments.registry import tasks
+    from kneesea.experiments.registry import tasks, tasks_for_prefixes
     from kneesea.experiments.runner import records_from_outcomes, run_tasks
     from kneesea.model.files import write_text_atomic
 
@@ -117,7 +125,7 @@ def reproduce(
     data_dir.mkdir(exist_ok=True)
     design_dir = out_dir / "designs"
     design_dir.mkdir(exist_ok=True)
-    all_tasks = list(tasks())
+    all_tasks = list(tasks_for_prefixes(only) if only else tasks())
     with Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
@@ -167,14 +175,16 @@ def reproduce(
             figures,
             report_sections(records, outcomes, config, designs),
             preamble=report_preamble(records, quick=quick),
-            footer=_footer(quick, overrides or {}, elapsed, workers),
+            footer=_footer(quick, overrides or {}, elapsed, workers, config.engine.value),
             limits=limiting_factors(outcomes, records, config),
         )
         bar.update(rep, advance=1)
     return ReproduceSummary(out_dir, records, outcomes, time.perf_counter() - t0)
 
 
-def _footer(quick: bool, overrides: dict[str, Any], seconds: float, workers: int) -> str:
+def _footer(
+    quick: bool, overrides: dict[str, Any], seconds: float, workers: int, engine: str
+) -> str:
     import platform
 
     import numpy
@@ -191,7 +201,8 @@ def _footer(quick: bool, overrides: dict[str, Any], seconds: float, workers: int
     mode = "--quick" if quick else "full records"
     ov = ", ".join(f"{k}={v}" for k, v in overrides.items()) or "none"
     return (
-        f"kneesea {__version__} reproduce ({mode}; overrides: {ov}); {seconds:.0f} s on "
+        f"kneesea {__version__} reproduce ({mode}; engine {engine}; overrides: {ov}); "
+        f"{seconds:.0f} s on "
         f"{workers} worker(s); Python {platform.python_version()}, numpy {numpy.__version__}, "
         f"scipy {scipy.__version__}, python-control {ctl}."
     )
@@ -262,6 +273,21 @@ def register(app: typer.Typer) -> None:
             str, typer.Option("--format", help="Raw series format: parquet or csv.")
         ] = "parquet",
         table: Annotated[bool, typer.Option("--table/--no-table", help="Print the table.")] = True,
+        engine: Annotated[
+            str,
+            typer.Option(
+                "--engine",
+                help="runtime: the runtime of `kneesea run` on the simulated orthosis; "
+                "kernel: the compiled kernel (faster).",
+            ),
+        ] = "runtime",
+        only: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--only",
+                help="Run only the experiments whose result ids start with PREFIX (repeatable).",
+            ),
+        ] = None,
     ) -> None:
         """Run every experiment of the paper on the simulator and write the report."""
         import tomllib
@@ -272,6 +298,18 @@ def register(app: typer.Typer) -> None:
         # Bad input raises an InputError: one line, exit code 2 (kneesea.app.errors).
         if data_format not in ("parquet", "csv"):
             raise InputError("--format", data_format, "must be parquet or csv")
+        from kneesea.experiments.engine import Engine
+        from kneesea.experiments.registry import tasks_for_prefixes
+
+        try:
+            chosen = Engine(engine)
+        except ValueError:
+            raise InputError(
+                "--engine", engine, "must be " + " or ".join(e.value for e in Engine)
+            ) from None
+        prefixes = tuple(only or ())
+        if prefixes:
+            tasks_for_prefixes(prefixes)  # refuses a prefix no id starts with, before anything
         overrides: dict[str, Any] = {}
         if config_file is not None:
             text = read_text(config_file, what="TOML file of overrides")
@@ -283,10 +321,16 @@ def register(app: typer.Typer) -> None:
                 ) from None
         overrides.update(parse_set(set_ or []))
         base = ExperimentConfig.quick() if quick else ExperimentConfig()
-        config = apply_overrides(base, overrides)
+        config = apply_overrides(base, {"engine": chosen.value, **overrides})
         n = workers if workers is not None else max(1, min(4, os.cpu_count() or 1))
         summary = reproduce(
-            out, config, workers=n, data_format=data_format, quick=quick, overrides=overrides
+            out,
+            config,
+            workers=n,
+            data_format=data_format,
+            quick=quick,
+            overrides=overrides,
+            only=prefixes,
         )
         if table:
             _print_table(summary.records)

@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.engine import EngineRun
 from kneesea.experiments.outcome import RunRecord
 from kneesea.experiments.registry import LoopVariant
 from kneesea.identification import (
@@ -52,13 +53,17 @@ def loop_params(config: ExperimentConfig, variant: LoopVariant) -> ControlLoopPa
     return dataclasses.replace(config.loop, velocity_unit=variant.velocity_unit)
 
 
-def record_of(name: str, result: SimulationResult, description: str) -> RunRecord:
-    """A simulator result as a raw-series record (columns carry units in their names)."""
+def record_of(name: str, run: EngineRun | SimulationResult, description: str) -> RunRecord:
+    """A run as a raw-series record (columns carry units in their names), with the
+    supervisor's verdicts and the telemetry rows of a runtime run."""
+    result = run.result if isinstance(run, EngineRun) else run
     return RunRecord(
         name=name,
         columns={k: np.asarray(v, dtype=float) for k, v in result.columns.items()},
         rate_hz=result.rate_hz,
         description=description,
+        supervision=run.supervision if isinstance(run, EngineRun) else None,
+        telemetry=run.telemetry if isinstance(run, EngineRun) else None,
     )
 
 

@@ -29,6 +29,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from kneesea.experiments.engine import Engine
 from kneesea.identification import ChirpSpec, FRFSettings, RandomSpec, Window
 from kneesea.identification.gain import check_band
 from kneesea.identification.uncertainty import DEFAULT_MIN_COHERENCE
@@ -52,6 +53,7 @@ from kneesea.model.validation import (
     Validated,
     one_line,
 )
+from kneesea.safety import SafetyLimits
 from kneesea.sim import HumanParams, SimOptions
 from kneesea.units import deg_to_rad
 
@@ -300,6 +302,13 @@ class ExperimentConfig(Validated):
         20 Hz the damping loop injects 1.5 N m rms of noise and chatters at the current limit.
     command_clamp
         What the torque loop's command clamp limits, see :class:`CommandClamp`.
+    engine
+        Which loop runs the experiments (:class:`~kneesea.experiments.engine.Engine`): the
+        runtime on the simulated orthosis (default) or the compiled kernel.
+    supervisor
+        The runtime's safety limits in the experiments (those of ``kneesea run`` by default;
+        the runtime engine only). Its motor-velocity limit is physical: with the as-built
+        reading it is divided by the unit gain for the command.
     """
 
     sea: SEAParams = field(default_factory=lambda: paper_sea(3))
@@ -338,6 +347,11 @@ class ExperimentConfig(Validated):
         default=CommandClamp.PHYSICAL_SPEED,
         metadata={"enum": CommandClamp, "doc": "what the command clamp limits"},
     )
+    engine: Engine = field(
+        default=Engine.RUNTIME,
+        metadata={"enum": Engine, "doc": "runtime on the simulated orthosis, or the kernel"},
+    )
+    supervisor: SafetyLimits = field(default_factory=SafetyLimits)
 
     def __post_init__(self) -> None:
         super().__post_init__()

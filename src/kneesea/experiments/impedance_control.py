@@ -41,6 +41,7 @@ from kneesea.experiments.common import (
     reported_bandwidth,
 )
 from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.engine import EngineRun, run_configured
 from kneesea.experiments.loops import (
     LoopDesign,
     linear_impedance_response,
@@ -71,7 +72,7 @@ from kneesea.model.params import LegParams
 from kneesea.model.validation import ParameterError
 from kneesea.sim import HumanLeg
 from kneesea.sim.programs import ImpedanceControl
-from kneesea.sim.scenario import Scenario, SimulationResult, simulate
+from kneesea.sim.scenario import Scenario, SimulationResult
 from kneesea.sim.signals import SampledSignal
 
 __all__ = ["SATURATED_FRACTION", "operator_run", "run_damping_control", "run_stiffness_control"]
@@ -98,8 +99,8 @@ def operator_run(
     design: LoopDesign,
     law: ImpedanceLaw,
     run_index: int,
-) -> SimulationResult:
-    """One operator record with impedance law ``law``."""
+) -> EngineRun:
+    """One operator record with impedance law ``law``, on ``config.engine``."""
     loop = loop_params(config, design.variant)
     angle = config.operator.angle(run_index).samples(loop.rate_hz)
     load = HumanLeg(
@@ -120,7 +121,7 @@ def operator_run(
         options=config.sim,
         name=f"operator, spring {spring}, {design.variant.value}, {law}",
     )
-    return simulate(sc)
+    return run_configured(config, sc)
 
 
 def _identify(
@@ -174,7 +175,8 @@ def _run_set(
             if damping
             else ImpedanceLaw(stiffness_nm_per_rad=p, damping_nm_s_per_rad=0.0)
         )
-        r = operator_run(config, spring, design, law, i)
+        run = operator_run(config, spring, design, law, i)
+        r = run.result
         frf, bw, why = _identify(config, r, spring, velocity=damping)
         f, h, pred = _prediction(config, spring, design, law, velocity=damping)
         sat = float(
@@ -185,7 +187,9 @@ def _run_set(
         name = "damping" if damping else "stiffness"
         source = f"{name}_control.spring{spring}.{kind}{p:g}.{variant.value}"
         out.append(_Run(p, frf, bw, why, f, h, pred, sat, source))
-        runs.append(record_of(source, r, f"operator-driven output, {name} control {kind} = {p:g}"))
+        runs.append(
+            record_of(source, run, f"operator-driven output, {name} control {kind} = {p:g}")
+        )
     return out, runs
 
 

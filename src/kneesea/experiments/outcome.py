@@ -16,10 +16,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from kneesea.experiments.engine import Supervision
 from kneesea.experiments.registry import Task, ids_for_task
 from kneesea.identification import BandwidthResult, EstimateRecord, FRFEstimate
 
-__all__ = ["FRFCurve", "RunRecord", "Series", "TaskOutcome"]
+__all__ = ["SIM_COLUMNS", "FRFCurve", "RunRecord", "Series", "TaskOutcome"]
 
 Series = dict[str, NDArray[np.float64]]
 """Named columns (names carry units, e.g. ``deflection_rad``), all of one length."""
@@ -50,6 +51,20 @@ class FRFCurve:
     )
 
 
+SIM_COLUMNS: tuple[str, ...] = (
+    "torque_spring_nm",
+    "motor_velocity_setpoint_rad_s",
+    "motor_velocity_rad_s",
+    "motor_angle_rad",
+    "output_angle_rad",
+    "output_velocity_rad_s",
+    "human_torque_nm",
+    "human_angle_rad",
+)
+"""Columns of the simulator's true state written beside a runtime run's telemetry (as
+``sim_<name>``): what a rig's torque sensor and a motion capture would add to a session."""
+
+
 @dataclass(frozen=True, eq=False)
 class RunRecord:
     """The raw time series of one simulated run, as written to ``DIR/data/``.
@@ -64,16 +79,47 @@ class RunRecord:
         Sampling rate (Hz).
     description
         One line: what was run.
+    supervision
+        The supervisor's verdicts over the run (runtime engine), else ``None``.
+    telemetry
+        The runtime's telemetry rows as columns (runtime engine), else ``None``: the run's
+        raw data is then written as a ``kneesea run`` log (:meth:`write`).
     """
 
     name: str
     columns: Series
     rate_hz: float
     description: str = ""
+    supervision: Supervision | None = None
+    telemetry: dict[str, list[Any]] | None = None
 
     def write(self, directory: Path, fmt: str = "parquet") -> Path:
-        """Write ``directory/<name>.parquet`` (or ``.csv``); returns the path."""
+        """Write the raw data; returns the path.
+
+        A runtime run (with :attr:`telemetry`) is written as a ``kneesea run`` telemetry log,
+        the directory ``directory/<name>/`` (:func:`kneesea.runtime.telemetry.write_log`,
+        compact: float32 and zstd), with the simulator's true state beside the runtime's
+        columns as ``sim_*`` columns (:data:`SIM_COLUMNS`); ``fmt`` does not apply to it.
+        Otherwise ``directory/<name>.parquet`` (or ``.csv``) of :attr:`columns`.
+        """
         import pandas as pd
+
+        if self.telemetry is not None:
+            from kneesea.runtime.telemetry import write_log
+
+            extra = {
+                f"sim_{k}": np.asarray(self.columns[k]) for k in SIM_COLUMNS if k in self.columns
+            }
+            config = {
+                "source": "kneesea reproduce (runtime on the simulated orthosis)",
+                "run": self.name,
+                "description": self.description,
+                "rate_hz": self.rate_hz,
+                "supervision": None if self.supervision is None else self.supervision.to_dict(),
+            }
+            return write_log(
+                directory / self.name, self.telemetry, config, extra=extra, compact=True
+            )
 
         frame = pd.DataFrame({k: np.asarray(v) for k, v in self.columns.items()})
         if fmt == "csv":

@@ -22,9 +22,10 @@ Examples
 from __future__ import annotations
 
 import enum
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
+from kneesea.model.validation import InputError
 from kneesea.units import VelocityUnitReading
 
 __all__ = [
@@ -33,9 +34,11 @@ __all__ = [
     "LoopVariant",
     "ResultSpec",
     "Task",
+    "UnknownPrefixError",
     "ids_for_task",
     "result_spec",
     "tasks",
+    "tasks_for_prefixes",
 ]
 
 SPRINGS: tuple[int, ...] = (1, 2, 3)
@@ -474,6 +477,29 @@ def tasks() -> tuple[Task, ...]:
     for r in RESULTS:
         seen.setdefault(r.task, None)
     return tuple(seen)
+
+
+class UnknownPrefixError(InputError):
+    """A ``--only`` prefix that no result id starts with."""
+
+
+def tasks_for_prefixes(prefixes: Sequence[str]) -> tuple[Task, ...]:
+    """The tasks that produce a result id starting with one of ``prefixes`` (registry order).
+
+    Raises
+    ------
+    UnknownPrefixError
+        For a prefix no id starts with (naming the ids' first parts).
+    """
+    for p in prefixes:
+        if not any(r.id.startswith(p) for r in RESULTS):
+            heads = sorted({r.id.split(".")[0] for r in RESULTS})
+            raise UnknownPrefixError(
+                "--only", p, "must be the start of a result id: " + ", ".join(heads)
+            )
+    return tuple(
+        t for t in tasks() if any(i.startswith(p) for i in ids_for_task(t) for p in prefixes)
+    )
 
 
 def ids_for_task(task: Task) -> tuple[str, ...]:

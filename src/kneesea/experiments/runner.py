@@ -31,6 +31,7 @@ __all__ = [
     "records_from_outcomes",
     "run_task",
     "run_tasks",
+    "with_supervision",
 ]
 
 DesignKey = tuple[int, LoopVariant]
@@ -102,7 +103,22 @@ def run_task(
                 ExperimentId.VARIABLE_IMPEDANCE: w.run_variable_impedance,
             }[e]
             out = fn(config, task.variant, design)
-    return replace(out, elapsed_s=time.perf_counter() - t0)
+    return with_supervision(replace(out, elapsed_s=time.perf_counter() - t0))
+
+
+def with_supervision(out: TaskOutcome) -> TaskOutcome:
+    """``out`` with the supervisor's interventions in its runs said in every explanation.
+
+    A run the supervisor stopped, or whose command it limited, is named with when and why in
+    each of the task's explanations (the runtime engine; the kernel has no supervisor).
+    """
+    words = " ".join(
+        s for s in (r.supervision.sentence(r.name) for r in out.runs if r.supervision) if s
+    )
+    if not words:
+        return out
+    explanations = {k: (out.explanations.get(k, "") + " " + words).strip() for k in out.values}
+    return replace(out, explanations=explanations)
 
 
 def _failed(task: Task, exc: BaseException) -> TaskOutcome:

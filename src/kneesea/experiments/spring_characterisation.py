@@ -31,13 +31,14 @@ import numpy as np
 from kneesea.control.torque_estimation import BacklashCompensatedSpring
 from kneesea.experiments.common import record_of
 from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.engine import run_configured
 from kneesea.experiments.outcome import Series, TaskOutcome
 from kneesea.experiments.registry import ExperimentId, Task
 from kneesea.identification import LineFit, fit_line
 from kneesea.model.params import ControlLoopParams, LegParams
 from kneesea.sim import FixedOutput, FreeLeg
 from kneesea.sim.programs import MotorPositionControl
-from kneesea.sim.scenario import Scenario, SimulationResult, simulate
+from kneesea.sim.scenario import Scenario, SimulationResult
 from kneesea.sim.signals import SampledSignal, Steps
 from kneesea.units import VelocityUnitReading
 
@@ -156,7 +157,7 @@ def one_pulse_backlash(config: ExperimentConfig, spring: int) -> tuple[float, Se
             options=options,
             name=name,
         )
-        return simulate(sc)
+        return run_configured(config, sc).result
 
     first = run(ramp, "backlash probe, up")
     counts = np.asarray(first.column("output_counts"))
@@ -201,7 +202,8 @@ def run_spring_characterisation(config: ExperimentConfig, spring: int) -> TaskOu
         options=config.sim,
         name=f"spring characterisation, spring {spring}",
     )
-    result = simulate(sc)
+    engine_run = run_configured(config, sc)
+    result = engine_run.result
     points = steady_state_points(result, st.step_duration_s, steps.levels.size, steps.levels)
     fit = fit_spring(points)
     task = Task(ExperimentId.SPRING_CHARACTERISATION, spring)
@@ -230,7 +232,7 @@ def run_spring_characterisation(config: ExperimentConfig, spring: int) -> TaskOu
     )
     runs = [
         record_of(
-            f"spring_characterisation.spring{spring}", result, "position steps, torque sensor"
+            f"spring_characterisation.spring{spring}", engine_run, "position steps, torque sensor"
         )
     ]
     series: dict[str, Series] = {"points": points}

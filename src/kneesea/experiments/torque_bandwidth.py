@@ -29,13 +29,14 @@ from kneesea.experiments.common import (
     torque_identification,
 )
 from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.engine import Engine, EngineRun, run_scenario, supervisor_limits
 from kneesea.experiments.loops import LoopDesign
 from kneesea.experiments.outcome import FRFCurve, TaskOutcome
 from kneesea.experiments.registry import ExperimentId, LoopVariant, Task, result_spec
 from kneesea.identification import BandwidthResult, FRFEstimate, identify
 from kneesea.sim import CurrentLimitModel, FixedOutput
 from kneesea.sim.programs import TorqueControl
-from kneesea.sim.scenario import Scenario, SimulationResult, simulate
+from kneesea.sim.scenario import Scenario
 from kneesea.sim.signals import SampledSignal
 
 __all__ = ["chirp_response", "large_torque_limit_hz", "run_torque_bandwidth"]
@@ -68,8 +69,14 @@ def chirp_response(
     current_limit: bool | None = None,
     efficiency: bool | None = None,
     peak_current_only: bool = False,
-) -> tuple[SimulationResult, FRFEstimate, BandwidthResult]:
-    """Run the chirp and identify τ_l/τ_l^d; returns the result, the FRF and the bandwidth."""
+    engine: Engine = Engine.KERNEL,
+) -> tuple[EngineRun, FRFEstimate, BandwidthResult]:
+    """Run the chirp and identify τ_l/τ_l^d; returns the run, the FRF and the bandwidth.
+
+    ``engine``: the experiment itself runs on ``config.engine``; the counterfactual
+    diagnostics (a limit switched off, a tenth of the amplitude) on the kernel, the
+    accelerator, which runs the same loop (``docs/architecture.md``).
+    """
     chirp = dataclasses.replace(
         config.torque_chirp, amplitude=config.torque_chirp.amplitude * amplitude_scale
     )
@@ -94,14 +101,20 @@ def chirp_response(
         options=options,
         name=f"torque chirp spring {spring} {design.variant.value} x{amplitude_scale:g}",
     )
-    r = simulate(sc)
+    run = run_scenario(
+        sc,
+        engine,
+        limits=supervisor_limits(config.supervisor, loop),
+        velocity_cutoff_hz=config.impedance_velocity_filter_hz,
+    )
+    r = run.result
     ident = identify(
         r.column("torque_reference_nm"),
         r.column("torque_measured_nm"),
         loop.rate_hz,
         torque_identification(config),
     )
-    return r, ident.frf, ident.bandwidth
+    return run, ident.frf, ident.bandwidth
 
 
 def _fmt_hz(bw: BandwidthResult, band: float) -> str:
@@ -120,7 +133,8 @@ def run_torque_bandwidth(
     rid = f"torque_bandwidth.spring{spring}.{variant.value}"
     paper = result_spec(rid).paper
     band = config.torque_chirp.peak_frequency_hz
-    r, frf, bw = chirp_response(config, spring, design)
+    run, frf, bw = chirp_response(config, spring, design, engine=config.engine)
+    r = run.result
     _, frf_nolim, bw_nolim = chirp_response(config, spring, design, current_limit=False)
     _, frf_small, bw_small = chirp_response(config, spring, design, amplitude_scale=0.1)
     _, _, bw_ideal_gear = chirp_response(config, spring, design, efficiency=False)
@@ -191,7 +205,7 @@ def run_torque_bandwidth(
         values={rid: value},
         estimates={} if reported.record is None else {rid: reported.record},
         explanations={rid: " ".join(p for p in parts if p)},
-        runs=(record_of(task.key, r, "5 N m chirp, output fixed"),),
+        runs=(record_of(task.key, run, "5 N m chirp, output fixed"),),
         frfs={
             "chirp": FRFCurve(f"spring {spring}, {variant.value}", frf, bw),
             "no_current_limit": FRFCurve("no current limit", frf_nolim, bw_nolim),

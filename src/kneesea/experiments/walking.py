@@ -23,6 +23,7 @@ transient and is left out of every number.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -30,7 +31,9 @@ from numpy.typing import NDArray
 from scipy import signal
 
 from kneesea.control.filters import velocity_filter
+from kneesea.control.gait_phase import GaitPhase, KneeAnglePhaseDetector
 from kneesea.control.impedance import ImpedanceLaw
+from kneesea.control.variable_impedance import ImpedanceSchedule
 from kneesea.experiments.common import (
     agreement,
     loop_params,
@@ -39,6 +42,7 @@ from kneesea.experiments.common import (
     rms,
 )
 from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.engine import Engine, EngineRun, SampledTrajectory, run_configured
 from kneesea.experiments.loops import LoopDesign
 from kneesea.experiments.outcome import RunRecord, Series, TaskOutcome
 from kneesea.experiments.registry import (
@@ -50,9 +54,10 @@ from kneesea.experiments.registry import (
 )
 from kneesea.identification import fit_line
 from kneesea.model.gait import GaitTrajectory, gait_trajectory
+from kneesea.runtime.modes import Mode, VariableImpedanceMode
 from kneesea.sim import HumanLeg, HumanParams
 from kneesea.sim.programs import ImpedanceControl, TorqueControl
-from kneesea.sim.scenario import Scenario, SimulationResult, simulate
+from kneesea.sim.scenario import Scenario
 from kneesea.sim.signals import SampledSignal
 
 __all__ = [
@@ -84,7 +89,8 @@ def _simulate(
     duration_s: float,
     name: str,
     active_torque: NDArray[np.float64] | float = 0.0,
-) -> SimulationResult:
+    mode: Mode | None = None,
+) -> EngineRun:
     loop = loop_params(config, design.variant)
     load = HumanLeg(
         leg=config.people.leg,
@@ -105,7 +111,7 @@ def _simulate(
         options=config.sim,
         name=name,
     )
-    return simulate(sc)
+    return run_configured(config, sc, mode=mode)
 
 
 def knee_velocity(
@@ -127,7 +133,7 @@ def run_zero_torque_walking(
     t = _times(config, duration)
     gait = _gait(config, cycle)
     theta_h = np.asarray(gait.angle_rad(t))
-    r = _simulate(
+    run = _simulate(
         config,
         design,
         config.people.walking,
@@ -136,6 +142,7 @@ def run_zero_torque_walking(
         duration,
         f"zero-torque walk {variant.value}",
     )
+    r = run.result
     sea = config.sea_with(SPRING)
     theta = measured_output_angle(r, sea.output_encoder.counts_per_rev)
     vel = knee_velocity(theta, r.rate_hz)
@@ -153,7 +160,7 @@ def run_zero_torque_walking(
             f"linear prediction Re N/(g_u K) = {pred:.2f} N m s/rad. rms torque "
             f"{rms(tau[keep]):.2f} N m."
         },
-        runs=(record_of(task.key, r, "zero-torque walk, 3 s gait cycle"),),
+        runs=(record_of(task.key, run, "zero-torque walk, 3 s gait cycle"),),
         series={
             "walk": {
                 "time_s": t,
@@ -185,7 +192,7 @@ def run_torque_tracking(
         ("resisting", config.people.resisting),
         ("compliant", config.people.compliant),
     ):
-        r = _simulate(
+        run = _simulate(
             config,
             design,
             human,
@@ -197,6 +204,7 @@ def run_torque_tracking(
             duration,
             f"torque tracking {case} {variant.value}",
         )
+        r = run.result
         tau = np.asarray(r.column("torque_measured_nm"))
         err = ref - tau
         keep = t >= 1.0
@@ -212,7 +220,9 @@ def run_torque_tracking(
             f"{sea.spring.model_stiffness_nm_per_rad * sea.output_encoder.resolution_rad:.2f} "
             "N m of torque."
         )
-        runs.append(record_of(f"torque_tracking.{case}.{variant.value}", r, f"torque sine, {case}"))
+        runs.append(
+            record_of(f"torque_tracking.{case}.{variant.value}", run, f"torque sine, {case}")
+        )
         series[case] = {
             "time_s": t,
             "knee_angle_rad": theta,
@@ -233,7 +243,10 @@ def _impedance_run(
     stiffness: NDArray[np.float64] | float,
     push_nm: float,
     name: str,
-) -> tuple[SimulationResult, NDArray[np.float64], NDArray[np.float64]]:
+) -> tuple[EngineRun, NDArray[np.float64], NDArray[np.float64]]:
+    """One impedance run along ``gait``; a stiffness per sample (the variable impedance) runs,
+    on the runtime, as its variable-impedance mode with the gait-phase detector, the
+    schedule being only the kernel's."""
     theta_d = np.asarray(gait.angle_rad(t))
     omega_d = np.asarray(gait.velocity_rad_s(t))
     rate = config.loop.rate_hz
@@ -248,7 +261,22 @@ def _impedance_run(
         ),
         velocity_filter=velocity_filter(config.impedance_velocity_filter_hz, rate),
     )
-    r = _simulate(
+    mode: Mode | None = None
+    if isinstance(stiffness, np.ndarray) and config.engine is Engine.RUNTIME:
+        g = config.gait
+        schedule = ImpedanceSchedule(
+            stance=ImpedanceLaw(
+                stiffness_nm_per_rad=g.stance_stiffness_nm_per_rad, damping_nm_s_per_rad=0.0
+            ),
+            swing=ImpedanceLaw(
+                stiffness_nm_per_rad=g.swing_stiffness_nm_per_rad, damping_nm_s_per_rad=0.0
+            ),
+        )
+        mode = VariableImpedanceMode(
+            schedule, SampledTrajectory(theta_d, omega_d, rate), KneeAnglePhaseDetector()
+        )
+        program = dataclasses.replace(program, stiffness_schedule=None)
+    run = _simulate(
         config,
         design,
         config.people.compliant,
@@ -257,9 +285,10 @@ def _impedance_run(
         float(t.size / rate),
         name,
         active_torque=-push_nm if push_nm else 0.0,
+        mode=mode,
     )
-    theta = measured_output_angle(r, config.sea_with(SPRING).output_encoder.counts_per_rev)
-    return r, theta_d, theta
+    theta = measured_output_angle(run.result, config.sea_with(SPRING).output_encoder.counts_per_rev)
+    return run, theta_d, theta
 
 
 def run_impedance_gait(
@@ -277,12 +306,15 @@ def run_impedance_gait(
     series: dict[str, Series] = {}
     errs: dict[float, float] = {}
     for kv in GAIT_STIFFNESS_NM_PER_RAD:
-        r, theta_d, theta = _impedance_run(config, design, gait, t, kv, 0.0, f"gait kv{kv:g}")
+        run, theta_d, theta = _impedance_run(config, design, gait, t, kv, 0.0, f"gait kv{kv:g}")
+        r = run.result
         e = rms((theta_d - theta)[keep])
         errs[kv] = e
         rid = f"impedance_gait.kv{kv:g}.rms_error.{variant.value}"
         values[rid] = e
-        runs.append(record_of(f"impedance_gait.kv{kv:g}.{variant.value}", r, f"gait, k_v = {kv:g}"))
+        runs.append(
+            record_of(f"impedance_gait.kv{kv:g}.{variant.value}", run, f"gait, k_v = {kv:g}")
+        )
         series[f"kv{kv:g}"] = {
             "time_s": t,
             "angle_reference_rad": theta_d,
@@ -303,6 +335,19 @@ def run_impedance_gait(
     )
 
 
+def _phases(
+    run: EngineRun, stance_of_time: NDArray[np.bool_], schedule: NDArray[np.float64]
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+    """Stance mask and stiffness of each sample: the runtime's detected phase and scheduled
+    stiffness (its telemetry), or, on the kernel, the time mask it was run with."""
+    tel = run.telemetry
+    if tel is None:
+        return stance_of_time, schedule
+    stance = np.array([p == GaitPhase.STANCE.value for p in tel["phase"]], dtype=bool)
+    stiffness = np.asarray(tel["stiffness_nm_per_rad"], dtype=np.float64)
+    return stance, stiffness
+
+
 def run_variable_impedance(
     config: ExperimentConfig, variant: LoopVariant, design: LoopDesign
 ) -> TaskOutcome:
@@ -313,8 +358,8 @@ def run_variable_impedance(
     gait = _gait(config, cycle)
     t = _times(config, cycle * g.cycles)
     frac = np.mod(t / cycle, 1.0)
-    stance = frac < gait.toe_off_fraction
-    schedule = np.where(stance, g.stance_stiffness_nm_per_rad, g.swing_stiffness_nm_per_rad)
+    stance_of_time = frac < gait.toe_off_fraction
+    schedule = np.where(stance_of_time, g.stance_stiffness_nm_per_rad, g.swing_stiffness_nm_per_rad)
     keep = t >= cycle
     values: dict[str, float | None] = {}
     explanations: dict[str, str] = {}
@@ -322,9 +367,11 @@ def run_variable_impedance(
     series: dict[str, Series] = {}
     errors: dict[tuple[str, str], float] = {}
     for case, push in (("free", 0.0), ("pushing", g.push_torque_nm)):
-        r, theta_d, theta = _impedance_run(
+        run, theta_d, theta = _impedance_run(
             config, design, gait, t, schedule, push, f"variable {case}"
         )
+        r = run.result
+        stance, stiffness = _phases(run, stance_of_time, schedule)
         err = theta_d - theta
         for phase, mask in (("stance", stance), ("swing", ~stance)):
             e = rms(err[keep & mask])
@@ -332,14 +379,15 @@ def run_variable_impedance(
             values[f"variable_impedance.{case}.{phase}.rms_error.{variant.value}"] = e
         runs.append(
             record_of(
-                f"variable_impedance.{case}.{variant.value}", r, f"variable impedance, {case}"
+                f"variable_impedance.{case}.{variant.value}", run, f"variable impedance, {case}"
             )
         )
         series[case] = {
             "time_s": t,
             "angle_reference_rad": theta_d,
             "knee_angle_rad": theta,
-            "stiffness_nm_per_rad": schedule,
+            "stiffness_nm_per_rad": stiffness,
+            "stance": stance.astype(float),
             "torque_nm": np.asarray(r.column("torque_measured_nm")),
             "human_torque_nm": np.asarray(r.column("human_torque_nm")),
         }

@@ -98,6 +98,8 @@ class ModeInput:
         Filtered torque estimate of the previous cycle (N m).
     foot_contact
         Foot-switch reading, ``None`` when there is no switch.
+    motor_angle_rad
+        Motor angle θ_m (rad at the motor), calibrated (NaN where not known).
     """
 
     time_s: float
@@ -106,6 +108,7 @@ class ModeInput:
     knee_velocity_rad_s: float
     torque_measured_nm: float = 0.0
     foot_contact: bool | None = None
+    motor_angle_rad: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -227,7 +230,7 @@ class SineTorque:
 class TorqueMode:
     """τ_d from a :class:`TorqueProfile`, timed from the mode's entry."""
 
-    profile: ConstantTorque | SineTorque
+    profile: TorqueProfile
 
     @property
     def kind(self) -> ModeKind:

@@ -473,7 +473,15 @@ class Runtime:
         fb, link_ok = self._read(events)
         self._est_state, meas = self._estimator.step(self._est_state, fb)
         contact = self.foot_switch.read_contact() if self.foot_switch is not None else None
-        inp = ModeInput(t, dt, meas.knee_angle_rad, meas.knee_velocity_rad_s, self._tau_f, contact)
+        inp = ModeInput(
+            t,
+            dt,
+            meas.knee_angle_rad,
+            meas.knee_velocity_rad_s,
+            self._tau_f,
+            contact,
+            meas.motor_angle_rad,
+        )
         self._drain_requests(t, inp, events)
 
         row: dict[str, Any] = {"t_s": t}

@@ -54,6 +54,7 @@ __all__ = [
     "holds_log",
     "read_log",
     "read_run_info",
+    "write_log",
 ]
 
 RUN_FILE = "_run.json"
@@ -259,6 +260,83 @@ class TelemetryWriter:
             except BaseException as exc:  # reported to the loop on its next append
                 self._error = exc
                 return
+
+
+EXACT_FLOAT_COLUMNS: frozenset[str] = frozenset({"t_s", "sample_time_s"})
+"""Float columns a compact log keeps in float64 (times: float32 would blur 5 ms steps after
+a few hours)."""
+
+
+def write_log(
+    path: str | os.PathLike[str],
+    columns: Mapping[str, Any],
+    config: Mapping[str, Any],
+    *,
+    extra: Mapping[str, Any] | None = None,
+    compact: bool = False,
+) -> Path:
+    """Write a whole log at once (a recording made offline, e.g. by ``kneesea reproduce``).
+
+    The same directory layout as :class:`TelemetryWriter` — ``_run.json`` and one part
+    ``part-000000.parquet`` of :data:`COLUMNS` (missing ones filled with their defaults) — so
+    :func:`read_log`, ``kneesea log summary`` and ``kneesea identify`` read it as a session.
+
+    Parameters
+    ----------
+    path
+        Log directory (created; must not hold a log).
+    columns
+        Column name → values (one per cycle), names of :data:`COLUMNS`.
+    config
+        The run configuration (JSON-serialisable), stored and hashed.
+    extra
+        Further numeric columns (e.g. a simulator's true state), appended after
+        :data:`COLUMNS`.
+    compact
+        Store float columns other than :data:`EXACT_FLOAT_COLUMNS` as float32 (7 significant
+        digits: far below an encoder count or a milliampere) and compress with zstd.
+    """
+    import numpy as np
+
+    p = Path(path)
+    p.mkdir(parents=True, exist_ok=True)
+    if holds_log(p):
+        raise FileExistsError(f"{p} already holds a log")
+    n = len(next(iter(columns.values())))
+    h = config_hash(config)
+    arrays: dict[str, Any] = {}
+    fields = []
+    for c in COLUMNS:
+        if c.name == "config_hash":
+            values: Any = [h] * n
+        elif c.name == "version":
+            values = [__version__] * n
+        else:
+            values = columns.get(c.name)
+            if values is None:
+                values = [_DEFAULTS[c.name]] * n
+        typ = c.type
+        if compact and pa.types.is_floating(typ) and c.name not in EXACT_FLOAT_COLUMNS:
+            typ = pa.float32()
+        arrays[c.name] = pa.array(values, type=typ)
+        fields.append(pa.field(c.name, typ))
+    for name, values in (extra or {}).items():
+        a = np.asarray(values)
+        if compact and a.dtype.kind == "f":
+            a = a.astype(np.float32)
+        arrays[name] = pa.array(a)
+        fields.append(pa.field(name, arrays[name].type))
+    table = pa.Table.from_pydict(arrays, schema=pa.schema(fields))
+    info = {"config": dict(config), "config_hash": h, "version": __version__}
+    (p / RUN_FILE).write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
+    part = p / "part-000000.parquet"
+    tmp = p / ".part-000000.parquet.tmp"
+    if compact:
+        pq.write_table(table, tmp, compression="zstd", compression_level=9)
+    else:
+        pq.write_table(table, tmp)
+    os.replace(tmp, part)
+    return p
 
 
 def holds_log(path: str | os.PathLike[str]) -> bool:

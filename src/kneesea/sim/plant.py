@@ -65,6 +65,8 @@ class PlantReadout:
         True motor angle (rad at the motor) and output angle (rad).
     spring_torque_nm
         True spring torque (N m), what a torque sensor on the output would read.
+    output_velocity_rad_s
+        True output velocity (rad/s).
     """
 
     time_s: float
@@ -75,6 +77,7 @@ class PlantReadout:
     motor_angle_rad: float
     output_angle_rad: float
     spring_torque_nm: float
+    output_velocity_rad_s: float = 0.0
 
 
 class OrthosisPlant:
@@ -313,4 +316,5 @@ class OrthosisPlant:
             motor_angle_rad=theta_m,
             output_angle_rad=theta_l,
             spring_torque_nm=tau,
+            output_velocity_rad_s=float(x[K.X_LOAD_VEL]),
         )

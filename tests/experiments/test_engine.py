@@ -1,0 +1,165 @@
+"""The runtime engine of the experiments: Runtime on PlantDrive, with the supervisor's record."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+
+from kneesea.experiments.common import loop_params, record_of, torque_identification
+from kneesea.experiments.config import ExperimentConfig, apply_overrides
+from kneesea.experiments.engine import (
+    Engine,
+    run_configured,
+    run_on_runtime,
+    run_scenario,
+    supervisor_limits,
+)
+from kneesea.experiments.outcome import TaskOutcome
+from kneesea.experiments.registry import ExperimentId, LoopVariant, Task, ids_for_task
+from kneesea.experiments.runner import with_supervision
+from kneesea.identification import ChirpSpec, identify
+from kneesea.model.params import paper_control_loop, paper_sea
+from kneesea.safety import SafetyLimits
+from kneesea.sim import FixedOutput, OperatorDriven
+from kneesea.sim.baseline import pi_torque_loop
+from kneesea.sim.programs import TorqueControl
+from kneesea.sim.scenario import Scenario
+from kneesea.sim.signals import SampledSignal
+from kneesea.units import VelocityUnitReading
+
+SEA, LOOP = paper_sea(3), paper_control_loop()
+
+
+@functools.cache
+def _pi_loop():
+    return pi_torque_loop(SEA, LOOP)
+
+
+def _torque_scenario(reference, duration_s: float, load=None) -> Scenario:
+    return Scenario(
+        sea=SEA,
+        loop=LOOP,
+        load=load or FixedOutput(),
+        program=TorqueControl(torque_loop=_pi_loop(), torque_reference=reference),
+        duration_s=duration_s,
+    )
+
+
+def test_runtime_run_has_the_kernel_columns_and_the_telemetry():
+    run = run_on_runtime(_torque_scenario(2.0, 0.5))
+    kernel = run_scenario(_torque_scenario(2.0, 0.5), Engine.KERNEL)
+    assert run.result.names == kernel.result.names
+    assert len(run.result) == len(kernel.result) == 100
+    assert run.telemetry is not None and len(run.telemetry["t_s"]) == 100
+    assert run.supervision is not None and run.supervision.cycles == 100
+    assert not run.supervision.stopped and run.supervision.clamped_cycles == 0
+    assert run.result.metadata["engine"] == "runtime"
+    # τ_d into the torque loop and the drive's set-point are the runtime's
+    assert np.all(run.result.column("torque_reference_nm") == 2.0)
+    assert run.result.column("motor_velocity_setpoint_rad_s")[0] == 0.0  # one sample delay
+
+
+def test_a_limited_command_is_recorded_and_said_in_the_explanations():
+    run = run_on_runtime(_torque_scenario(20.0, 0.3))  # above the 15 N m limit
+    sup = run.supervision
+    assert sup is not None and not sup.stopped
+    assert sup.clamp_reasons.get("torque-limit", 0) > 0
+    assert np.nanmax(run.result.column("torque_reference_nm")) == pytest.approx(15.0)
+    task = Task(ExperimentId.TORQUE_BANDWIDTH, 3, LoopVariant.AS_DESIGNED)
+    ids = ids_for_task(task)
+    out = TaskOutcome(
+        task=task,
+        values=dict.fromkeys(ids, 1.0),
+        runs=(record_of("limited", run, "20 N m step"),),
+    )
+    said = with_supervision(out)
+    for i in ids:
+        assert "supervisor limited the command of run limited" in said.explanations[i]
+        assert "torque-limit" in said.explanations[i]
+
+
+def test_a_stopped_run_says_so():
+    """The output is pulled to −0.3 rad, past the hard range of −10°: a latched stop."""
+    t = np.arange(200) / 200.0
+    pull = SampledSignal(-0.3 * np.clip(t, 0.0, 1.0), 200.0)
+    run = run_on_runtime(_torque_scenario(0.0, 1.0, load=OperatorDriven(trajectory=pull)))
+    sup = run.supervision
+    assert sup is not None and sup.stopped
+    assert "hard-range" in sup.stop_reasons
+    # past −10° = −0.1745 rad, within the encoder's resolution and a cycle of travel
+    assert 0.17 / 0.3 <= sup.stopped_at_s <= 0.19 / 0.3
+    assert "stopped run x at t = " in sup.sentence("x")
+    # after the stop the drive is off: no command is sent
+    cmd = run.telemetry["motor_velocity_cmd_rad_s"]
+    k = round(sup.stopped_at_s * 200)
+    assert all(np.isnan(c) for c in cmd[k:])
+
+
+def test_the_velocity_limit_is_physical_for_the_as_built_reading():
+    limits = SafetyLimits()
+    built = dataclasses.replace(LOOP, velocity_unit=VelocityUnitReading.AS_BUILT)
+    assert supervisor_limits(limits, LOOP) is limits
+    scaled = supervisor_limits(limits, built)
+    assert scaled.max_motor_velocity_rad_s * built.velocity_unit.loop_gain == pytest.approx(
+        limits.max_motor_velocity_rad_s
+    )
+
+
+def _short_chirp_config() -> ExperimentConfig:
+    cfg = ExperimentConfig.quick()
+    return dataclasses.replace(cfg, torque_chirp=ChirpSpec(amplitude=5.0, period_s=20.0, repeats=2))
+
+
+def _bandwidths(cfg: ExperimentConfig, torque_loop, variant: LoopVariant) -> dict:
+    loop = loop_params(cfg, variant)
+    x = cfg.torque_chirp.samples(loop.rate_hz)
+    sc = Scenario(
+        sea=cfg.sea_with(3),
+        loop=loop,
+        load=FixedOutput(),
+        program=TorqueControl(
+            torque_loop=torque_loop, torque_reference=SampledSignal(x.values, loop.rate_hz)
+        ),
+        duration_s=cfg.torque_chirp.duration_s,
+        options=cfg.sim,
+    )
+    bw = {}
+    for engine in Engine:
+        run = run_configured(apply_overrides(cfg, {"engine": engine.value}), sc)
+        r = run.result
+        ident = identify(
+            r.column("torque_reference_nm"),
+            r.column("torque_measured_nm"),
+            loop.rate_hz,
+            torque_identification(cfg),
+        )
+        assert ident.bandwidth.found, ident.bandwidth.reason
+        bw[engine] = ident.bandwidth.frequency_hz
+        if run.supervision is not None:
+            assert not run.supervision.stopped
+    return bw
+
+
+def test_runtime_and_kernel_give_the_same_torque_bandwidth_fast():
+    """The reduced case: a PI torque loop, a 20 s chirp (two periods of 0 → 20 → 0 Hz)."""
+    cfg = dataclasses.replace(
+        ExperimentConfig.quick(), torque_chirp=ChirpSpec(amplitude=5.0, period_s=10.0, repeats=2)
+    )
+    loop = loop_params(cfg, LoopVariant.AS_DESIGNED)
+    bw = _bandwidths(cfg, pi_torque_loop(cfg.sea_with(3), loop), LoopVariant.AS_DESIGNED)
+    assert bw[Engine.RUNTIME] == pytest.approx(bw[Engine.KERNEL], rel=0.01)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("variant", list(LoopVariant))
+def test_runtime_and_kernel_give_the_same_torque_bandwidth(variant: LoopVariant):
+    """Issue 10's check: a 40 s chirp (two periods) of the experiments' design for each loop
+    variant, spring 3; the bandwidths of the two engines agree to 1 %."""
+    from kneesea.experiments.designs import make_design
+
+    cfg = _short_chirp_config()
+    bw = _bandwidths(cfg, make_design(cfg, 3, variant).torque_loop, variant)
+    assert bw[Engine.RUNTIME] == pytest.approx(bw[Engine.KERNEL], rel=0.01)
