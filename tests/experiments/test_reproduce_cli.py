@@ -38,6 +38,10 @@ NOT_DETERMINED_QUICK: dict[str, tuple[str, ...]] = {
 }
 
 
+QUICK_ARGV = ("reproduce", "--quick", "--workers", "2", "--out")
+TORQUE_COLUMNS = ("--input", "torque_setpoint_nm", "--output", "torque_measured_nm")
+
+
 def test_the_not_determined_list_names_registry_ids() -> None:
     assert set(NOT_DETERMINED_QUICK) <= {s.id for s in RESULTS}
     assert len(NOT_DETERMINED_QUICK) == 15
@@ -47,7 +51,8 @@ def test_the_not_determined_list_names_registry_ids() -> None:
 def test_reproduce_quick_writes_every_id_the_report_and_the_data(tmp_path: Path) -> None:
     out = tmp_path / "out"
     r = CliRunner().invoke(
-        build_app(), ["reproduce", "--out", str(out), "--quick", "--workers", "2", "--no-table"]
+        build_app(),
+        [*QUICK_ARGV, str(out), "--no-table", "--engine", "kernel"],
     )
     assert r.exit_code == 0, r.output
     records = json.loads((out / "results.json").read_text(encoding="utf-8"))
@@ -124,6 +129,47 @@ def test_reproduce_quick_writes_every_id_the_report_and_the_data(tmp_path: Path)
     ]
 
 
+@pytest.mark.slow
+def test_a_runtime_reproduction_is_read_like_a_session(tmp_path: Path) -> None:
+    """``--engine runtime --only``: the selected experiment runs through the runtime, its raw
+    data is a ``kneesea run`` telemetry log that ``kneesea log summary`` reads, and
+    ``kneesea identify`` with default options on it agrees with results.json within the
+    reported interval (issue 10, item 6)."""
+    out = tmp_path / "out"
+    app = build_app()
+    argv = ["reproduce", "--out", str(out), "--quick", "--workers", "2", "--no-table"]
+    r = CliRunner().invoke(app, [*argv, "--only", "torque_bandwidth.spring3"])
+    assert r.exit_code == 0, r.output
+    by_id = {d["id"]: d for d in json.loads((out / "results.json").read_text("utf-8"))}
+    ran = {i for i in by_id if i.startswith("torque_bandwidth.spring3")}
+    assert ran == {"torque_bandwidth.spring3.as_designed", "torque_bandwidth.spring3.as_built"}
+    assert all(by_id[i]["explanation"] == "Not run." for i in set(by_id) - ran)
+    config = json.loads((out / "config.json").read_text())
+    assert config["parameters"]["engine"] == "runtime"
+    for rid in sorted(ran):
+        d = by_id[rid]
+        assert d["kneesea"] is not None or d["explanation"].strip()
+        log = out / "data" / rid
+        assert (log / "_run.json").is_file() and (log / "part-000000.parquet").is_file()
+        summary = CliRunner().invoke(app, ["log", "summary", str(log)])
+        assert summary.exit_code == 0, summary.output
+        assert "16000" in summary.output or "80.0" in summary.output
+        ident = d["identification"]
+        r = CliRunner().invoke(
+            app,
+            ["identify", str(log), *TORQUE_COLUMNS, "--json"],
+        )
+        assert r.exit_code == 0, r.output
+        got = json.loads(r.stdout)["record"]
+        same = ("kind", "estimator", "window", "segment_length", "overlap_fraction", "detrend")
+        same += ("rate_hz", "reference_band_hz", "definition", "max_frequency_hz", "min_coherence")
+        assert {k: got[k] for k in same} == {k: ident[k] for k in same}
+        if d["kneesea"] is not None:  # float32 storage: within the interval, not bit-equal
+            lo, hi = ident["interval"]
+            assert lo <= got["value"] <= (math.inf if hi == "inf" else hi)
+            assert got["value"] == pytest.approx(d["kneesea"], rel=1e-3)
+
+
 def test_bad_override_and_format_are_refused(tmp_path: Path) -> None:
     app = build_app()
     r = CliRunner().invoke(app, ["reproduce", "--out", str(tmp_path), "--set", "sea.nope=1"])
@@ -142,6 +188,13 @@ def test_bad_override_and_format_are_refused(tmp_path: Path) -> None:
         ("nokey", "--set = 'nokey' is not allowed: expected PATH=VALUE"),
     ]:
         r = CliRunner().invoke(app, ["reproduce", "--out", str(tmp_path), "--set", setting])
+        assert r.exit_code == 2 and r.stderr.startswith(f"error: {line}"), r.stderr
+        assert r.stderr.count("\n") == 1
+    for argv, line in [
+        (["--only", "torque_bandwidth", "--only", "fig14"], "--only = 'fig14' is not allowed"),
+        (["--engine", "numba"], "--engine = 'numba' is not allowed: must be runtime or kernel"),
+    ]:
+        r = CliRunner().invoke(app, ["reproduce", "--out", str(tmp_path), *argv])
         assert r.exit_code == 2 and r.stderr.startswith(f"error: {line}"), r.stderr
         assert r.stderr.count("\n") == 1
     assert not any(tmp_path.glob("*.json"))  # refused before anything was written

@@ -529,14 +529,21 @@ def _human(sc: Scenario, truth: FloatArray, m: int) -> tuple[FloatArray, FloatAr
 
 
 def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLimits:
-    """``limits`` for a loop with ``loop``'s velocity-unit reading: the motor-velocity limit is
-    physical, so with the as-built reading (the drive takes the rad/s number as rpm) the
-    command it allows is the physical limit divided by the unit gain."""
+    """``limits`` for a loop with ``loop``'s velocity-unit reading.
+
+    The supervisor compares the *command* with the motor-velocity limit and, for the frozen
+    motor encoder, the travel the command should make with the counts; both are physical
+    quantities. With the as-built reading (the drive takes the rad/s number as rpm) the motor
+    turns at ``loop_gain`` × the command, so the command's limit and the expected travel per
+    command are divided by the unit gain (the limits, physically, are unchanged).
+    """
     gain = loop.velocity_unit.loop_gain
     if gain == 1.0:
         return limits
     return dataclasses.replace(
-        limits, max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain
+        limits,
+        max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain,
+        frozen_min_expected_motor_travel_rad=limits.frozen_min_expected_motor_travel_rad / gain,
     )
 
 

@@ -29,8 +29,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from kneesea.model.params import SEAParams
 from kneesea.model.validation import check_finite
@@ -44,6 +46,8 @@ from kneesea.sim.signals import sample_signal
 __all__ = ["OrthosisPlant", "PlantReadout"]
 
 _EMPTY = np.zeros(0)
+_BLOCK_STEPS = 4096
+"""Fine steps of the load's signals sampled at once (a prescribed or human load)."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +129,8 @@ class OrthosisPlant:
         self._models: dict[int, PlantModel] = {}
         self._steps = 0
         self._aligned = True
+        self._held = _EMPTY
+        self._cache: tuple[int, tuple[Any, ...]] = (0, (_EMPTY, _EMPTY, _EMPTY, _EMPTY, 0))
         self._x, self._aux = initial_state(load)
         self._time_s = 0.0
         self._setpoint = 0.0
@@ -177,7 +183,10 @@ class OrthosisPlant:
     # ---- inputs --------------------------------------------------------------------------
     def set_velocity_setpoint(self, motor_velocity_rad_s: float) -> None:
         """The drive's velocity-loop target (rad/s at the motor, physical), held until changed."""
-        self._setpoint = check_finite("OrthosisPlant", "motor_velocity_rad_s", motor_velocity_rad_s)
+        v = motor_velocity_rad_s
+        if type(v) is not float or not math.isfinite(v):
+            v = check_finite("OrthosisPlant", "motor_velocity_rad_s", v)
+        self._setpoint = v
 
     def set_power_enabled(self, enabled: bool) -> None:
         """Power stage on or off; off: zero current (the motor coasts), velocity loop reset."""
@@ -238,6 +247,20 @@ class OrthosisPlant:
             self._run(self._model_for(rest), 1)
             self._aligned = False
 
+    def advance_steps(self, n: int) -> None:
+        """Integrate ``n`` whole fine steps (:attr:`step_s` each) with the current inputs.
+
+        Raises
+        ------
+        SimulationDivergedError
+            If a state became non-finite or implausibly large.
+        """
+        if n < 0:
+            raise ValueError(f"OrthosisPlant.advance_steps: n = {n!r} must be >= 0")
+        if n:
+            self._run(self._model, n)
+            self._steps += n
+
     def warm_up(self) -> None:
         """Compile the plant's kernels now (a zero-step run and a readout); state unchanged.
 
@@ -247,28 +270,66 @@ class OrthosisPlant:
         self._run(self._model, 0)
         self.readout()
 
+    def _sample_load(
+        self, tb: NDArray[np.float64], h: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """(prescribed angle at the step boundaries ``tb``; θ_h, θ̇_h, τ_h at the mid-points)."""
+        load = self._load
+        rate = self._array_rate_hz
+        if isinstance(load, OperatorDriven):
+            return (
+                sample_signal(load.trajectory, tb, "load.trajectory", rate),
+                _EMPTY,
+                _EMPTY,
+                _EMPTY,
+            )
+        assert isinstance(load, HumanLeg)
+        thb = sample_signal(load.trajectory, tb, "load.trajectory", rate)
+        tau_b = sample_signal(load.active_torque, tb, "load.active_torque", rate)
+        return (
+            _EMPTY,
+            0.5 * (thb[1:] + thb[:-1]),
+            np.diff(thb) / h,
+            0.5 * (tau_b[1:] + tau_b[:-1]),
+        )
+
+    def _block(
+        self, start: int, n: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The load's signals for fine steps [start, start + n), sampled a block at a time
+        (times h × j, as :func:`kneesea.sim.simulate` samples them)."""
+        b0, cached = self._cache
+        if not (b0 <= start and start + n <= b0 + cached[4]):
+            size = max(n, _BLOCK_STEPS)
+            h = self._model.step_s
+            tb = h * np.arange(start, start + size + 1, dtype=np.float64)
+            self._cache = (start, (*self._sample_load(tb, h), size))
+            b0, cached = self._cache
+        i = start - b0
+        pres, th, thd, tau, _ = cached
+        return (
+            pres[i : i + n + 1] if pres.size else pres,
+            th[i : i + n] if th.size else th,
+            thd[i : i + n] if thd.size else thd,
+            tau[i : i + n] if tau.size else tau,
+        )
+
     def _run(self, model: PlantModel, n: int) -> None:
         h = model.step_s
         empty = _EMPTY
         prescribed = th = thd = tau = empty
         t0 = self._time_s
         load = self._load
-        rate = self._array_rate_hz
         if isinstance(load, (OperatorDriven, HumanLeg)):
             if self._aligned and model is self._model:
-                tb = h * np.arange(self._steps, self._steps + n + 1, dtype=np.float64)
+                prescribed, th, thd, tau = self._block(self._steps, n)
             else:
                 tb = t0 + h * np.arange(n + 1, dtype=np.float64)
-        if isinstance(load, OperatorDriven):
-            prescribed = sample_signal(load.trajectory, tb, "load.trajectory", rate)
-        elif isinstance(load, HumanLeg):
-            thb = sample_signal(load.trajectory, tb, "load.trajectory", rate)
-            tau_b = sample_signal(load.active_torque, tb, "load.active_torque", rate)
-            th = 0.5 * (thb[1:] + thb[:-1])
-            thd = np.diff(thb) / h
-            tau = 0.5 * (tau_b[1:] + tau_b[:-1])
+                prescribed, th, thd, tau = self._sample_load(tb, h)
         elif not model.dynamic_load:
-            prescribed = np.full(n + 1, self._x[K.X_LOAD])
+            prescribed = self._held
+            if prescribed.size != n + 1 or prescribed[0] != self._x[K.X_LOAD]:
+                prescribed = self._held = np.full(n + 1, self._x[K.X_LOAD])
         params, flags = (
             (self._params, self._flags) if model is self._model else (model.params, model.flags)
         )

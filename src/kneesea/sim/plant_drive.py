@@ -182,6 +182,8 @@ class PlantDrive:
         do this themselves)."""
         elapsed_ns = self._clock.now_ns() - self._t0_ns
         target = math.floor(elapsed_ns / self._h_ns + 1e-6)
+        if target <= self._steps and not self._pending:
+            return
         plant = self._plant
         while self._steps < target:
             pending = self._pending
@@ -196,7 +198,7 @@ class PlantDrive:
                 step = self._decel * self._h
                 self._ramp = 0.0 if abs(v) <= step else v - math.copysign(step, v)
             plant.set_velocity_setpoint(self._target())
-            plant.advance((end - self._steps) * self._h)
+            plant.advance_steps(end - self._steps)
             self._steps = end
             if self._state is DriveState.QUICK_STOP and self._ramp == 0.0:
                 self._power(DriveState.DISABLED)
