@@ -13,13 +13,14 @@ from kneesea.control.filters import velocity_filter
 from kneesea.control.impedance import ImpedanceLaw
 from kneesea.control.torque_estimation import BacklashCompensatedSpring
 from kneesea.model.params import LegParams, paper_control_loop, paper_sea
+from kneesea.model.signals import ChirpSpec
 from kneesea.model.validation import ParameterError
 from kneesea.sim import FixedOutput, HumanLeg, HumanParams, OperatorDriven, SimOptions
 from kneesea.sim.baseline import pi_torque_loop
 from kneesea.sim.programs import ImpedanceControl, TorqueControl, VelocityCommand
 from kneesea.sim.result import COLUMNS, SimulationResult
 from kneesea.sim.scenario import Scenario, simulate
-from kneesea.sim.signals import Chirp, SampledSignal, Sine
+from kneesea.sim.signals import SampledSignal, Sine
 from kneesea.units import VelocityUnitReading
 
 SEA = paper_sea(3)
@@ -34,7 +35,9 @@ def _torque_scenario(**kw):
         load=FixedOutput(),
         program=TorqueControl(
             torque_loop=pi_torque_loop(SEA, LOOP, estimator=EST),
-            torque_reference=Chirp(amplitude=5.0, f_max_hz=20.0, sweep_s=4.0),
+            torque_reference=ChirpSpec(
+                amplitude=5.0, peak_frequency_hz=20.0, period_s=4.0, repeats=1
+            ),
         ),
         duration_s=4.0,
         seed=3,
@@ -93,7 +96,7 @@ def test_pickle_and_process_pool():
 
 def test_kernel_controller_equals_torque_loop_step():
     """Replay the recorded encoder counts through TorqueLoop.step in Python: the commands,
-    measured and filtered torques equal the kernel's to round-off."""
+    measured and filtered torques are the kernel's, bit for bit (one implementation)."""
     sc = _torque_scenario()
     r = simulate(sc)
     tl = sc.program.torque_loop
@@ -110,9 +113,9 @@ def test_kernel_controller_equals_torque_loop_step():
             out.torque_filtered_nm,
             out.torque_measured_nm,
         )
-    np.testing.assert_allclose(meas, r.torque_measured_nm, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(filt, r.torque_filtered_nm, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(cmd, r.motor_velocity_command_rad_s, rtol=1e-10, atol=1e-9)
+    np.testing.assert_array_equal(meas, r.torque_measured_nm)
+    np.testing.assert_array_equal(filt, r.torque_filtered_nm)
+    np.testing.assert_array_equal(cmd, r.motor_velocity_command_rad_s)
     assert np.ptp(cmd) > 100  # it was a real run
 
 
