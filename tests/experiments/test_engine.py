@@ -8,11 +8,15 @@ import functools
 import numpy as np
 import pytest
 
-from kneesea.experiments.common import loop_params, record_of, torque_identification
+from kneesea.experiments.common import (
+    loop_params,
+    record_of,
+    run_configured,
+    torque_identification,
+)
 from kneesea.experiments.config import ExperimentConfig, apply_overrides
 from kneesea.experiments.engine import (
     Engine,
-    run_configured,
     run_on_runtime,
     run_scenario,
     supervisor_limits,
@@ -60,6 +64,20 @@ def test_runtime_run_has_the_kernel_columns_and_the_telemetry():
     # τ_d into the torque loop and the drive's set-point are the runtime's
     assert np.all(run.result.column("torque_reference_nm") == 2.0)
     assert run.result.column("motor_velocity_setpoint_rad_s")[0] == 0.0  # one sample delay
+    lim = run.result.column("current_limited_fraction")
+    assert np.all((lim >= 0.0) & (lim <= 1.0 + 1e-12))
+
+
+def test_the_current_limit_time_is_recorded_per_period():
+    """A 14 N m step against the fixed output drives the current into its limit at once:
+    the runtime records the fraction of each period at the limit as the kernel does."""
+    sc = _torque_scenario(14.0, 0.2)
+    rt = run_on_runtime(sc, limits=SafetyLimits(torque_slew_nm_per_s=1e6))
+    kernel = run_scenario(sc, Engine.KERNEL)
+    a = rt.result.column("current_limited_fraction")
+    b = kernel.result.column("current_limited_fraction")
+    assert a.max() > 0.5 and b.max() > 0.5
+    assert np.sum(a) == pytest.approx(np.sum(b), rel=0.05)
 
 
 def test_a_limited_command_is_recorded_and_said_in_the_explanations():

@@ -30,8 +30,11 @@ Designs = dict[tuple[int, LoopVariant], LoopDesign]
 
 @pytest.fixture(scope="module")
 def quick() -> ExperimentConfig:
-    # the operator's record halved: the bandwidths below 1 Hz need no more here
-    return apply_overrides(ExperimentConfig.quick(), {"operator.duration_s": 30.0})
+    # the operator's record halved: the bandwidths below 1 Hz need no more here; the
+    # mechanisms of the simulated orthosis, on the kernel (no supervisor in the way)
+    return apply_overrides(
+        ExperimentConfig.quick(), {"operator.duration_s": 30.0, "engine": "kernel"}
+    )
 
 
 @pytest.fixture(scope="module")

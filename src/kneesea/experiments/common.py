@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneesea.experiments.config import ExperimentConfig
-from kneesea.experiments.engine import EngineRun
+from kneesea.experiments.engine import EngineRun, run_scenario, supervisor_limits
 from kneesea.experiments.outcome import RunRecord
 from kneesea.experiments.registry import LoopVariant
 from kneesea.identification import (
@@ -31,7 +31,9 @@ from kneesea.identification.uncertainty import interval_quantile
 from kneesea.model.params import ControlLoopParams
 
 if TYPE_CHECKING:
+    from kneesea.runtime.modes import Mode
     from kneesea.sim.result import SimulationResult
+    from kneesea.sim.scenario import Scenario
 
 __all__ = [
     "ReportedNumber",
@@ -44,6 +46,7 @@ __all__ = [
     "relative",
     "reported_bandwidth",
     "rms",
+    "run_configured",
     "torque_identification",
 ]
 
@@ -51,6 +54,20 @@ __all__ = [
 def loop_params(config: ExperimentConfig, variant: LoopVariant) -> ControlLoopParams:
     """The PC loop of ``config`` with the drive's velocity-unit reading of ``variant``."""
     return dataclasses.replace(config.loop, velocity_unit=variant.velocity_unit)
+
+
+def run_configured(
+    config: ExperimentConfig, sc: Scenario, *, mode: Mode | None = None
+) -> EngineRun:
+    """Run ``sc`` on ``config.engine`` with the configuration's supervisor limits (for the
+    scenario's loop variant) and impedance velocity filter."""
+    return run_scenario(
+        sc,
+        config.engine,
+        limits=supervisor_limits(config.supervisor, sc.loop),
+        velocity_cutoff_hz=config.impedance_velocity_filter_hz,
+        mode=mode,
+    )
 
 
 def record_of(name: str, run: EngineRun | SimulationResult, description: str) -> RunRecord:

@@ -32,7 +32,7 @@ import dataclasses
 import enum
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -68,14 +68,10 @@ __all__ = [
     "SampledTrajectory",
     "Supervision",
     "WheelPositionMode",
-    "run_configured",
     "run_on_runtime",
     "run_scenario",
     "supervisor_limits",
 ]
-
-if TYPE_CHECKING:
-    from kneesea.experiments.config import ExperimentConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -253,6 +249,7 @@ class _Recorder:
         self.rows: list[dict[str, Any]] = []
         self.truth: list[tuple[float, ...]] = []
         self.setpoints: list[float] = []
+        self.limited: list[float] = []
 
     def append(self, row: dict[str, Any]) -> None:
         self.rows.append(row)
@@ -268,6 +265,7 @@ class _Recorder:
             )
         )
         self.setpoints.append(self.drive.setpoint_rad_s)
+        self.limited.append(self.drive.plant.current_limited_s)
 
 
 def _check_velocity_filter(program: ImpedanceControl, cutoff_hz: float, rate_hz: float) -> None:
@@ -389,6 +387,8 @@ def run_on_runtime(
     zeros = _start_zeros()
     rt = Runtime(drive, clock, torque_loop, cfg, telemetry=rec, zeros=zeros)
     result = rt.run(n / rate, mode=mode)
+    drive.sync()
+    rec.limited.append(drive.plant.current_limited_s)  # to the end of the last period
     rt.stop()
     return EngineRun(
         result=_columns(sc, rec, n),
@@ -483,7 +483,8 @@ def _columns(sc: Scenario, rec: _Recorder, n: int) -> SimulationResult:
     human_torque, human_angle = _human(sc, truth, m)
     cols["human_torque_nm"] = human_torque
     cols["human_angle_rad"] = human_angle
-    cols["current_limited_fraction"] = np.full(m, np.nan)
+    # the fraction of each cycle's following period at a current limit, as the kernel records it
+    cols["current_limited_fraction"] = np.diff(np.asarray(rec.limited[: m + 1])) * sc.loop.rate_hz
     cols["power_enabled"] = np.array(
         [1.0 if r["drive_state"] in ("enabled", "quick-stop") else 0.0 for r in rows]
     )
@@ -544,20 +545,6 @@ def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLi
         limits,
         max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain,
         frozen_min_expected_motor_travel_rad=limits.frozen_min_expected_motor_travel_rad / gain,
-    )
-
-
-def run_configured(
-    config: ExperimentConfig, sc: Scenario, *, mode: Mode | None = None
-) -> EngineRun:
-    """Run ``sc`` on ``config.engine`` with the configuration's supervisor limits (for the
-    scenario's loop variant) and impedance velocity filter."""
-    return run_scenario(
-        sc,
-        config.engine,
-        limits=supervisor_limits(config.supervisor, sc.loop),
-        velocity_cutoff_hz=config.impedance_velocity_filter_hz,
-        mode=mode,
     )
 
 

@@ -39,9 +39,10 @@ from kneesea.experiments.common import (
     measured_output_angle,
     record_of,
     reported_bandwidth,
+    run_configured,
 )
 from kneesea.experiments.config import ExperimentConfig
-from kneesea.experiments.engine import EngineRun, run_configured
+from kneesea.experiments.engine import EngineRun
 from kneesea.experiments.loops import (
     LoopDesign,
     linear_impedance_response,

@@ -37,6 +37,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -49,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.engine import Engine
 from kneesea.experiments.loops import LoopDesign
 from kneesea.experiments.registry import (
     RESULTS,
@@ -197,7 +199,11 @@ def evaluate(
     """
     from kneesea.experiments.runner import run_task
 
-    cfg = apply_unpublished(base if base is not None else ExperimentConfig.quick(), values)
+    # the kernel, the accelerator for sweeps (docs/architecture.md): whatever the base says
+    cfg = dataclasses.replace(
+        apply_unpublished(base if base is not None else ExperimentConfig.quick(), values),
+        engine=Engine.KERNEL,
+    )
     todo = tuple(tasks) if tasks is not None else section_45_tasks(variants)
     designs, synthesis = designs_for(cfg, todo)
     out: dict[str, float | None] = {}

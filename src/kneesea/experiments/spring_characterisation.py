@@ -29,9 +29,8 @@ import math
 import numpy as np
 
 from kneesea.control.torque_estimation import BacklashCompensatedSpring
-from kneesea.experiments.common import record_of
+from kneesea.experiments.common import record_of, run_configured
 from kneesea.experiments.config import ExperimentConfig
-from kneesea.experiments.engine import run_configured
 from kneesea.experiments.outcome import Series, TaskOutcome
 from kneesea.experiments.registry import ExperimentId, Task
 from kneesea.identification import LineFit, fit_line

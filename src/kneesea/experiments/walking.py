@@ -40,9 +40,10 @@ from kneesea.experiments.common import (
     measured_output_angle,
     record_of,
     rms,
+    run_configured,
 )
 from kneesea.experiments.config import ExperimentConfig
-from kneesea.experiments.engine import Engine, EngineRun, SampledTrajectory, run_configured
+from kneesea.experiments.engine import Engine, EngineRun, SampledTrajectory
 from kneesea.experiments.loops import LoopDesign
 from kneesea.experiments.outcome import RunRecord, Series, TaskOutcome
 from kneesea.experiments.registry import (

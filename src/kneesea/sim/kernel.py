@@ -529,17 +529,19 @@ def plant_advance(
     th_h: Arr,
     thd_h: Arr,
     tau_h: Arr,
-) -> tuple[int, int]:
+) -> tuple[int, int, float]:
     """Advance the plant ``n_steps`` fine steps with a constant set-point (in place on x, aux).
 
     ``prescribed`` holds the output angle at the n_steps + 1 step boundaries (prescribed
     loads; empty otherwise); ``th_h``, ``thd_h``, ``tau_h`` the human trajectory, its velocity
-    and active torque at the step mid-points (empty without a human). Returns (state, step):
-    the index of a diverged state and the step after which it was found, or (−1, n_steps).
+    and active torque at the step mid-points (empty without a human). Returns (state, step,
+    limited): the index of a diverged state and the step after which it was found, or
+    (−1, n_steps); and the time (s) the current spent at a limit.
     """
     s, q, i_held, z_s, tick, clamped, i2t_tick, cut = _load_aux(x, aux)
     cur = aux[A_CURRENT]
     h = P[P_H]
+    limited = 0.0
     for k in range(n_steps):
         slope = 0.0
         if not F[F_DYNAMIC_LOAD] and prescribed.size > 0:
@@ -548,17 +550,18 @@ def plant_advance(
         ext = tau_ext
         if F[F_HUMAN]:
             ext += P[P_KH] * th_h[k] + P[P_BH] * thd_h[k] + tau_h[k]
-        s, q, i_held, z_s, tick, clamped, i2t_tick, cut, cur, _lim = plant_step(
+        s, q, i_held, z_s, tick, clamped, i2t_tick, cut, cur, lim = plant_step(
             s, q, i_held, z_s, tick, clamped, i2t_tick, cut, mats, omega_d, power, ext, slope, P, F
         )
+        limited += lim
         bad = _diverged(s, P)
         if bad >= 0:
             _store_aux(s, q, i_held, z_s, tick, clamped, i2t_tick, cut, cur, x, aux)
-            return bad, k + 1
+            return bad, k + 1, limited
     if not F[F_DYNAMIC_LOAD] and prescribed.size > 0:
         s = (s[0], s[1], s[2], prescribed[n_steps], s[4])
     _store_aux(s, q, i_held, z_s, tick, clamped, i2t_tick, cut, cur, x, aux)
-    return -1, n_steps
+    return -1, n_steps, limited
 
 
 # ---- PC side --------------------------------------------------------------------------------

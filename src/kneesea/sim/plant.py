@@ -130,6 +130,7 @@ class OrthosisPlant:
         self._steps = 0
         self._aligned = True
         self._held = _EMPTY
+        self._limited_s = 0.0
         self._cache: tuple[int, tuple[Any, ...]] = (0, (_EMPTY, _EMPTY, _EMPTY, _EMPTY, 0))
         self._x, self._aux = initial_state(load)
         self._time_s = 0.0
@@ -159,6 +160,11 @@ class OrthosisPlant:
     def time_s(self) -> float:
         """Simulated time (s)."""
         return self._time_s
+
+    @property
+    def current_limited_s(self) -> float:
+        """Simulated time the current has spent at a limit since the start (s)."""
+        return self._limited_s
 
     @property
     def step_s(self) -> float:
@@ -333,7 +339,7 @@ class OrthosisPlant:
         params, flags = (
             (self._params, self._flags) if model is self._model else (model.params, model.flags)
         )
-        bad, done = K.plant_advance(
+        bad, done, limited = K.plant_advance(
             self._x,
             self._aux,
             params,
@@ -348,6 +354,7 @@ class OrthosisPlant:
             thd,
             tau,
         )
+        self._limited_s += limited
         self._time_s = (
             h * (self._steps + done) if self._aligned and model is self._model else t0 + done * h
         )
