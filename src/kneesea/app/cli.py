@@ -11,6 +11,7 @@ import typer
 from kneesea import __version__
 from kneesea.app import (
     calibrate_cmd,
+    compare_cmd,
     design_cmd,
     identify_cmd,
     reproduce_cmd,
@@ -59,6 +60,7 @@ def build_app() -> typer.Typer:
     spring_cmd.register(app)
     sensitivity_cmd.register(app)
     calibrate_cmd.register(app)
+    compare_cmd.register(app)
     return app
 
 
