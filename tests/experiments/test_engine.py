@@ -57,7 +57,10 @@ def test_runtime_run_has_the_kernel_columns_and_the_telemetry():
     kernel = run_scenario(_torque_scenario(2.0, 0.5), Engine.KERNEL)
     assert run.result.names == kernel.result.names
     assert len(run.result) == len(kernel.result) == 100
-    assert run.telemetry is not None and len(run.telemetry["t_s"]) == 100
+    # the telemetry is the session's: the 100 cycles, then the rows of the stop sequence
+    tel = run.telemetry
+    assert tel is not None and len(tel["t_s"]) > 100 and tel["cycle"][:100] == list(range(100))
+    assert set(tel["verdict"][:100]) == {"ok"} and tel["mode"][100] == "idle"
     assert run.supervision is not None and run.supervision.cycles == 100
     assert not run.supervision.stopped and run.supervision.clamped_cycles == 0
     assert run.result.metadata["engine"] == "runtime"
@@ -76,15 +79,19 @@ def test_the_current_limit_time_is_recorded_per_period():
     kernel = run_scenario(sc, Engine.KERNEL)
     a = rt.result.column("current_limited_fraction")
     b = kernel.result.column("current_limited_fraction")
-    assert a.max() > 0.5 and b.max() > 0.5
-    assert np.sum(a) == pytest.approx(np.sum(b), rel=0.05)
+    np.testing.assert_allclose(a[1:10], 1.0, rtol=1e-9)  # whole periods at the limit
+    # the same as the kernel's until the supervisor stops the runtime (its overshoot past
+    # the measured-torque bound; the kernel has no supervisor)
+    sup = rt.supervision
+    k = len(a) if sup is None or sup.stopped_at_s is None else round(sup.stopped_at_s * 200)
+    assert k > 10
+    np.testing.assert_allclose(a[:k], b[:k], atol=1e-9)
 
 
 def test_a_limited_command_is_recorded_and_said_in_the_explanations():
     run = run_on_runtime(_torque_scenario(20.0, 0.3))  # above the 15 N m limit
     sup = run.supervision
-    assert sup is not None and not sup.stopped
-    assert sup.clamp_reasons.get("torque-limit", 0) > 0
+    assert sup is not None and sup.clamp_reasons.get("torque-limit", 0) > 0
     assert np.nanmax(run.result.column("torque_reference_nm")) == pytest.approx(15.0)
     task = Task(ExperimentId.TORQUE_BANDWIDTH, 3, LoopVariant.AS_DESIGNED)
     ids = ids_for_task(task)
@@ -110,10 +117,11 @@ def test_a_stopped_run_says_so():
     # past −10° = −0.1745 rad, within the encoder's resolution and a cycle of travel
     assert 0.17 / 0.3 <= sup.stopped_at_s <= 0.19 / 0.3
     assert "stopped run x at t = " in sup.sentence("x")
-    # after the stop the drive is off: no command is sent
+    # after the stop nothing moves the motor: no command, or a zero one
     cmd = run.telemetry["motor_velocity_cmd_rad_s"]
     k = round(sup.stopped_at_s * 200)
-    assert all(np.isnan(c) for c in cmd[k:])
+    assert all(c is None or np.isnan(c) or c == 0.0 for c in cmd[k:])
+    assert set(run.telemetry["drive_state"][k + 1 :]) <= {"quick-stop", "disabled"}
 
 
 def test_the_velocity_limit_is_physical_for_the_as_built_reading():

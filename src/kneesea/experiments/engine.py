@@ -388,12 +388,14 @@ def run_on_runtime(
     rt = Runtime(drive, clock, torque_loop, cfg, telemetry=rec, zeros=zeros)
     result = rt.run(n / rate, mode=mode)
     drive.sync()
+    m = len(rec.rows)  # the run's cycles; the stop sequence's rows follow in the telemetry
     rec.limited.append(drive.plant.current_limited_s)  # to the end of the last period
+    cycles = _columns(sc, rec, m)
     rt.stop()
     return EngineRun(
-        result=_columns(sc, rec, n),
+        result=cycles,
         engine=Engine.RUNTIME,
-        supervision=_supervision(rec.rows, result.events),
+        supervision=_supervision(rec.rows[:m], result.events),
         telemetry=_telemetry_columns(rec.rows),
     )
 
@@ -436,13 +438,13 @@ def _supervision(rows: list[dict[str, Any]], events: tuple[tuple[float, str], ..
 def _telemetry_columns(rows: list[dict[str, Any]]) -> dict[str, list[Any]]:
     from kneesea.runtime.telemetry import COLUMNS as TCOLS
 
-    return {c.name: [row.get(c.name) for row in rows] for c in TCOLS if c.name in rows[0]}
+    names = {k for row in rows for k in row}
+    return {c.name: [row.get(c.name) for row in rows] for c in TCOLS if c.name in names}
 
 
-def _columns(sc: Scenario, rec: _Recorder, n: int) -> SimulationResult:
-    rows = rec.rows
-    m = len(rows)
-    truth = np.asarray(rec.truth, dtype=np.float64).reshape(m, 6)
+def _columns(sc: Scenario, rec: _Recorder, m: int) -> SimulationResult:
+    rows = rec.rows[:m]
+    truth = np.asarray(rec.truth[:m], dtype=np.float64).reshape(m, 6)
     sea = sc.sea
     nn = sea.gear.ratio
 
@@ -467,7 +469,7 @@ def _columns(sc: Scenario, rec: _Recorder, n: int) -> SimulationResult:
         "torque_measured_nm": col("torque_measured_nm"),
         "torque_filtered_nm": col("torque_filtered_nm"),
         "motor_velocity_command_rad_s": np.nan_to_num(cmd, nan=0.0),
-        "motor_velocity_setpoint_rad_s": np.asarray(rec.setpoints, dtype=np.float64),
+        "motor_velocity_setpoint_rad_s": np.asarray(rec.setpoints[:m], dtype=np.float64),
         "motor_velocity_rad_s": truth[:, 1],
         "current_a": truth[:, 2],
         "motor_angle_rad": truth[:, 3],
