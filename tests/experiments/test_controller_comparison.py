@@ -97,5 +97,8 @@ def test_compare_json_lists_every_controller_with_bandwidths_and_z_width(tmp_pat
                 if bw is not None:  # 2 %: the simulated spring is up to 1 % stiffer in
                     # compression than the model's k_s, and the crossing is interpolated
                     assert bw <= 1.02 * e["envelope_at_amplitude_hz"][a]
+    for imp in data["improvements"]:  # each one really beats the published entry
+        pub = next(e for e in entries if e["kind"] == "paper")
+        assert imp["bandwidth_hz"] >= (pub["bandwidth_at_amplitude_hz"]["5"] or 0.0)
     assert (tmp_path / "index.html").read_text().count("<figure") >= 4
     assert json.loads((tmp_path / "comparison.json").read_text()) == data

@@ -100,7 +100,7 @@ def _emit(result: Any, as_json: bool, out: Path | None) -> None:
 
     table = Table(title=f"robustness, {result.elapsed_s:.0f} s on {result.workers} worker(s)")
     for col in (
-        "controller", "samples", "P(stable)", "P(linear)", "linear optimistic",
+        "controller", "samples", "P(stable)", "P(chatter)", "P(linear)", "linear optimistic",
         "BW p05/p50 (Hz)", "Z-width p05/p50", "1/‖T‖∞",
     ):  # fmt: skip
         table.add_column(col)
@@ -109,6 +109,7 @@ def _emit(result: Any, as_json: bool, out: Path | None) -> None:
             c.kind.value,
             str(c.samples),
             f"{c.p_stable:.3f}",
+            f"{c.p_current_chatter:.3f}",
             f"{c.p_linear_stable:.3f}",
             f"{c.p_linear_optimistic:.3f}",
             f"{c.bandwidth_hz.p05:.1f} / {c.bandwidth_hz.p50:.1f}",

@@ -81,6 +81,7 @@ __all__ = [
     "ComparedController",
     "Comparison",
     "ComparisonSettings",
+    "Improvement",
     "ZWidth",
     "ZWidthCheck",
     "compare_controllers",
@@ -97,6 +98,8 @@ CHECK_FACTORS: tuple[float, ...] = tuple(10.0 ** (k / 10.0) for k in range(-3, 4
 """Multiples of the predicted Z-width the free swing tries: 0.5 to 2 in tenth-decades."""
 REFINE_STEPS = 4
 """Bisections of the stepped sine between the last frequency above −3 dB and the first below."""
+VERDICT_AMPLITUDE_NM = 5.0
+"""The amplitude at which a controller must beat the published design's bandwidth (N m)."""
 CHECK_TORQUE_NM = 3.0
 """Largest rendered torque k_v θ_0 of the free-swing check (N m)."""
 INTRINSIC_DAMPING_HZ = 1.0
@@ -247,12 +250,74 @@ class ComparedController:
 
 
 @dataclass(frozen=True)
+class Improvement:
+    """A controller that beats the published design on one spring and rate.
+
+    Attributes
+    ----------
+    name, kind, spring, rate_hz
+        Which controller, where.
+    bandwidth_hz, published_bandwidth_hz
+        Their nonlinear bandwidths at :data:`VERDICT_AMPLITUDE_NM` (Hz).
+    z_width_nm_per_rad, published_z_width_nm_per_rad
+        Their simulated Z-widths (N m/rad).
+    on
+        What it beats the published design on ("bandwidth", "Z-width" or both).
+    """
+
+    name: str
+    kind: ControllerKind
+    spring: int
+    rate_hz: float
+    bandwidth_hz: float
+    published_bandwidth_hz: float
+    z_width_nm_per_rad: float
+    published_z_width_nm_per_rad: float
+    on: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Comparison:
     """The comparison: one entry per controller, spring and rate."""
 
     entries: tuple[ComparedController, ...]
     settings: ComparisonSettings
     notes: tuple[str, ...] = ()
+
+    def improvements(self) -> tuple[Improvement, ...]:
+        """Controllers beating the published design (same spring, rate, drive and current
+        limit) at 5 N m on bandwidth or on the simulated Z-width, without losing either
+        (robustness is :mod:`kneesea.experiments.robustness`'s to say)."""
+        out: list[Improvement] = []
+        for e in self.entries:
+            pub = next(
+                (
+                    p
+                    for p in self.entries
+                    if p.kind is ControllerKind.PAPER
+                    and p.spring == e.spring
+                    and p.rate_hz == e.rate_hz
+                ),
+                None,
+            )
+            if pub is None or e is pub or not e.stable:
+                continue
+            bw, bw_p = e.bandwidth_at(VERDICT_AMPLITUDE_NM), pub.bandwidth_at(VERDICT_AMPLITUDE_NM)
+            zw, zw_p = _sim_z(e), _sim_z(pub)
+            if bw is None or zw is None:
+                continue
+            bw_p0 = 0.0 if bw_p is None else bw_p
+            zw_p0 = 0.0 if zw_p is None else zw_p
+            on = tuple(
+                what
+                for what, better in (("bandwidth", bw > bw_p0), ("Z-width", zw > zw_p0))
+                if better
+            )
+            if on and bw >= bw_p0 and zw >= zw_p0:
+                out.append(
+                    Improvement(e.name, e.kind, e.spring, e.rate_hz, bw, bw_p0, zw, zw_p0, on)
+                )
+        return tuple(out)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dictionary (NaN/inf are turned into null by ``dumps_json``)."""
@@ -269,6 +334,7 @@ class Comparison:
             return x
 
         out = conv(self)
+        out["improvements"] = conv(self.improvements())
         for e, src in zip(out["entries"], self.entries, strict=True):
             e["bandwidth_at_amplitude_hz"] = {
                 f"{b.amplitude_nm:g}": b.bandwidth_hz for b in src.bandwidth
@@ -282,6 +348,10 @@ class Comparison:
 # --------------------------------------------------------------------------------------------
 # The controllers
 # --------------------------------------------------------------------------------------------
+
+
+def _sim_z(e: ComparedController) -> float | None:
+    return e.z_width.check.simulated_nm_per_rad if e.z_width.check is not None else None
 
 
 def _loop(config: ExperimentConfig, rate_hz: float, variant: LoopVariant) -> ControlLoopParams:

@@ -11,8 +11,11 @@ the sample's knee impedance, τ_d a 2 N m step for :data:`STEP_S`, then a multis
 :data:`MULTISINE_HZ` (0.3 N m each). From it:
 
 * **stable** — the simulation did not diverge, and over the last half second of the step the
-  torque's standard deviation stays below :data:`OSCILLATION_NM` and the current below 90 % of
-  its limit (a loop that is unstable in the nonlinear plant saturates or oscillates);
+  torque's standard deviation stays below :data:`OSCILLATION_NM` (a loop unstable in the
+  nonlinear plant diverges or oscillates);
+* **current chatter** — over the same half second, holding a constant torque, the current
+  reaches 90 % of its limit (the loop is stable in torque, but turns encoder counts into
+  current spikes: heat and noise a lab would not accept);
 * **bandwidth** — |τ_s/τ_d| at the multisine's frequencies by a joint least-squares fit, the
   first crossing of 1/√2 (interpolated; the top component when it is never crossed, so the
   distribution is censored there); small-signal, with the wearer attached;
@@ -258,6 +261,7 @@ class SampleOutcome:
     index: int
     stable: bool
     diverged: bool
+    current_chatter: bool
     linear_stable: bool
     bandwidth_hz: float
     z_width_nm_per_rad: float
@@ -308,21 +312,22 @@ def sample_scenario(
 
 def _measure(
     r: SimulationResult, rate_hz: float, i_peak: float
-) -> tuple[bool, float, float, float]:
+) -> tuple[bool, bool, float, float, float]:
     t, ref = _reference(rate_hz)
     tau = np.asarray(r.column("torque_spring_nm"))
     cur = np.abs(np.asarray(r.column("current_a")))
     late = (t >= STEP_S - 0.5) & (t < STEP_S)
     std = float(np.std(tau[late]))
     frac = float(np.max(cur[late]) / i_peak)
-    stable = std < OSCILLATION_NM and frac < 0.9
+    stable = std < OSCILLATION_NM
+    chatter = frac >= 0.9
     ms = t >= STEP_S
     freqs = _multisine_hz(rate_hz)
     h = sine_fit_response(t[ms], ref[ms], tau[ms], freqs)
     bw = bandwidth_from_response(np.asarray(freqs), np.abs(h), reference=1.0)
     if not math.isfinite(bw):  # within 3 dB over the multisine: censored at its top
         bw = freqs[-1]
-    return stable, bw if stable else math.nan, std, frac
+    return stable, chatter, bw if stable else math.nan, std, frac
 
 
 def run_sample(
@@ -346,9 +351,9 @@ def run_sample(
     try:
         r = simulate(sc)
     except SimulationDivergedError:
-        return SampleOutcome(s.index, False, True, lin_stable, math.nan, zw, math.nan, 1.0)
-    stable, bw, std, frac = _measure(r, sc.loop.rate_hz, sc.sea.drive.peak_current_a)
-    return SampleOutcome(s.index, stable, False, lin_stable, bw, zw, std, frac)
+        return SampleOutcome(s.index, False, True, False, lin_stable, math.nan, zw, math.nan, 1.0)
+    stable, chatter, bw, std, frac = _measure(r, sc.loop.rate_hz, sc.sea.drive.peak_current_a)
+    return SampleOutcome(s.index, stable, False, chatter, lin_stable, bw, zw, std, frac)
 
 
 def run_chunk(
@@ -485,6 +490,8 @@ class ControllerRobustness:
     rate_hz: float
     samples: int
     p_stable: float
+    p_current_chatter: float
+    """Fraction of the stable samples whose current chatters at its limit."""
     p_linear_stable: float
     p_linear_optimistic: float
     """Fraction of samples linearly stable but unstable in the nonlinear plant."""
@@ -545,8 +552,9 @@ def _spec(tc: TorqueController, config: ExperimentConfig, spring: int) -> Contro
 
 
 def _worst(outcomes: Sequence[SampleOutcome], n: int) -> list[SampleOutcome]:
-    def badness(o: SampleOutcome) -> tuple[int, float]:
-        return (0 if not o.stable else 1, o.bandwidth_hz if math.isfinite(o.bandwidth_hz) else 0.0)
+    def badness(o: SampleOutcome) -> tuple[int, int, float]:
+        bw = o.bandwidth_hz if math.isfinite(o.bandwidth_hz) else 0.0
+        return (int(o.stable), int(not o.current_chatter), bw)
 
     return sorted(outcomes, key=badness)[:n]
 
@@ -625,6 +633,8 @@ def run_robustness(
                 rate_hz=tc.rate_hz,
                 samples=n,
                 p_stable=sum(stable) / n,
+                p_current_chatter=sum(o.current_chatter for o in res if o.stable)
+                / max(1, sum(stable)),
                 p_linear_stable=sum(lin) / n,
                 p_linear_optimistic=sum(lv and not s for lv, s in zip(lin, stable, strict=True))
                 / n,
