@@ -16,6 +16,7 @@ from kneesea.spring.inverse import (
     FemCache,
     InverseTargets,
     _best_bore,
+    fitted_geometry,
     misfit,
     paper_targets,
 )
@@ -89,3 +90,8 @@ def test_the_recorded_inverse_design_is_what_the_code_gives() -> None:
     assert m.stress_pa / 1e6 == pytest.approx(coarse["stress_at_8mm_mpa"], rel=1e-6)
     assert m.cost < rec["default"]["coarse"]["cost"]  # the fit improves on the default
     assert rec["fitted"]["converged"]["cost"] < rec["default"]["converged"]["cost"]
+    assert rec["fitted"]["fig5"]["stiffness_rises"] and rec["fitted"]["fig5"]["stress_falls"]
+    preset = fitted_geometry(8e-3)  # the preset the report uses is the recorded fit
+    assert preset.n_elements == g.n_elements and preset.bore_radius_m == g.bore_radius_m
+    assert preset.inner_level_offset_m == pytest.approx(g.inner_level_offset_m, abs=1e-7)
+    assert preset.outer_level_offset_m == pytest.approx(g.outer_level_offset_m, abs=1e-7)

@@ -220,13 +220,91 @@ def _fig21(
     ]
 
 
+def _spring() -> ReportSection:
+    """Default vs fitted spring geometry (issue 13 item 6), two FEM solves and Fig. 5's ends."""
+    from kneesea.spring.analysis import CONVERGED_MESH
+    from kneesea.spring.geometry import table1_geometry
+    from kneesea.spring.inverse import (
+        FemCache,
+        fig5_check,
+        fitted_geometry,
+        misfit,
+        paper_targets,
+    )
+
+    t = paper_targets()
+    cache = FemCache()
+    rows: list[tuple[str, ...]] = [
+        (
+            "geometry",
+            "elements",
+            "connector radii (mm)",
+            "bore (mm)",
+            "k at E = 6/7/8 mm (N m/rad)",
+            "σ_vm at 15 N m (MPa)",
+            "steel area (mm²)",
+            "Fig. 5: k, σ from R4 = 2.5 to 3.5 mm",
+        )
+    ]
+    for name, g in (("default rules", table1_geometry()), ("fitted", fitted_geometry())):
+        m = misfit(g, t, mesh=CONVERGED_MESH, cache=cache)
+        f5 = fig5_check(g, (2.5e-3, 3.5e-3), cache=cache)
+        ks = [m.stiffness_nm_per_rad * e / t.thickness_m[-1] for e in t.thickness_m]
+        ss = [m.stress_pa * t.thickness_m[-1] / e / 1e6 for e in t.thickness_m]
+        r_in, r_out = g.meander_levels_m
+        rows.append(
+            (
+                name,
+                str(g.n_elements),
+                f"{r_in * 1e3:.1f} / {r_out * 1e3:.1f}",
+                f"{g.bore_radius_m * 1e3:g}",
+                " / ".join(f"{k:.0f}" for k in ks),
+                " / ".join(f"{x:.0f}" for x in ss),
+                f"{g.area_m2 * 1e6:.0f}",
+                f"k {'rises' if f5.stiffness_rises else 'falls'}, "
+                f"σ {'falls' if f5.stress_falls else 'rises'}",
+            )
+        )
+    rows.append(
+        (
+            "paper",
+            "—",
+            "—",
+            "—",
+            " / ".join(f"{k:g}" for k in t.stiffness_nm_per_rad),
+            " / ".join(f"{x / 1e6:g}" for x in t.stress_pa),
+            f"{t.area_m2 * 1e6:.0f}",
+            "k rises (linear), σ falls",
+        )
+    )
+    return ReportSection(
+        "The spring's unpublished geometry (issue 13)",
+        (
+            "Table 1 and Fig. 4 leave the meander's connector radii, the number of elements and "
+            "the bore open. kneesea.spring.inverse fits them (offsets of the connector radii "
+            "from the default rule, so they follow R4; the bore within 4–10 mm; valid over the "
+            "paper's R4 sweep) to the paper's FEM stiffness and stress at E = 6/7/8 mm and to "
+            "Table 2's masses, on a coarse mesh; the table re-solves both geometries on the "
+            "converged mesh. Fig. 5's trends were not used by the fit. No admissible geometry "
+            "of this topology meets the paper's stiffness and stress together (moving the "
+            "connectors out lowers the stress and stiffens the spring): the paper's elements "
+            "hold more steel in bending than this meander can (docs/spring.md, "
+            "`kneesea spring inverse`).",
+        ),
+        table=tuple(rows),
+    )
+
+
 def gaps_sections(
     records: Sequence[ResultRecord],
     outcomes: Sequence[TaskOutcome],
     config: ExperimentConfig,
     designs: Mapping[tuple[int, LoopVariant], LoopDesign],
+    *,
+    spring: bool = True,
 ) -> list[ReportSection]:
-    """The section on the named gaps (empty if the reproduction lacks what it needs)."""
+    """The sections on the named gaps and on the spring's geometry (``spring``: 4 FEM solves,
+    a few seconds); empty where the reproduction lacks what they need."""
     paras: list[str] = []
     paras += _torque(records, designs, outcomes, config)
     stiff, table = _stiffness(records, designs, config)
@@ -234,12 +312,15 @@ def gaps_sections(
     paras += _negative_damping(outcomes)
     paras += _gamma(records)
     paras += _fig21(designs, config)
-    if not paras:
-        return []
-    return [
-        ReportSection(
-            "The named gaps to the paper, explained or not (issue 13)",
-            tuple(paras),
-            table=table,
+    out = []
+    if paras:
+        out.append(
+            ReportSection(
+                "The named gaps to the paper, explained or not (issue 13)",
+                tuple(paras),
+                table=table,
+            )
         )
-    ]
+    if spring:
+        out.append(_spring())
+    return out

@@ -56,6 +56,7 @@ __all__ = [
     "InverseTargets",
     "Misfit",
     "fig5_check",
+    "fitted_geometry",
     "inverse_design",
     "inverse_record",
     "misfit",
@@ -501,3 +502,23 @@ def inverse_record(
     }
     d["solves"] = c.solves
     return d
+
+
+FITTED_N_ELEMENTS = 3
+FITTED_INNER_LEVEL_OFFSET_M = 3.3828e-3
+FITTED_OUTER_LEVEL_OFFSET_M = 6.6590e-3
+FITTED_BORE_RADIUS_M = 4.0e-3
+"""The result of :func:`inverse_design` (``kneesea spring inverse``, recorded in
+``docs/figures/spring_inverse.json``; ``tests/spring/test_inverse.py`` checks the two agree):
+a named preset beside Table 1's default rules, so the report can show both without a search."""
+
+
+def fitted_geometry(thickness_m: float = 8e-3) -> SpringGeometry:
+    """Table 1 with the fitted unpublished dimensions (:data:`FITTED_INNER_LEVEL_OFFSET_M` …)."""
+    return dataclasses.replace(
+        table1_geometry(thickness_m),
+        n_elements=FITTED_N_ELEMENTS,
+        inner_level_offset_m=FITTED_INNER_LEVEL_OFFSET_M,
+        outer_level_offset_m=FITTED_OUTER_LEVEL_OFFSET_M,
+        bore_radius_m=FITTED_BORE_RADIUS_M,
+    )
