@@ -178,9 +178,11 @@ def test_the_runtime_closes_the_torque_loop_on_it_deterministically():
             zeros=Zeros(motor_counts=0, output_counts=0, referenced=True),
         )
         result = rt.run(3.0, mode=TorqueMode(ConstantTorque(2.0)))
-        rt.stop()
         assert result.cycles == 600 and not result.latched
-        return rows, drive.readout.spring_torque_nm
+        tau = drive.readout.spring_torque_nm
+        rt.stop()  # the stop's own rows (operator-stop) follow the run's
+        assert {r["reasons"] for r in rows[600:]} == {"operator-stop"}
+        return rows[:600], tau
 
     rows, tau_end = run()
     assert {r["verdict"] for r in rows} == {"ok"}

@@ -143,8 +143,9 @@ class TorqueLoopTables:
     controller
         The controller in flat form, its inputs in *error coordinates*
         [e = τ_d − τ_f, τ_f, θ_l, θ_ww]: B' = [B₀, B₀ + B₁, B₂, B₃] (likewise D'), the same
-        system as B u with u = [τ_d, τ_f, θ_l, θ_ww]. For the error form B₀ + B₁ is an exact
-        zero, so the step is, bit for bit, the SISO step of K(e).
+        system as B u with u = [τ_d, τ_f, θ_l, θ_ww]; trailing inputs whose columns are exact
+        zeros are left out. For the error form B₀ + B₁ is an exact zero, so only e remains
+        and the step is, bit for bit, the SISO step of K(e).
     torque_filter
         The low-pass in flat form (a unit pass-through, D = 1 with no state, when the loop
         has none).
@@ -301,7 +302,12 @@ class TorqueLoop:
     @functools.cached_property
     def _tables(self) -> TorqueLoopTables:
         k = self.controller
-        kt = DiscreteStateSpace(k.a, _error_coordinates(k.b), k.c, _error_coordinates(k.d), k.dt)
+        b, d = _error_coordinates(k.b), _error_coordinates(k.d)
+        # inputs whose columns are all exact zeros at the end are left out (the step's zip
+        # stops at the shorter): the error form runs as the SISO K(e) it is
+        used = np.flatnonzero(np.any(np.vstack([b, d]) != 0.0, axis=0))
+        m = int(used[-1]) + 1 if used.size else 1
+        kt = DiscreteStateSpace(k.a, b[:, :m], k.c, d[:, :m], k.dt)
         filt = self.torque_filter
         if filt is None:
             filt = DiscreteStateSpace(

@@ -66,6 +66,8 @@ from kneesea.safety import (
 
 __all__ = ["FootSwitch", "RunResult", "Runtime", "RuntimeConfig", "StopCause", "TelemetrySink"]
 
+_IDLE = Command(CommandKind.IDLE)
+
 _STOP_POLL_LIMIT_S = 0.25
 """Longest wait for the drive to come to rest in :meth:`Runtime.stop` (s): the quick-stop
 ramp (0x6085, 100 000 rpm/s) stops the motor from full speed in 82 ms."""
@@ -163,6 +165,9 @@ class Runtime:
         self._last_stamp: float | None = None
         self._sample_t = 0.0
         self._tau_f = 0.0
+        self._estimate = torque_loop.estimator.table()
+        self._reasons_seen: tuple[Reason, ...] | None = None
+        self._reasons_text = ""
         self.last_decision: Decision | None = None
         self.stats = TimingStats(self.config.period_ns)
 
@@ -618,7 +623,7 @@ class Runtime:
         cal_phase = ""
         out = None
         weight = 1.0
-        command = Command(CommandKind.IDLE)
+        command = _IDLE
         if not self._sstate.is_latched:
             if self._cal_state is not None and self._cal_state.phase not in (
                 CalibrationPhase.DONE,
@@ -632,7 +637,7 @@ class Runtime:
             else:
                 self._running, out, weight = step(self._running, inp)
                 command = out.command
-            if command.kind is CommandKind.TORQUE:
+            if command.kind is CommandKind.TORQUE and self._injections:
                 if self._active(RuntimeFault.NAN_SETPOINT, t):
                     command = Command(CommandKind.TORQUE, math.nan)
                 elif self._active(RuntimeFault.TORQUE_SPIKE, t):
@@ -646,7 +651,7 @@ class Runtime:
         if self._last_stamp is None or fb.timestamp_s != self._last_stamp:
             self._last_stamp = fb.timestamp_s
             self._sample_t = (start_ns - self._t0_ns) * 1e-9 - fb.sample_age_s
-        tau_meas = float(self.torque_loop.estimator.torque(meas.deflection_rad))
+        tau_meas = self._estimate.torque(meas.deflection_rad)
         sfb = SafetyFeedback(
             time_s=t,
             sample_time_s=self._sample_t,
@@ -712,44 +717,52 @@ class Runtime:
             except Exception as exc:  # next cycle sees a lost link and stops
                 self._send_failed = True
                 events.append(f"send failed: {exc!r}")
-        if self._active(RuntimeFault.LOOP_STALL, t):
-            self._injections = [
-                i for i in self._injections if i.fault is not RuntimeFault.LOOP_STALL
-            ]
-            self.clock.sleep_until_ns(self.clock.now_ns() + round(c.stall_injection_s * 1e9))
-        if self._active(RuntimeFault.OVERRUNS, t):
-            self.clock.sleep_until_ns(start_ns + round(1.2 * c.period_ns))
-        self._injections = [i for i in self._injections if t <= i.until_s]
+        if self._injections:
+            if self._active(RuntimeFault.LOOP_STALL, t):
+                self._injections = [
+                    i for i in self._injections if i.fault is not RuntimeFault.LOOP_STALL
+                ]
+                self.clock.sleep_until_ns(self.clock.now_ns() + round(c.stall_injection_s * 1e9))
+            if self._active(RuntimeFault.OVERRUNS, t):
+                self.clock.sleep_until_ns(start_ns + round(1.2 * c.period_ns))
+            self._injections = [i for i in self._injections if t <= i.until_s]
         self.last_decision = decision
         if decision.verdict is not self._last_verdict:
             self._last_verdict = decision.verdict
         for e in events:
             self._event(t, e)
 
+        # The telemetry row. Hot path: enum values read as ``_value_`` (the attribute the
+        # ``value`` property returns), the reasons' text reused while the tuple is the same.
         kind = self.mode_kind if not cal_phase else ModeKind.CALIBRATION
+        reasons = decision.reasons
+        if reasons is not self._reasons_seen:
+            self._reasons_seen = reasons
+            self._reasons_text = "|".join(r._value_ for r in reasons)
+        torque_cmd = decision.command
         row.update(
-            mode=kind.value,
+            mode=kind._value_,
             blend_weight=weight,
-            phase=out.phase.value if out is not None and out.phase is not None else "",
+            phase="" if out is None or out.phase is None else out.phase._value_,
             calibrated=self._est_state.zeros.referenced,
             calibration_phase=cal_phase,
             torque_request_nm=command.value if command.kind is CommandKind.TORQUE else math.nan,
             torque_setpoint_nm=(
-                decision.command.value if decision.command.kind is CommandKind.TORQUE else math.nan
+                torque_cmd.value if torque_cmd.kind is CommandKind.TORQUE else math.nan
             ),
             torque_measured_nm=tau_meas,
             torque_filtered_nm=tau_f,
             motor_velocity_cmd_rad_s=velocity,
-            desired_angle_rad=out.desired_angle_rad if out is not None else math.nan,
-            desired_velocity_rad_s=out.desired_velocity_rad_s if out is not None else math.nan,
-            stiffness_nm_per_rad=out.stiffness_nm_per_rad if out is not None else math.nan,
-            damping_nm_s_per_rad=out.damping_nm_s_per_rad if out is not None else math.nan,
+            desired_angle_rad=math.nan if out is None else out.desired_angle_rad,
+            desired_velocity_rad_s=math.nan if out is None else out.desired_velocity_rad_s,
+            stiffness_nm_per_rad=math.nan if out is None else out.stiffness_nm_per_rad,
+            damping_nm_s_per_rad=math.nan if out is None else out.damping_nm_s_per_rad,
             motor_counts=fb.motor_position_counts,
             output_counts=fb.output_position_counts,
             motor_velocity_rad_s=fb.motor_velocity_rad_s,
             current_a=fb.current_a,
             statusword=fb.statusword,
-            drive_state=fb.state.value,
+            drive_state=fb.state._value_,
             sample_time_s=fb.timestamp_s,
             link_ok=link_ok,
             motor_angle_rad=meas.motor_angle_rad,
@@ -759,11 +772,11 @@ class Runtime:
             deflection_rad=meas.deflection_rad,
             torque_lower_nm=decision.torque_lower_nm,
             torque_upper_nm=decision.torque_upper_nm,
-            verdict=decision.verdict.value,
-            reasons="|".join(r.value for r in decision.reasons),
+            verdict=decision.verdict._value_,
+            reasons=self._reasons_text,
             fault_code=decision.fault_code,
-            faults="|".join(f"{f.name}(0x{f.code:04X})" for f in fb.faults),
-            events="|".join(events),
+            faults="|".join(f"{f.name}(0x{f.code:04X})" for f in fb.faults) if fb.faults else "",
+            events="|".join(events) if events else "",
             estop=self._estop,
         )
         return row

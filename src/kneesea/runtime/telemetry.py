@@ -32,7 +32,7 @@ import json
 import os
 import queue
 import threading
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -181,7 +181,9 @@ class TelemetryWriter:
         self.config = dict(config)
         self.config_hash = config_hash(self.config)
         self.flush_interval_s = float(flush_interval_s)
-        self._columns: dict[str, list[Any]] = {c.name: [] for c in COLUMNS}
+        self._columns: dict[str, list[Any]] = {}
+        self._plan: list[tuple[Callable[[Any], None], str, Any]] = []
+        self._new_columns()
         self._first_t: float | None = None
         self._parts = 0
         self._rows = 0
@@ -189,6 +191,11 @@ class TelemetryWriter:
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._lock_fd: int | None = None
+
+    def _new_columns(self) -> None:
+        """Empty column buffers, and the (append, name, default) of each for :meth:`append`."""
+        self._columns = {c.name: [] for c in COLUMNS}
+        self._plan = [(self._columns[n].append, n, d) for n, d in _DEFAULTS.items()]
 
     @property
     def rows_written(self) -> int:
@@ -248,9 +255,10 @@ class TelemetryWriter:
             raise RuntimeError("TelemetryWriter.append before open()")
         if self._error is not None:
             raise RuntimeError(f"telemetry writer failed: {self._error!r}")
+        get = row.get
+        for add, name, default in self._plan:
+            add(get(name, default))
         cols = self._columns
-        for name, default in _DEFAULTS.items():
-            cols[name].append(row.get(name, default))
         cols["config_hash"][-1] = self.config_hash
         cols["version"][-1] = __version__
         t = float(row.get("t_s", 0.0))
@@ -265,7 +273,7 @@ class TelemetryWriter:
         if n == 0:
             return
         table = pa.Table.from_pydict(self._columns, schema=_SCHEMA)
-        self._columns = {c.name: [] for c in COLUMNS}
+        self._new_columns()
         self._first_t = None
         self._rows += n
         self._queue.put(table)
