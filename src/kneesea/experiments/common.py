@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.engine import EngineRun, run_scenario, supervisor_limits
 from kneesea.experiments.outcome import RunRecord
 from kneesea.experiments.registry import LoopVariant
 from kneesea.identification import (
@@ -30,7 +31,9 @@ from kneesea.identification.uncertainty import interval_quantile
 from kneesea.model.params import ControlLoopParams
 
 if TYPE_CHECKING:
+    from kneesea.runtime.modes import Mode
     from kneesea.sim.result import SimulationResult
+    from kneesea.sim.scenario import Scenario
 
 __all__ = [
     "ReportedNumber",
@@ -43,6 +46,7 @@ __all__ = [
     "relative",
     "reported_bandwidth",
     "rms",
+    "run_configured",
     "torque_identification",
 ]
 
@@ -52,13 +56,31 @@ def loop_params(config: ExperimentConfig, variant: LoopVariant) -> ControlLoopPa
     return dataclasses.replace(config.loop, velocity_unit=variant.velocity_unit)
 
 
-def record_of(name: str, result: SimulationResult, description: str) -> RunRecord:
-    """A simulator result as a raw-series record (columns carry units in their names)."""
+def run_configured(
+    config: ExperimentConfig, sc: Scenario, *, mode: Mode | None = None
+) -> EngineRun:
+    """Run ``sc`` on ``config.engine`` with the configuration's supervisor limits (for the
+    scenario's loop variant) and impedance velocity filter."""
+    return run_scenario(
+        sc,
+        config.engine,
+        limits=supervisor_limits(config.supervisor, sc.loop),
+        velocity_cutoff_hz=config.impedance_velocity_filter_hz,
+        mode=mode,
+    )
+
+
+def record_of(name: str, run: EngineRun | SimulationResult, description: str) -> RunRecord:
+    """A run as a raw-series record (columns carry units in their names), with the
+    supervisor's verdicts and the telemetry rows of a runtime run."""
+    result = run.result if isinstance(run, EngineRun) else run
     return RunRecord(
         name=name,
         columns={k: np.asarray(v, dtype=float) for k, v in result.columns.items()},
         rate_hz=result.rate_hz,
         description=description,
+        supervision=run.supervision if isinstance(run, EngineRun) else None,
+        telemetry=run.telemetry if isinstance(run, EngineRun) else None,
     )
 
 

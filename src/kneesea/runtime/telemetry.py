@@ -1,12 +1,15 @@
 """Crash-safe per-cycle telemetry: a directory of rolling Parquet parts.
 
 Every cycle appends one row (the columns of :data:`COLUMNS`). Rows are buffered in memory
-and handed, at least once per ``flush_interval_s`` of loop time (1 s by default), to a writer
-thread that writes them as one Parquet file ``part-NNNNNN.parquet``: first under a name
-starting with a dot, then renamed (``os.replace``, atomic on POSIX). A reader therefore only
-ever sees complete parts — readers of Parquet datasets (pyarrow, pandas) skip names starting
-with ``.`` or ``_`` — so a crash, even ``kill -9``, loses at most the rows of the last second
-(plus any part being written) and leaves the log readable by ``pandas.read_parquet(dir)``.
+and handed, at least once per ``flush_interval_s`` of loop time (0.1 s by default), to a
+writer thread that writes them as one Parquet file ``part-NNNNNN.parquet``: first under a
+name starting with a dot, then renamed (``os.replace``, atomic on POSIX). A reader therefore
+only ever sees complete parts — readers of Parquet datasets (pyarrow, pandas) skip names
+starting with ``.`` or ``_`` — so a crash, even ``kill -9``, loses at most the rows of the
+last 0.1 s (plus the part being written, a few milliseconds of work) and leaves the log
+readable by ``pandas.read_parquet(dir)``. :meth:`TelemetryWriter.close` compacts the parts
+into one (written, renamed, then the small parts removed; a crash in between leaves
+duplicate rows, which :func:`read_log` drops).
 The run's configuration, its hash and the software version are in ``_run.json`` and, per
 row, in the ``config_hash`` and ``version`` columns.
 
@@ -56,6 +59,7 @@ __all__ = [
     "holds_log",
     "read_log",
     "read_run_info",
+    "write_log",
 ]
 
 LOCK_FILE = ".lock"
@@ -169,11 +173,11 @@ class TelemetryWriter:
     config
         The run configuration (JSON-serialisable), stored and hashed.
     flush_interval_s
-        Longest loop time between two parts (s) [1.0]; the loss bound on a crash.
+        Longest loop time between two parts (s) [0.1]; the loss bound on a crash.
     """
 
     def __init__(
-        self, path: str | os.PathLike[str], config: Mapping[str, Any], flush_interval_s: float = 1.0
+        self, path: str | os.PathLike[str], config: Mapping[str, Any], flush_interval_s: float = 0.1
     ) -> None:
         if not flush_interval_s > 0:
             raise ValueError(f"TelemetryWriter.flush_interval_s = {flush_interval_s!r} must be > 0")
@@ -286,9 +290,27 @@ class TelemetryWriter:
         self._queue.put(None)
         self._thread.join()
         self._thread = None
-        self._release_lock()
+        try:
+            if self._error is None:
+                self._compact()
+        finally:
+            self._release_lock()
         if self._error is not None:
             raise RuntimeError(f"telemetry writer failed: {self._error!r}")
+
+    def _compact(self) -> None:
+        """Merge the parts of this run into one part (see the module docstring)."""
+        parts = sorted(self.path.glob(PART_GLOB))
+        if len(parts) < 2:
+            return
+        table = pa.concat_tables([pq.read_table(f, schema=_SCHEMA) for f in parts])
+        name = f"part-{self._parts:06d}.parquet"
+        tmp = self.path / f".{name}.tmp"
+        pq.write_table(table, tmp)
+        os.replace(tmp, self.path / name)
+        self._parts += 1
+        for f in parts:
+            f.unlink()
 
     def _release_lock(self) -> None:
         fd, self._lock_fd = self._lock_fd, None
@@ -309,6 +331,83 @@ class TelemetryWriter:
             except BaseException as exc:  # reported to the loop on its next append
                 self._error = exc
                 return
+
+
+EXACT_FLOAT_COLUMNS: frozenset[str] = frozenset({"t_s", "sample_time_s"})
+"""Float columns a compact log keeps in float64 (times: float32 would blur 5 ms steps after
+a few hours)."""
+
+
+def write_log(
+    path: str | os.PathLike[str],
+    columns: Mapping[str, Any],
+    config: Mapping[str, Any],
+    *,
+    extra: Mapping[str, Any] | None = None,
+    compact: bool = False,
+) -> Path:
+    """Write a whole log at once (a recording made offline, e.g. by ``kneesea reproduce``).
+
+    The same directory layout as :class:`TelemetryWriter` — ``_run.json`` and one part
+    ``part-000000.parquet`` of :data:`COLUMNS` (missing ones filled with their defaults) — so
+    :func:`read_log`, ``kneesea log summary`` and ``kneesea identify`` read it as a session.
+
+    Parameters
+    ----------
+    path
+        Log directory (created; must not hold a log).
+    columns
+        Column name → values (one per cycle), names of :data:`COLUMNS`.
+    config
+        The run configuration (JSON-serialisable), stored and hashed.
+    extra
+        Further numeric columns (e.g. a simulator's true state), appended after
+        :data:`COLUMNS`.
+    compact
+        Store float columns other than :data:`EXACT_FLOAT_COLUMNS` as float32 (7 significant
+        digits: far below an encoder count or a milliampere) and compress with zstd.
+    """
+    import numpy as np
+
+    p = Path(path)
+    p.mkdir(parents=True, exist_ok=True)
+    if holds_log(p):
+        raise FileExistsError(f"{p} already holds a log")
+    n = len(next(iter(columns.values())))
+    h = config_hash(config)
+    arrays: dict[str, Any] = {}
+    fields = []
+    for c in COLUMNS:
+        if c.name == "config_hash":
+            values: Any = [h] * n
+        elif c.name == "version":
+            values = [__version__] * n
+        else:
+            values = columns.get(c.name)
+            if values is None:
+                values = [_DEFAULTS[c.name]] * n
+        typ = c.type
+        if compact and pa.types.is_floating(typ) and c.name not in EXACT_FLOAT_COLUMNS:
+            typ = pa.float32()
+        arrays[c.name] = pa.array(values, type=typ)
+        fields.append(pa.field(c.name, typ))
+    for name, values in (extra or {}).items():
+        a = np.asarray(values)
+        if compact and a.dtype.kind == "f":
+            a = a.astype(np.float32)
+        arrays[name] = pa.array(a)
+        fields.append(pa.field(name, arrays[name].type))
+    table = pa.Table.from_pydict(arrays, schema=pa.schema(fields))
+    info = {"config": dict(config), "config_hash": h, "version": __version__}
+    (p / RUN_FILE).write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
+    part = p / "part-000000.parquet"
+    tmp = p / ".part-000000.parquet.tmp"
+    if compact:
+        pq.write_table(table, tmp, compression="zstd", compression_level=9)
+    else:
+        pq.write_table(table, tmp)
+    os.replace(tmp, part)
+    return p
 
 
 def holds_log(path: str | os.PathLike[str]) -> bool:
@@ -353,6 +452,8 @@ def read_log(path: str | os.PathLike[str]) -> Any:
     df = pd.concat(frames, ignore_index=True)
     if "cycle" not in df.columns:
         raise LogError(str(p), NO_VALUE, "is not a kneesea telemetry log (no 'cycle' column)")
+    if len(frames) > 1:  # a crash during the compaction at close leaves rows twice
+        df = df.drop_duplicates(subset=["cycle", "t_s", "events"], keep="last")
     return df.sort_values("cycle", kind="stable").reset_index(drop=True)
 
 
