@@ -1,4 +1,4 @@
-"""Benchmark of the runtime: compute per cycle, and the rate achievable over the simulated bus.
+"""Benchmark of the runtime: compute per cycle.
 
 1. ``runtime.cycle_compute_s`` — median wall time of one control cycle's own work (sensor
    conversion, the mode, the supervisor, the H∞ torque loop, the output guard and the
@@ -9,18 +9,13 @@
    and ``runtime.cycle_part_<part>_s`` the median of each part (each call timed by a thin
    wrapper, about 0.2 µs). The anchor is the 200 Hz period, so ``ratio`` is how many such
    cycles fit in one period.
-2. ``runtime.sim_bus_period_*hz`` — the mean period actually achieved by the real-time loop
-   (``MonotonicClock``) driving the simulated EPOS over CAN (its own process, UDP-multicast
-   bus) at 200 Hz, 500 Hz and 1 kHz, for a few seconds in zero-torque mode; the anchor is the
-   nominal period, so ``ratio`` = nominal/achieved (1 = the rate is kept). The p99 lateness
-   and the skipped deadlines are recorded beside it.
+
+The rate achieved over the simulated bus is in ``bench/bench_rate.py``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import gc
-import sys
 import time
 
 import numpy as np
@@ -29,16 +24,12 @@ from run import record
 from kneesea.hal import DriveFeedback, DriveState
 from kneesea.model.params import paper_control_loop, paper_sea
 from kneesea.runtime import (
-    HostWatchdog,
     Runtime,
     RuntimeConfig,
     SimulatedClock,
     TelemetryWriter,
-    WatchdogThread,
     Zeros,
-    ZeroTorqueMode,
 )
-from kneesea.runtime.clock import MonotonicClock
 from kneesea.runtime.sensors import SensorModel
 
 __all__ = ["run"]
@@ -244,60 +235,9 @@ def _compute_records() -> list[dict]:
     return recs
 
 
-def _bus_records(duration_s: float = 4.0) -> list[dict]:
-    from kneesea.app.sim_process import open_sim_process_session
-    from kneesea.sim.baseline import pi_torque_loop
-
-    out: list[dict] = []
-    sea = paper_sea(3)
-    for rate in (200.0, 500.0, 1000.0):
-        lp = dataclasses.replace(paper_control_loop(), rate_hz=rate)
-        loop = pi_torque_loop(sea, lp)
-        gc.collect()
-        session = open_sim_process_session(spring=3, loop=lp)
-        try:
-            cfg = RuntimeConfig(rate_hz=rate, sensors=SensorModel.from_sea(sea))
-            clock = MonotonicClock()
-            wd = HostWatchdog(
-                cfg.period_ns, cfg.limits.stall_missed_cycles, on_trip=session.drive.quick_stop
-            )
-            thread = WatchdogThread(wd, clock)
-            rt = Runtime(session.drive, clock, loop, cfg, watchdog=wd, zeros=Zeros(referenced=True))
-            session.walk.begin(session.plant_time_s, 0.0)
-            thread.start()
-            gc.freeze()
-            switch = sys.getswitchinterval()
-            sys.setswitchinterval(5e-4)
-            try:
-                res = rt.run(duration_s, mode=ZeroTorqueMode())
-            finally:
-                sys.setswitchinterval(switch)
-                gc.unfreeze()
-                thread.stop()
-            rt.stop()
-        finally:
-            session.close()
-        t = res.timing
-        achieved = duration_s / max(res.cycles, 1)
-        tag = f"{int(rate)}hz"
-        out += [
-            record(f"runtime.sim_bus_period_{tag}", achieved, "s", anchor_value=1.0 / rate),
-            record(f"runtime.sim_bus_lateness_p99_{tag}", t.lateness_s.p99, "s"),
-            record(
-                f"runtime.sim_bus_skipped_fraction_{tag}",
-                t.skipped / max(t.cycles + t.skipped, 1),
-                "-",
-            ),
-            record(
-                f"runtime.sim_bus_compute_p50_{tag}", t.compute_s.p50, "s", anchor_value=1.0 / rate
-            ),
-        ]
-    return out
-
-
 def run() -> list[dict]:
     """The records of this module."""
-    return _compute_records() + _bus_records()
+    return _compute_records()
 
 
 if __name__ == "__main__":
