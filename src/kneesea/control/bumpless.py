@@ -15,8 +15,6 @@ Examples
 
 from __future__ import annotations
 
-import numpy as np
-
 from kneesea.control.torque_loop import TorqueLoop, TorqueLoopState
 
 __all__ = ["blend", "blend_weight", "torque_loop_state_at"]
@@ -51,5 +49,5 @@ def torque_loop_state_at(
         return state
     delta = motor_angle_rad / loop.gear_ratio - output_angle_rad
     tau = float(loop.estimator.torque(delta))
-    xf = loop.torque_filter.steady_state(np.array([tau]))
-    return TorqueLoopState(state.controller, tuple(float(v) for v in xf))
+    rest = loop.kernel_tables().filter_rest  # the compiled kernel starts it the same way
+    return TorqueLoopState(state.controller, tuple(g * tau for g in rest))

@@ -45,6 +45,7 @@ from kneesea.control.lti import (
     MutableVector,
     Rows,
     Vector,
+    rest_state_gain,
     step_flat,
 )
 from kneesea.control.torque_estimation import (
@@ -149,6 +150,10 @@ class TorqueLoopTables:
     torque_filter
         The low-pass in flat form (a unit pass-through, D = 1 with no state, when the loop
         has none).
+    filter_rest
+        g with the filter at rest at a constant torque τ in state g τ: where both engines
+        start it, at the first measured torque (a bumpless start,
+        :func:`kneesea.control.bumpless.torque_loop_state_at`).
     estimator
         The deflection → torque segments.
     gear_ratio
@@ -159,6 +164,7 @@ class TorqueLoopTables:
 
     controller: FlatStateSpace
     torque_filter: FlatStateSpace
+    filter_rest: tuple[float, ...]
     estimator: PiecewiseLinear
     gear_ratio: float
     clamp_rad_s: float
@@ -316,6 +322,7 @@ class TorqueLoop:
         return TorqueLoopTables(
             controller=kt.flat(),
             torque_filter=filt.flat(),
+            filter_rest=rest_state_gain(filt) if filt.n_states else (),
             estimator=self.estimator.table(),
             gear_ratio=float(self.gear_ratio),
             clamp_rad_s=float(self.max_motor_velocity_rad_s),

@@ -290,7 +290,7 @@ def _check_velocity_filter(program: ImpedanceControl, cutoff_hz: float, rate_hz:
 def _mode_of(sc: Scenario, n: int) -> tuple[Mode, TorqueLoop]:
     p = sc.program
     rate = sc.loop.rate_hz
-    t = np.arange(n, dtype=np.float64) / rate
+    t = sc.sample_times()[:n]  # the kernel's instants: the same reference samples
 
     def ref(sig: Any, name: str) -> FloatArray:
         return sample_signal(sig, t, f"program.{name}", array_rate_hz=rate)
@@ -547,6 +547,7 @@ def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLi
         limits,
         max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain,
         frozen_min_expected_motor_travel_rad=limits.frozen_min_expected_motor_travel_rad / gain,
+        velocity_command_gain=gain,  # the following rule compares physical velocities
     )
 
 

@@ -646,6 +646,7 @@ def run_closed_loop(
     fb: Arr,
     fc: Arr,
     fd: Arr,
+    frest: Arr,
     va: Arr,
     vb: Arr,
     vc: Arr,
@@ -666,7 +667,8 @@ def run_closed_loop(
 ) -> tuple[int, int, int]:
     """Run the PC loop and the plant for ``out.shape[0]`` controller samples.
 
-    ``ka``…``kd``, ``fa``…``fd``: the torque loop's controller and filter in the flat form of
+    ``ka``…``kd``, ``fa``…``fd``, ``frest``: the torque loop's controller, filter and the
+    filter's rest gain (it starts at rest at the first measured torque) from
     :class:`kneesea.control.torque_loop.TorqueLoopTables`; ``va``…``vd``: the velocity
     filter's flat form and ``vrest`` its rest-state gain (it starts at rest at the first
     measured angle); ``est_*``: the estimator's segments. Returns (status, sample, state):
@@ -744,6 +746,9 @@ def run_closed_loop(
                     omega_filt = step_flat(va, vb, vc, vd, xv, (meas_l,), xv_next)
                     xv, xv_next = xv_next, xv
                 tau_ref = stiff[k] * (theta_ref - meas_l) + damping * (ref1[k] - omega_filt)
+            if k == 0:  # the filter at rest at the first measured torque (as the runtime)
+                for i in range(nf):
+                    xf[i] = frest[i] * tau_meas
             cmd, _raw, tau_meas, tau_filt, delta_meas = torque_loop_cycle(
                 ka, kb, kc, kd, fa, fb, fc, fd, est_lower, est_slope, est_offset,
                 gear, clamp, xc, xf, xc_next, xf_next, tau_ref, meas_m, meas_l,

@@ -140,6 +140,11 @@ class Scenario:
         """Number of controller samples."""
         return max(1, math.ceil(self.duration_s * self.loop.rate_hz - 1e-9))
 
+    def sample_times(self) -> FloatArray:
+        """t_k = k × (1/rate) (s), the instants at which both engines sample the program's
+        references (the same floats, so the same reference values)."""
+        return np.arange(self.n_samples, dtype=np.float64) * (1.0 / self.loop.rate_hz)
+
 
 def _flat(sys: DiscreteStateSpace | None) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """The flat arrays of ``sys`` (a system with no state and no input when ``None``)."""
@@ -251,7 +256,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
     h = fine_step_s(period, sea, opts)
     n_sub = round(period / h)
     model = build_plant_model(sea, sc.load, opts, h)
-    t = np.arange(n, dtype=np.float64) * period
+    t = sc.sample_times()
     kind, tl, vf, ref0, ref1, stiff, est, clamp, damping, gain = _program_arrays(sc, t)
     pres, th_h, thd_h, tau_h = _load_arrays(sc.load, n * n_sub, h, rate)
 
@@ -285,9 +290,11 @@ def simulate(scenario: Scenario) -> SimulationResult:
         tables = tl.kernel_tables()
         ka, kb, kc, kd = tables.controller.arrays()
         fa, fb, fc, fd = tables.torque_filter.arrays()
+        frest = np.array(tables.filter_rest, dtype=np.float64)
     else:
         ka, kb, kc, kd = _flat(None)
         fa, fb, fc, fd = _flat(None)
+        frest = np.zeros(0)
     va, vb, vc, vd = _flat(vf)
     vrest = np.array(rest_state_gain(vf) if vf is not None else (), dtype=np.float64)
     est_lower, est_slope, est_offset = (
@@ -297,7 +304,7 @@ def simulate(scenario: Scenario) -> SimulationResult:
     fine = np.empty((n * n_sub if opts.record_fine else 0, K.N_FINE_OUT))
     status, k_bad, state = K.run_closed_loop(
         x, aux, model.params, model.flags, model.mats, kind, cf,
-        ka, kb, kc, kd, fa, fb, fc, fd, va, vb, vc, vd, vrest, est_lower, est_slope, est_offset,
+        ka, kb, kc, kd, fa, fb, fc, fd, frest, va, vb, vc, vd, vrest, est_lower, est_slope, est_offset,
         ref0, ref1, stiff, pres, th_h, thd_h, tau_h, out, fine,
     )  # fmt: skip
     if status != 0:

@@ -76,7 +76,9 @@ class SampledSignal:
         Positive().check("SampledSignal", "rate_hz", self.rate_hz)
 
     def __call__(self, t_s: FloatArray) -> FloatArray:
-        grid = np.arange(self.values.size) / self.rate_hz
+        # the grid k × (1/rate), the instants of Scenario.sample_times: at them the samples
+        # come back exactly, so both engines read the same reference values
+        grid = np.arange(self.values.size) * (1.0 / self.rate_hz)
         return np.interp(np.asarray(t_s, dtype=float), grid, self.values)
 
 
@@ -126,7 +128,7 @@ def sample_signal(
         if bad.any():
             k = int(np.argmax(bad))
             raise ValueError(f"{field_name}[{k}] = {float(arr[k])!r} is not finite")
-        grid = np.arange(arr.size) / array_rate_hz
+        grid = np.arange(arr.size) * (1.0 / array_rate_hz)
         out = np.interp(t, grid, arr)
     elif callable(signal):
         out = np.asarray(signal(t), dtype=float)
