@@ -8,7 +8,11 @@ import numpy as np
 import pytest
 
 from kneesea.control.lti import DiscreteStateSpace, step_flat
-from kneesea.control.torque_estimation import BacklashCompensatedSpring, LinearSpring
+from kneesea.control.torque_estimation import (
+    BacklashCompensatedSpring,
+    LinearSpring,
+    PiecewiseLinear,
+)
 from kneesea.control.torque_loop import CONTROLLER_INPUTS, TorqueLoop, error_form
 from kneesea.model.params import paper_control_loop, paper_sea
 from kneesea.model.signals import ChirpSpec
@@ -183,3 +187,33 @@ def test_linear_closed_loop_of_a_general_controller():
     np.testing.assert_allclose(same.frequency_response(f), ref.frequency_response(f), rtol=1e-8)
     assert same.bandwidth_hz == pytest.approx(ref.bandwidth_hz, rel=1e-6)
     assert same.is_stable
+
+
+@dataclasses.dataclass(frozen=True)
+class _TwoSlopeSpring:
+    """A new torque estimator, written only here: stiffer in compression, no backlash. Its
+    table is all the engines need (the one edit of issue 10 item 3)."""
+
+    extension_nm_per_rad: float
+    compression_nm_per_rad: float
+
+    def table(self) -> PiecewiseLinear:
+        return PiecewiseLinear(
+            (-math.inf, 0.0), (self.extension_nm_per_rad, self.compression_nm_per_rad), (0.0, 0.0)
+        )
+
+    def torque(self, deflection: float) -> float:
+        return self.table().torque(deflection)
+
+
+def test_a_new_estimator_is_one_class_and_runs_in_both_engines():
+    est = _TwoSlopeSpring(90.0, 120.0)
+    assert est.torque(-0.01) == -0.9 and est.torque(0.01) == 1.2
+    tl = pi_torque_loop(SEA, LOOP, estimator=est)
+    r = simulate(_chirp(tl))
+    np.testing.assert_array_equal(_replay(tl, r), r.motor_velocity_command_rad_s)
+    d = r.deflection_measured_rad
+    assert d.min() < 0 < d.max()  # both segments were used
+    np.testing.assert_array_equal(
+        r.torque_measured_nm, np.where(d >= 0, 120.0 * d + 0.0, 90.0 * d + 0.0)
+    )

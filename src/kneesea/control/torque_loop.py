@@ -49,9 +49,8 @@ from kneesea.control.lti import (
     step_flat,
 )
 from kneesea.control.torque_estimation import (
-    BacklashCompensatedSpring,
-    LinearSpring,
     PiecewiseLinear,
+    TorqueEstimator,
     piecewise_linear,
 )
 
@@ -232,7 +231,8 @@ class TorqueLoop:
         motor-velocity command (rad/s). A SISO K(e) enters through
         :meth:`from_error_controller`.
     estimator
-        Deflection → torque map.
+        Deflection → torque map: any :class:`~kneesea.control.torque_estimation.TorqueEstimator`
+        (its ``table()`` is what both engines run).
     gear_ratio
         N, to infer the worm-wheel angle from the motor angle.
     max_motor_velocity_rad_s
@@ -242,7 +242,7 @@ class TorqueLoop:
     """
 
     controller: DiscreteStateSpace
-    estimator: LinearSpring | BacklashCompensatedSpring
+    estimator: TorqueEstimator
     gear_ratio: float
     max_motor_velocity_rad_s: float
     torque_filter: DiscreteStateSpace | None = None
@@ -272,7 +272,7 @@ class TorqueLoop:
     def from_error_controller(
         cls,
         controller: DiscreteStateSpace,
-        estimator: LinearSpring | BacklashCompensatedSpring,
+        estimator: TorqueEstimator,
         gear_ratio: float,
         max_motor_velocity_rad_s: float,
         torque_filter: DiscreteStateSpace | None = None,

@@ -37,7 +37,10 @@ from numpy.typing import NDArray
 import control
 from kneesea.control.filters import butterworth_lowpass
 from kneesea.control.lti import DiscreteStateSpace
-from kneesea.control.torque_estimation import BacklashCompensatedSpring, LinearSpring
+from kneesea.control.torque_estimation import (
+    LinearSpring,
+    TorqueEstimator,
+)
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.model.params import ControlLoopParams, SEAParams
 from kneesea.model.sea import sea_model
@@ -91,7 +94,7 @@ def pi_torque_loop(
     *,
     crossover_hz: float = 5.0,
     integral_ratio: float = 0.2,
-    estimator: LinearSpring | BacklashCompensatedSpring | None = None,
+    estimator: TorqueEstimator | None = None,
     with_filter: bool = True,
 ) -> TorqueLoop:
     """A :class:`TorqueLoop` with :func:`pi_torque_controller`, the loop's Butterworth filter
@@ -189,15 +192,13 @@ def linear_closed_loop(
     p = control.sample_system(control.ss(g), dt, method="zoh")
     p = control.ss2tf(p) * loop.velocity_unit.loop_gain
     f = _dss_tf(torque_loop.torque_filter) if torque_loop.torque_filter is not None else 1
-    est = torque_loop.estimator
+    table = torque_loop.estimator.table()
     ks = sea.spring.model_stiffness_nm_per_rad
-    if isinstance(est, LinearSpring):
-        gain = est.stiffness_nm_per_rad / ks
-    elif small_signal:
-        ext, comp = est.small_signal_stiffness_nm_per_rad
-        gain = 0.5 * (ext + comp) / ks
-    else:
-        gain = 0.5 * (est.extension_slope_nm_per_rad + est.compression_slope_nm_per_rad) / ks
+    if small_signal:  # the slopes on either side of δ = 0
+        i = max(int(np.searchsorted(table.lower, 0.0, side="right")) - 1, 0)
+        gain = 0.5 * (table.slope[max(i - 1, 0)] + table.slope[i]) / ks
+    else:  # the outermost segments' slopes (large deflections)
+        gain = 0.5 * (table.slope[0] + table.slope[-1]) / ks
     delay = control.tf([1.0], [1.0] + [0.0] * loop.delay_samples, dt)
     k_err = torque_loop.error_controller()
     if k_err is not None:

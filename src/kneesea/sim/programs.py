@@ -22,7 +22,9 @@ from dataclasses import dataclass, field
 
 from kneesea.control.impedance import ImpedanceLaw
 from kneesea.control.lti import DiscreteStateSpace
-from kneesea.control.torque_estimation import BacklashCompensatedSpring, LinearSpring
+from kneesea.control.torque_estimation import (
+    TorqueEstimator,
+)
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.model.params import si
 from kneesea.model.validation import Positive, Validated
@@ -37,7 +39,7 @@ __all__ = [
     "VelocityCommand",
 ]
 
-Estimator = LinearSpring | BacklashCompensatedSpring
+Estimator = TorqueEstimator
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)

@@ -25,7 +25,11 @@ import numpy as np
 
 from kneesea.control.filters import butterworth_lowpass
 from kneesea.control.lti import DiscreteStateSpace
-from kneesea.control.torque_estimation import BacklashCompensatedSpring, LinearSpring
+from kneesea.control.torque_estimation import (
+    BacklashCompensatedSpring,
+    LinearSpring,
+    TorqueEstimator,
+)
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.model.params import ControlLoopParams, SEAParams, maxon_re40, paper_sea
 from kneesea.synthesis.analysis import require_stable_sampled
@@ -77,7 +81,7 @@ def build_torque_loop(
     loop: ControlLoopParams | None = None,
     *,
     sea: SEAParams | None = None,
-    estimator: LinearSpring | BacklashCompensatedSpring | None = None,
+    estimator: TorqueEstimator | None = None,
     method: DiscretisationMethod = DiscretisationMethod.TUSTIN,
     prewarp_hz: float | None = None,
     require_stable: bool = True,
