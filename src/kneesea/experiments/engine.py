@@ -547,6 +547,7 @@ def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLi
         limits,
         max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain,
         frozen_min_expected_motor_travel_rad=limits.frozen_min_expected_motor_travel_rad / gain,
+        velocity_command_gain=gain,  # the drive-not-following rule compares physical speeds
     )
 
 
