@@ -182,43 +182,31 @@ def test_sixty_seconds_at_200_hz_on_the_sim_backend_simulated_clock(tmp_path):
     assert [m.mode for m in s.modes] == ["calibration", "variable-impedance"]
 
 
-def _host_fault_run(tmp_path: Path, attempt: int):
-    log = tmp_path / f"log{attempt}"
+def test_host_side_faults_through_the_simulated_node_on_the_simulated_clock(tmp_path):
+    """``torque-spike`` and ``overruns`` injected into a run over CANopen to the simulated EPOS,
+    on the simulated clock (lock-step; an injected overrun lengthens the cycle in simulated
+    time): the spike never leaves the host above the torque limit or faster than the slew
+    limit, and the repeated overruns latch the first stop within their 1 s. On real time the
+    same run would depend on the machine's load (issue 11 item 6); its timing is measured by
+    ``make bench`` and ``bench/soak.py`` instead."""
+    import numpy as np
+
+    from kneesea.safety import SafetyLimits
+
+    lim = SafetyLimits()
+    log = tmp_path / "log"
     opts = RunOptions(
         mode=ModeChoice.TORQUE,
         duration_s=6.0,
         log=log,
         design=design_file(),
         injections=(("torque-spike", 3.5), ("overruns", 4.0)),
-        stall_cycles=20,  # not under test here; a shared machine's stall must not end the run
     )
-    report = execute_run(opts, echo=lambda _: None)
-    return report, read_log(log)
-
-
-@pytest.mark.slow
-def test_host_side_faults_through_the_real_time_simulated_node(tmp_path):
-    """``torque-spike`` and ``overruns`` injected into a real-time run over CANopen to the
-    simulated EPOS (its own process): the spike never leaves the host above the torque limit
-    or faster than the slew limit, and repeated overruns latch a fault within their 1 s.
-
-    The run is real time on a shared machine: if it stopped for another reason before the
-    spike (a stall of the machine), it is repeated; twice in a row means the machine cannot
-    show the criterion now, and the test says so instead of passing."""
-    import numpy as np
-
-    from kneesea.safety import SafetyLimits
-
-    lim = SafetyLimits()
-    for attempt in range(3):
-        report, df = _host_fault_run(tmp_path, attempt)
-        stops = df[df.verdict == "safe-stop"]
-        if len(stops) and stops.t_s.iloc[0] >= 3.5:
-            break
-    else:
-        pytest.skip("the shared machine stalled the real-time loop before the spike, 3 times")
+    report = execute_run(opts, lock_step=True, echo=lambda _: None)
+    df = read_log(log)
+    stops = df[df.verdict == "safe-stop"]
     spike = df[(df.t_s >= 3.5) & (df.t_s < 3.6)]
-    assert (spike.torque_request_nm > 50.0).all()  # the mode asked for 100 N m …
+    assert len(spike) and (spike.torque_request_nm > 50.0).all()  # the mode asked for 100 N m …
     sent = df.torque_setpoint_nm.to_numpy()
     assert np.nanmax(np.abs(sent)) <= lim.torque_limit_nm + 1e-9  # … never sent above 15 N m
     dt = np.diff(df.t_s.to_numpy())
@@ -226,12 +214,8 @@ def test_host_side_faults_through_the_real_time_simulated_node(tmp_path):
     ok = np.isfinite(slew) & (df.t_s.to_numpy()[1:] < 4.0)
     assert np.max(slew[ok]) <= lim.torque_slew_nm_per_s * 1.0001
     first_t, first = stops.t_s.iloc[0], stops.reasons.iloc[0]
-    assert first_t <= 5.0 and report.result.latched
-    # The overruns latch the first stop, unless the machine itself stalled the loop first.
-    machine_stall = ("feedback-stale", "loop-stall")
-    assert "overruns" in first or any(r in first for r in machine_stall), first
-    if "overruns" in first:
-        assert first_t >= 4.0
+    assert report.result.latched and "overruns" in first, first
+    assert 4.0 <= first_t <= 5.0
 
 
 def test_exit_code_and_last_line_of_a_latched_stop(tmp_path, monkeypatch):

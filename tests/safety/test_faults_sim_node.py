@@ -317,11 +317,17 @@ def test_loop_stall_watchdog_quick_stops_the_node_within_three_missed_cycles():
     seen: list[DeviceState] = []
 
     def probe(now_ns: int) -> None:
-        # During the stall, once the watchdog has tripped: give the node's thread a moment of
-        # wall time to take the frame, then look at the drive (no SYNC has been sent since).
+        # During the stall, once the watchdog has tripped: wait (wall time, generously: a
+        # loaded machine may keep the bus thread off the CPU) for the node to take the
+        # frame, then look at the drive (no SYNC has been sent since).
         if rig.watchdog.tripped and not seen:
-            time.sleep(0.05)
-            seen.append(rig.session.node.device_state)
+            deadline = time.monotonic() + 10.0
+            node = rig.session.node
+            while node.device_state is DeviceState.OPERATION_ENABLE:
+                if time.monotonic() > deadline:
+                    break
+                time.sleep(0.005)
+            seen.append(node.device_state)
 
     rig.clock.call_every(round(PERIOD * 1e9), probe)
     rig.runtime.at(t_inj, lambda rt: rt.inject(RuntimeFault.LOOP_STALL))
@@ -378,7 +384,9 @@ def test_silent_node_host_reports_it_and_the_node_stops_on_its_heartbeat_timeout
 
 
 def test_dropped_frames_are_tolerated():
-    rig = sim_rig(wait_s=0.02)
+    # The default wait (0.25 s of wall time): with 0.02 s, a loaded machine that keeps the
+    # bus thread off the CPU for a few reads in a row made this test stop on stale feedback.
+    rig = sim_rig()
     t_inj = fast_swing_s()
     from kneesea.sim.epos_faults import SimFault
 

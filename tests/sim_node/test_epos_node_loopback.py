@@ -212,16 +212,15 @@ def test_real_time_loopback(compiled_plant_kernel: None, mode: CycleMode) -> Non
         EposDrive(CanBusConfig(channel=channel), config) as drive,
     ):
         drive.enable()
-        t_end = time.monotonic() + 0.4
         feedback = drive.read_feedback()
-        while time.monotonic() < t_end:
+        for _ in range(40):  # counted, not timed: a loaded machine only makes it longer
             feedback = drive.read_feedback()
             drive.send_velocity(5.0)
             time.sleep(0.005)
         assert feedback.state is DriveState.ENABLED
         assert feedback.motor_position_counts > 0
-        assert node.time_s > 0.3
-        assert drive.statistics.cycles > 10
+        assert node.time_s >= 40 * 0.005  # node time follows the wall clock: 40 sleeps passed
+        assert drive.statistics.cycles >= 40
         if mode is CycleMode.PIPELINED:  # the SYNC left with the last set-point, before the sleep
             assert feedback.sample_age_s >= 0.005
         else:

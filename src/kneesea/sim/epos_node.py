@@ -462,22 +462,23 @@ class SimulatedEpos:
                 if now - self._plant.time_s > idle_s:
                     self._advance_to(now)
 
-    def _advance_to(self, t_s: float) -> None:
+    def _advance_to(self, t_s: float, *, sync: bool = False) -> None:
         remaining = t_s - self._plant.time_s
         if self._plant_step_s is not None:
             remaining = math.floor(remaining / self._plant_step_s + 1e-9) * self._plant_step_s
         if remaining > 0.0:
-            self._run_for(remaining)
+            self._run_for(remaining, sync=sync)
 
-    def _run_for(self, duration_s: float) -> None:
+    def _run_for(self, duration_s: float, *, sync: bool = False) -> None:
         remaining = duration_s
         max_step = self._chunk_s
-        if self._config.timing is TimingMode.REAL_TIME and self._state not in _RAMP_STATES:
-            # No ramp to follow: the plant's inputs are constant until the next frame, so one
-            # plant call covers the whole interval (its fixed cost, not the integration,
-            # dominates a SYNC's answer time). Events (heartbeats, timeouts) are then checked
-            # at its end, as they are at each tick of the real-time thread anyway.
-            max_step = max(max_step, remaining)
+        if sync and self._config.timing is TimingMode.REAL_TIME and self._state not in _RAMP_STATES:
+            # A SYNC's catch-up, no ramp to follow: the plant's inputs are constant since the
+            # last SYNC, so one plant call covers up to a SYNC period (its fixed cost, not the
+            # integration, dominates the answer time). Events (heartbeats, timeouts) are then
+            # checked at its end. Longer catch-ups (a silent host) keep ``max_step_s`` steps,
+            # so node-time events keep their resolution however late the thread runs.
+            max_step = max(max_step, min(remaining, self._config.sync_period_s))
         while remaining > 1e-12:
             dt = max_step if remaining > max_step * (1.0 + 1e-9) else remaining
             self._step(dt)
@@ -638,7 +639,7 @@ class SimulatedEpos:
             if self._config.timing is TimingMode.LOCK_STEP:
                 self._run_for(self._config.sync_period_s)
             else:
-                self._catch_up()
+                self._catch_up(sync=True)
             if self._nmt_state() is not NmtState.OPERATIONAL:
                 return
             self._refresh_pdos()
@@ -728,14 +729,15 @@ class SimulatedEpos:
         )
         return _wrap_i32(-counts if self._output_inverted else counts)
 
-    def _catch_up(self) -> None:
-        """Real time: advance the plant to now (before a read or a change of its inputs)."""
+    def _catch_up(self, *, sync: bool = False) -> None:
+        """Real time: advance the plant to now (before a read, a change of its inputs, or, with
+        ``sync``, a SYNC's sample)."""
         if (
             self._config.timing is TimingMode.REAL_TIME
             and self._network is not None
             and not self._in_sync
         ):
-            self._advance_to(self._clock() - self._clock_offset_s)
+            self._advance_to(self._clock() - self._clock_offset_s, sync=sync)
 
     def _current_motor_sample(self) -> tuple[int, int, int]:
         if not self._sampling:
