@@ -100,6 +100,7 @@ def test_sigterm_is_a_host_failure_and_sigint_a_clean_stop():
         else:
             assert result.latched == () and line == "stopped: operator stop, clean stop (exit 0)"
             assert (df.reasons.iloc[result.cycles :] == "operator-stop").all()
+            assert (df.verdict.iloc[result.cycles :] == "ok").all()
 
 
 def test_refused_input_inside_the_loop_still_raises_after_the_stop():

@@ -177,9 +177,10 @@ def test_sixty_seconds_at_200_hz_on_the_sim_backend_simulated_clock(tmp_path):
     report = execute_run(opts, lock_step=True, echo=lambda _: None)
     assert report.result.latched == () and report.result.cycles == 12_000
     s = summarize_log(log)
-    assert s.cycles == 12_000 and s.duration_s == pytest.approx(60.0 - 0.005)
-    assert s.timing.overruns == 0 and s.verdicts == {"ok": 12_000}
-    assert [m.mode for m in s.modes] == ["calibration", "variable-impedance"]
+    assert s.cycles == 12_000 and s.duration_s == pytest.approx(60.0, abs=0.006)
+    rows = len(read_log(log))  # the loop's cycles, then the stop sequence's rows
+    assert s.timing.overruns == 0 and s.verdicts == {"ok": rows} and rows > 12_000
+    assert [m.mode for m in s.modes] == ["calibration", "variable-impedance", "idle"]
 
 
 def _host_fault_run(tmp_path: Path, attempt: int):

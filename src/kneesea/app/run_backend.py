@@ -21,7 +21,14 @@ from pathlib import Path
 from typing import Any
 
 from kneesea.app.errors import ExitCode
-from kneesea.app.run_faults import FAULTS, AppFault, FaultSpec, inject, parse_injection
+from kneesea.app.run_faults import (
+    FAULTS,
+    AppFault,
+    FaultSpec,
+    fault_named,
+    inject,
+    parse_injection,
+)
 from kneesea.app.run_sessions import (
     SimSession,
     drive_config,
@@ -535,14 +542,14 @@ def execute_run(
             )
 
         runtime.on_calibrated(begin_walk)
-        for name, t in opts.injections:
+        for fault_at, t in [(fault_named(n), t) for n, t in opts.injections]:
 
-            def act(rt: Runtime, name: str = name) -> None:
+            def act(rt: Runtime, fault: Any = fault_at) -> None:
                 nonlocal host_killed
-                what = inject(name, rt, session)
-                rt.note_event(f"inject {name}: {what}")
+                what = inject(fault, rt, session)
+                rt.note_event(f"inject {fault.value}: {what}")
                 echo(f"t = {rt.time_s:7.3f} s: inject {what}")
-                host_killed = host_killed or name == AppFault.HOST_KILL.value
+                host_killed = host_killed or fault is AppFault.HOST_KILL
 
             runtime.at(t, act)
         mode = build_mode(opts, walk.orthosis_trajectory())

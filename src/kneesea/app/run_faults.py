@@ -23,7 +23,7 @@ from typing import Any
 from kneesea.model.validation import InputError
 from kneesea.runtime import Runtime, RuntimeFault
 
-__all__ = ["FAULTS", "AppFault", "FaultSpec", "inject", "parse_injection"]
+__all__ = ["FAULTS", "AppFault", "Fault", "FaultSpec", "fault_named", "inject", "parse_injection"]
 
 
 class AppFault(enum.Enum):
@@ -106,25 +106,51 @@ def parse_injection(text: str) -> tuple[str, float]:
     return name, t
 
 
-def inject(name: str, runtime: Runtime, session: Any) -> str:
-    """Inject the fault ``name`` now (from a runtime action); returns what was done.
+Fault = Any
+"""A member of :class:`~kneesea.runtime.RuntimeFault`, :class:`kneesea.sim.epos_faults.SimFault`
+or :class:`AppFault` (the three layers that inject)."""
+
+
+def fault_named(name: str) -> Fault:
+    """The enum member of the fault ``name`` (a key of :data:`FAULTS`).
+
+    Raises
+    ------
+    ValueError
+        For a name no layer injects.
+    """
+    from kneesea.sim.epos_faults import SimFault
+
+    for kind in (RuntimeFault, SimFault, AppFault):
+        try:
+            return kind(name)
+        except ValueError:
+            continue
+    raise ValueError(f"unknown fault {name!r}; `kneesea faults` lists the names")
+
+
+def inject(fault: Fault | str, runtime: Runtime, session: Any) -> str:
+    """Inject ``fault`` (a member, or its name) now, from a runtime action; returns what was
+    done. Dispatches on the fault's layer (its enum type).
 
     Raises
     ------
     ValueError
         For a drive, person or bus fault without a simulated session.
     """
-    if name in {r.value for r in RuntimeFault}:
-        runtime.inject(RuntimeFault(name))
-        return f"runtime fault {name}"
-    if session is None:
-        raise ValueError(f"fault {name!r} needs the simulated backend (--backend sim)")
     from kneesea.sim.epos_faults import SimFault
 
-    if name in {f.value for f in SimFault}:
-        session.node.inject(SimFault(name))
-        return f"node fault {name}"
-    fault = AppFault(name)
+    if isinstance(fault, str):
+        fault = fault_named(fault)
+    if isinstance(fault, RuntimeFault):
+        runtime.inject(fault)
+        return f"runtime fault {fault.value}"
+    if session is None:
+        raise ValueError(f"fault {fault.value!r} needs the simulated backend (--backend sim)")
+    if isinstance(fault, SimFault):
+        session.node.inject(fault)
+        return f"node fault {fault.value}"
+    assert isinstance(fault, AppFault)
     t = session.plant_time_s
     if fault is AppFault.OVERSPEED:
         session.walk.perturb(t, 0.8, 0.12)

@@ -494,7 +494,7 @@ class Runtime:
             "drive_state": fb.state.value,
             "sample_time_s": fb.timestamp_s,
             "link_ok": link_ok,
-            "verdict": Verdict.SAFE_STOP.value,
+            "verdict": (Verdict.SAFE_STOP if st.latched else Verdict.OK).value,
             "reasons": "|".join(r.value for r in reasons),
             "fault_code": st.fault_code,
             "faults": "|".join(f"{f.name}(0x{f.code:04X})" for f in fb.faults),

@@ -187,7 +187,7 @@ def summarize_frame(df: Any, rate_hz: float) -> LogSummary:
     )
     return LogSummary(
         duration_s=float(t[-1] - t[0]) if n else 0.0,
-        cycles=n,
+        cycles=int(loop.sum()),
         modes=tuple(modes),
         verdicts=verdicts,
         clamp_reasons=clamps,
