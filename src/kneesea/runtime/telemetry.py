@@ -35,7 +35,7 @@ import json
 import os
 import queue
 import threading
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,6 +59,7 @@ __all__ = [
     "holds_log",
     "read_log",
     "read_run_info",
+    "write_log",
 ]
 
 LOCK_FILE = ".lock"
@@ -184,7 +185,9 @@ class TelemetryWriter:
         self.config = dict(config)
         self.config_hash = config_hash(self.config)
         self.flush_interval_s = float(flush_interval_s)
-        self._columns: dict[str, list[Any]] = {c.name: [] for c in COLUMNS}
+        self._columns: dict[str, list[Any]] = {}
+        self._plan: list[tuple[Callable[[Any], None], str, Any]] = []
+        self._new_columns()
         self._first_t: float | None = None
         self._parts = 0
         self._rows = 0
@@ -192,6 +195,11 @@ class TelemetryWriter:
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._lock_fd: int | None = None
+
+    def _new_columns(self) -> None:
+        """Empty column buffers, and the (append, name, default) of each for :meth:`append`."""
+        self._columns = {c.name: [] for c in COLUMNS}
+        self._plan = [(self._columns[n].append, n, d) for n, d in _DEFAULTS.items()]
 
     @property
     def rows_written(self) -> int:
@@ -251,9 +259,10 @@ class TelemetryWriter:
             raise RuntimeError("TelemetryWriter.append before open()")
         if self._error is not None:
             raise RuntimeError(f"telemetry writer failed: {self._error!r}")
+        get = row.get
+        for add, name, default in self._plan:
+            add(get(name, default))
         cols = self._columns
-        for name, default in _DEFAULTS.items():
-            cols[name].append(row.get(name, default))
         cols["config_hash"][-1] = self.config_hash
         cols["version"][-1] = __version__
         t = float(row.get("t_s", 0.0))
@@ -268,7 +277,7 @@ class TelemetryWriter:
         if n == 0:
             return
         table = pa.Table.from_pydict(self._columns, schema=_SCHEMA)
-        self._columns = {c.name: [] for c in COLUMNS}
+        self._new_columns()
         self._first_t = None
         self._rows += n
         self._queue.put(table)
@@ -322,6 +331,83 @@ class TelemetryWriter:
             except BaseException as exc:  # reported to the loop on its next append
                 self._error = exc
                 return
+
+
+EXACT_FLOAT_COLUMNS: frozenset[str] = frozenset({"t_s", "sample_time_s"})
+"""Float columns a compact log keeps in float64 (times: float32 would blur 5 ms steps after
+a few hours)."""
+
+
+def write_log(
+    path: str | os.PathLike[str],
+    columns: Mapping[str, Any],
+    config: Mapping[str, Any],
+    *,
+    extra: Mapping[str, Any] | None = None,
+    compact: bool = False,
+) -> Path:
+    """Write a whole log at once (a recording made offline, e.g. by ``kneesea reproduce``).
+
+    The same directory layout as :class:`TelemetryWriter` — ``_run.json`` and one part
+    ``part-000000.parquet`` of :data:`COLUMNS` (missing ones filled with their defaults) — so
+    :func:`read_log`, ``kneesea log summary`` and ``kneesea identify`` read it as a session.
+
+    Parameters
+    ----------
+    path
+        Log directory (created; must not hold a log).
+    columns
+        Column name → values (one per cycle), names of :data:`COLUMNS`.
+    config
+        The run configuration (JSON-serialisable), stored and hashed.
+    extra
+        Further numeric columns (e.g. a simulator's true state), appended after
+        :data:`COLUMNS`.
+    compact
+        Store float columns other than :data:`EXACT_FLOAT_COLUMNS` as float32 (7 significant
+        digits: far below an encoder count or a milliampere) and compress with zstd.
+    """
+    import numpy as np
+
+    p = Path(path)
+    p.mkdir(parents=True, exist_ok=True)
+    if holds_log(p):
+        raise FileExistsError(f"{p} already holds a log")
+    n = len(next(iter(columns.values())))
+    h = config_hash(config)
+    arrays: dict[str, Any] = {}
+    fields = []
+    for c in COLUMNS:
+        if c.name == "config_hash":
+            values: Any = [h] * n
+        elif c.name == "version":
+            values = [__version__] * n
+        else:
+            values = columns.get(c.name)
+            if values is None:
+                values = [_DEFAULTS[c.name]] * n
+        typ = c.type
+        if compact and pa.types.is_floating(typ) and c.name not in EXACT_FLOAT_COLUMNS:
+            typ = pa.float32()
+        arrays[c.name] = pa.array(values, type=typ)
+        fields.append(pa.field(c.name, typ))
+    for name, values in (extra or {}).items():
+        a = np.asarray(values)
+        if compact and a.dtype.kind == "f":
+            a = a.astype(np.float32)
+        arrays[name] = pa.array(a)
+        fields.append(pa.field(name, arrays[name].type))
+    table = pa.Table.from_pydict(arrays, schema=pa.schema(fields))
+    info = {"config": dict(config), "config_hash": h, "version": __version__}
+    (p / RUN_FILE).write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
+    part = p / "part-000000.parquet"
+    tmp = p / ".part-000000.parquet.tmp"
+    if compact:
+        pq.write_table(table, tmp, compression="zstd", compression_level=9)
+    else:
+        pq.write_table(table, tmp)
+    os.replace(tmp, part)
+    return p
 
 
 def holds_log(path: str | os.PathLike[str]) -> bool:
