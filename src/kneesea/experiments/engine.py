@@ -538,7 +538,8 @@ def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLi
     motor encoder, the travel the command should make with the counts; both are physical
     quantities. With the as-built reading (the drive takes the rad/s number as rpm) the motor
     turns at ``loop_gain`` × the command, so the command's limit and the expected travel per
-    command are divided by the unit gain (the limits, physically, are unchanged).
+    command are divided by the unit gain (the limits, physically, are unchanged); the
+    drive-not-following rule is told the gain (``velocity_command_gain``).
     """
     gain = loop.velocity_unit.loop_gain
     if gain == 1.0:
@@ -547,6 +548,7 @@ def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLi
         limits,
         max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain,
         frozen_min_expected_motor_travel_rad=limits.frozen_min_expected_motor_travel_rad / gain,
+        velocity_command_gain=gain,
     )
 
 
