@@ -147,11 +147,12 @@ class DiscreteStateSpace:
         """Frequency response at ``f_hz`` (Hz), shape (len(f), p, m)."""
         f = np.atleast_1d(np.asarray(f_hz, dtype=float))
         z = np.exp(2j * np.pi * f * self.dt)
-        eye = np.eye(self.n_states)
-        out = np.empty((f.size, self.n_outputs, self.n_inputs), dtype=complex)
-        for i, zi in enumerate(z):
-            out[i] = self.c @ np.linalg.solve(zi * eye - self.a, self.b) + self.d
-        return out
+        if self.n_states == 0:
+            return np.broadcast_to(self.d.astype(complex), (f.size, *self.d.shape)).copy()
+        # one batched solve of (z I - A) X = B for every frequency (LAPACK loops, not Python)
+        m = z[:, None, None] * np.eye(self.n_states) - self.a
+        x = np.linalg.solve(m, np.broadcast_to(self.b, (f.size, *self.b.shape)))
+        return np.asarray(self.c @ x + self.d, dtype=np.complex128)
 
     def poles(self) -> NDArray[np.complex128]:
         """Eigenvalues of A (z-plane)."""
