@@ -1,12 +1,15 @@
 """Crash-safe per-cycle telemetry: a directory of rolling Parquet parts.
 
 Every cycle appends one row (the columns of :data:`COLUMNS`). Rows are buffered in memory
-and handed, at least once per ``flush_interval_s`` of loop time (1 s by default), to a writer
-thread that writes them as one Parquet file ``part-NNNNNN.parquet``: first under a name
-starting with a dot, then renamed (``os.replace``, atomic on POSIX). A reader therefore only
-ever sees complete parts — readers of Parquet datasets (pyarrow, pandas) skip names starting
-with ``.`` or ``_`` — so a crash, even ``kill -9``, loses at most the rows of the last second
-(plus any part being written) and leaves the log readable by ``pandas.read_parquet(dir)``.
+and handed, at least once per ``flush_interval_s`` of loop time (0.1 s by default), to a
+writer thread that writes them as one Parquet file ``part-NNNNNN.parquet``: first under a
+name starting with a dot, then renamed (``os.replace``, atomic on POSIX). A reader therefore
+only ever sees complete parts — readers of Parquet datasets (pyarrow, pandas) skip names
+starting with ``.`` or ``_`` — so a crash, even ``kill -9``, loses at most the rows of the
+last 0.1 s (plus the part being written, a few milliseconds of work) and leaves the log
+readable by ``pandas.read_parquet(dir)``. :meth:`TelemetryWriter.close` compacts the parts
+into one (written, renamed, then the small parts removed; a crash in between leaves
+duplicate rows, which :func:`read_log` drops).
 The run's configuration, its hash and the software version are in ``_run.json`` and, per
 row, in the ``config_hash`` and ``version`` columns.
 
@@ -26,6 +29,7 @@ Examples
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
@@ -45,6 +49,7 @@ from kneesea.model.validation import NO_VALUE, InputError, one_line
 
 __all__ = [
     "COLUMNS",
+    "LOCK_FILE",
     "PART_GLOB",
     "RUN_FILE",
     "Column",
@@ -56,6 +61,8 @@ __all__ = [
     "read_run_info",
 ]
 
+LOCK_FILE = ".lock"
+"""Name of the lock file a writer holds (``flock``) while its run lasts."""
 RUN_FILE = "_run.json"
 """Name of the run-information file inside a log directory."""
 PART_GLOB = "part-*.parquet"
@@ -165,11 +172,11 @@ class TelemetryWriter:
     config
         The run configuration (JSON-serialisable), stored and hashed.
     flush_interval_s
-        Longest loop time between two parts (s) [1.0]; the loss bound on a crash.
+        Longest loop time between two parts (s) [0.1]; the loss bound on a crash.
     """
 
     def __init__(
-        self, path: str | os.PathLike[str], config: Mapping[str, Any], flush_interval_s: float = 1.0
+        self, path: str | os.PathLike[str], config: Mapping[str, Any], flush_interval_s: float = 0.1
     ) -> None:
         if not flush_interval_s > 0:
             raise ValueError(f"TelemetryWriter.flush_interval_s = {flush_interval_s!r} must be > 0")
@@ -184,6 +191,7 @@ class TelemetryWriter:
         self._queue: queue.Queue[pa.Table | None] = queue.Queue()
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
+        self._lock_fd: int | None = None
 
     @property
     def rows_written(self) -> int:
@@ -191,14 +199,45 @@ class TelemetryWriter:
         return self._rows
 
     def open(self) -> None:
-        """Create the directory, write ``_run.json`` and start the writer thread."""
-        self.path.mkdir(parents=True, exist_ok=True)
-        if holds_log(self.path):
-            raise FileExistsError(f"{self.path} already holds a log; choose a new --log path")
-        info = {"config": self.config, "config_hash": self.config_hash, "version": __version__}
-        tmp = self.path / ".run.json.tmp"
-        tmp.write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
-        os.replace(tmp, self.path / RUN_FILE)
+        """Create the directory, take its lock, write ``_run.json``, start the writer thread.
+
+        Raises
+        ------
+        LogError
+            The directory cannot be created or written, holds a log already, or another run
+            holds its lock (``.lock``, released when this writer closes or its process dies).
+        """
+        where = str(self.path)
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            lock = os.open(self.path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise LogError(where, NO_VALUE, f"cannot be written ({exc.strerror or exc})") from None
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(lock)
+            raise LogError(
+                where, NO_VALUE, "is in use by another run (its lock is held); choose another --log"
+            ) from None
+        self._lock_fd = lock
+        try:
+            if holds_log(self.path):
+                raise LogError(where, NO_VALUE, "holds a log already; choose a new --log path")
+            os.ftruncate(lock, 0)
+            os.write(lock, f"{os.getpid()}\n".encode())
+            info = {"config": self.config, "config_hash": self.config_hash, "version": __version__}
+            tmp = self.path / ".run.json.tmp"
+            try:
+                tmp.write_text(json.dumps(info, indent=2, sort_keys=True, default=str))
+                os.replace(tmp, self.path / RUN_FILE)
+            except OSError as exc:
+                raise LogError(
+                    where, NO_VALUE, f"cannot be written ({exc.strerror or exc})"
+                ) from None
+        except BaseException:
+            self._release_lock()
+            raise
         # Warm up Arrow's conversion and the Parquet writer here: their first use takes a few
         # hundred milliseconds, which must not fall into a control cycle.
         warm = pa.Table.from_pydict({n: [v] for n, v in _DEFAULTS.items()}, schema=_SCHEMA)
@@ -242,8 +281,32 @@ class TelemetryWriter:
         self._queue.put(None)
         self._thread.join()
         self._thread = None
+        try:
+            if self._error is None:
+                self._compact()
+        finally:
+            self._release_lock()
         if self._error is not None:
             raise RuntimeError(f"telemetry writer failed: {self._error!r}")
+
+    def _compact(self) -> None:
+        """Merge the parts of this run into one part (see the module docstring)."""
+        parts = sorted(self.path.glob(PART_GLOB))
+        if len(parts) < 2:
+            return
+        table = pa.concat_tables([pq.read_table(f, schema=_SCHEMA) for f in parts])
+        name = f"part-{self._parts:06d}.parquet"
+        tmp = self.path / f".{name}.tmp"
+        pq.write_table(table, tmp)
+        os.replace(tmp, self.path / name)
+        self._parts += 1
+        for f in parts:
+            f.unlink()
+
+    def _release_lock(self) -> None:
+        fd, self._lock_fd = self._lock_fd, None
+        if fd is not None:
+            os.close(fd)  # closing releases the flock
 
     def _writer(self) -> None:
         while True:
@@ -303,6 +366,8 @@ def read_log(path: str | os.PathLike[str]) -> Any:
     df = pd.concat(frames, ignore_index=True)
     if "cycle" not in df.columns:
         raise LogError(str(p), NO_VALUE, "is not a kneesea telemetry log (no 'cycle' column)")
+    if len(frames) > 1:  # a crash during the compaction at close leaves rows twice
+        df = df.drop_duplicates(subset=["cycle", "t_s", "events"], keep="last")
     return df.sort_values("cycle", kind="stable").reset_index(drop=True)
 
 
