@@ -77,7 +77,14 @@ def _sensitivity(path: Path, where: str) -> tuple[ReportSection, ReportFigure | 
     res = load_result(path)
     s = res.settings
     rows: list[tuple[str, ...]] = [
-        ("number", "paper", "default", "sampled range", "paper reached?", "moved by (μ*/|value|)")
+        (
+            "number",
+            "paper",
+            "default",
+            "sampled range",
+            "closest to the paper",
+            "moved by (μ*/|value|)",
+        )
     ]
     for o in res.outputs:
         if o.n_missing:
@@ -87,12 +94,15 @@ def _sensitivity(path: Path, where: str) -> tuple[ReportSection, ReportFigure | 
         else:
             rel = dict(zip(o.names, o.relative_mu_star, strict=True))
             moved = ", ".join(f"{n} {100 * rel[n]:.0f} %" for n in o.moved_by[:4]) or "—"
-        reach = {None: "—", True: "yes", False: "no"}[o.paper_reachable]
+        c = o.closest_relative
+        reach = "—" if c is None else "reached" if c == 0 else _pct(c)
         rng = "n.d." if o.low is None else f"{_fmt(o.low)} – {_fmt(o.high)}"
         rows.append(
             (o.id, "—" if o.paper is None else f"{o.paper:g}", _fmt(o.default), rng, reach, moved)
         )
-    unreachable = [o.id for o in res.outputs if o.paper_reachable is False and o.paper is not None]
+    unreachable = [
+        o.id for o in res.outputs if (c := o.closest_relative) is not None and abs(c) > 0.2
+    ]
     paragraphs = (
         f"Morris screening (SALib) of {len(res.outputs)} section-4–5 numbers against "
         f"{len(res.parameters)} unpublished parameters: {s.trajectories} trajectories, "
@@ -105,10 +115,12 @@ def _sensitivity(path: Path, where: str) -> tuple[ReportSection, ReportFigure | 
         f"admissible range; a parameter moves a number when μ* is at least "
         f"{100 * MOVES_THRESHOLD:.0f} % of it. Fixed: no parameter moves it and all sampled "
         f"values lie within {100 * FIXED_SPREAD:.0f} % — no admissible unpublished value brings "
-        "it to the paper. 'paper reached?': whether the paper's value lies within the values "
-        "of the sampled points.",
+        "it to the paper. 'closest to the paper': the sampled value nearest the paper's, "
+        "relative to it ('reached': the paper's value lies within the sampled values).",
         "Fixed numbers: " + (", ".join(res.fixed) or "none") + ".",
-        "Paper value outside every sampled point: " + (", ".join(unreachable) or "none") + ".",
+        "No sampled admissible point comes within 20 % of the paper: "
+        + (", ".join(unreachable) or "none")
+        + ".",
     )
     return (
         ReportSection(

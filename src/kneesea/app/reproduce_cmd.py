@@ -3,7 +3,7 @@
 ::
 
     kneesea reproduce [--out DIR] [--quick] [--workers N] [--set PATH=VALUE ...]
-                      [--config FILE.toml] [--format parquet|csv]
+                      [--config FILE.toml] [--preset NAME] [--format parquet|csv]
 
 writes
 
@@ -261,6 +261,14 @@ def register(app: typer.Typer) -> None:
         config_file: Annotated[
             Path | None, typer.Option("--config", help="TOML file of parameter overrides.")
         ] = None,
+        preset: Annotated[
+            str,
+            typer.Option(
+                "--preset",
+                help="Unpublished parameters: default, calibrated-as-built, calibrated-as-designed "
+                "(fitted on the training half of the paper's numbers; --config and --set apply on top).",
+            ),
+        ] = "default",
         data_format: Annotated[
             str, typer.Option("--format", help="Raw series format: parquet or csv.")
         ] = "parquet",
@@ -275,7 +283,9 @@ def register(app: typer.Typer) -> None:
         # Bad input raises an InputError: one line, exit code 2 (kneesea.app.errors).
         if data_format not in ("parquet", "csv"):
             raise InputError("--format", data_format, "must be parquet or csv")
-        overrides: dict[str, Any] = {}
+        from kneesea.experiments.presets import preset_overrides
+
+        overrides: dict[str, Any] = dict(preset_overrides(preset))  # issue 13: named presets
         if config_file is not None:
             text = read_text(config_file, what="TOML file of overrides")
             try:

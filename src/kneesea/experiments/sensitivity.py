@@ -340,6 +340,15 @@ class OutputSensitivity:
             return None
         return self.low <= self.paper <= self.high
 
+    @property
+    def closest_relative(self) -> float | None:
+        """(sampled value nearest the paper − paper)/paper: 0 when the paper's value lies in
+        the sampled range (None without a paper value or a determined one)."""
+        if self.paper is None or self.low is None or self.high is None or self.paper == 0:
+            return None
+        nearest = min(max(self.paper, self.low), self.high)
+        return (nearest - self.paper) / abs(self.paper)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {
@@ -355,6 +364,7 @@ class OutputSensitivity:
             "moved_by": list(self.moved_by),
             "fixed": self.fixed,
             "paper_reachable": self.paper_reachable,
+            "closest_relative": self.closest_relative,
         }
 
 
