@@ -159,3 +159,49 @@ def test_log_summary_reports_the_timing_figures_the_run_printed():
     assert result.timing.skipped > 0 and result.timing.compute_s.max > 0
     assert summary.timing.lines() == result.timing.lines()
     assert summary.timing.cycles == result.cycles < len(rig.sink.rows)
+
+
+def test_a_full_disk_under_kneesea_run_stops_the_drive_and_exits_4(tmp_path, monkeypatch):
+    """The real writer on the lock-step simulated node: its 4th part fails with ENOSPC; the
+    loop sees it at its next row, stops the drive (it ends disabled) and the run says so."""
+    import errno
+    import os
+
+    from test_run_cli import design_file
+
+    import kneesea.runtime.telemetry as telemetry
+    from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
+
+    real = telemetry.pq.write_table
+    parts: list[str] = []
+
+    def write_table(table, where, *args, **kw):
+        if isinstance(where, os.PathLike) and ".part-" in os.fspath(where):
+            parts.append(os.fspath(where))
+            if len(parts) >= 4:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real(table, where, *args, **kw)
+
+    monkeypatch.setattr(telemetry.pq, "write_table", write_table)
+    import kneesea.app.run_sessions as sessions
+
+    states: list[str] = []
+    close = sessions.SimSession.close
+
+    def close_and_look(self):
+        states.append(self.node.device_state.name)  # the drive as the run leaves it
+        close(self)
+
+    monkeypatch.setattr(sessions.SimSession, "close", close_and_look)
+    opts = RunOptions(mode=ModeChoice.ZERO_TORQUE, duration_s=3.0, log=tmp_path / "log")
+    opts = RunOptions(**{**opts.__dict__, "design": design_file()})
+    report = execute_run(opts, lock_step=True, echo=lambda _: None)
+    r = report.result
+    assert r.stopped_by is StopCause.HOST_FAILURE and r.latched == (Reason.HOST_FAILURE,)
+    assert "No space left on device" in r.host_failure
+    assert report.exit_code is ExitCode.HOST_FAILURE
+    line = report.final_line()
+    assert line.startswith("host failure at t = 0.") and line.endswith("(exit 4)")
+    assert any(text.startswith("safe stop: host-failure") for _, text in r.events)
+    assert states == ["SWITCH_ON_DISABLED"]  # stopped and disabled before the bus closed
+    assert r.cycles < 3.0 * 200

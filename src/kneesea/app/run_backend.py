@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import gc
+import math
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -39,6 +40,7 @@ from kneesea.app.run_sessions import (
 from kneesea.app.run_walk import Walk
 from kneesea.hardware.config import CycleMode
 from kneesea.model.params import LegParams, paper_control_loop
+from kneesea.model.validation import one_line
 from kneesea.runtime import Runtime, RuntimeFault, StopCause
 from kneesea.safety import Reason
 from kneesea.units import VelocityUnitReading
@@ -272,9 +274,10 @@ class RunReport:
         r = self.result
         code = int(self.exit_code)
         if r.stopped_by is StopCause.HOST_FAILURE:
+            at = f" at t = {r.latched_time_s:.3f} s" if math.isfinite(r.latched_time_s) else ""
             return (
-                f"host failure at t = {r.latched_time_s:.3f} s: {r.host_failure}; zero "
-                f"set-point, quick stop and disable sent (exit {code})"
+                f"host failure{at}: {r.host_failure}; zero set-point, quick stop and disable "
+                f"sent (exit {code})"
             )
         if r.latched:
             reasons = ", ".join(x.value for x in r.latched)
@@ -593,7 +596,7 @@ def execute_run(
         if served is not None:  # console (issue 12): how the run ended, for the page
             served.close(_console_summary(result))
             served = None
-        return RunReport(result, design_name, opts.log, tuple(notes))
+        report = RunReport(result, design_name, opts.log, tuple(notes))
     finally:
         if runtime is not None and not host_killed:
             runtime.stop()  # first, whatever happened (idempotent; never raises)
@@ -601,9 +604,21 @@ def execute_run(
             served.close({"stopped_by": "host failure"})
         if wd_thread is not None:
             wd_thread.stop()
+        close_error = ""
         if writer is not None:
-            writer.close()
+            try:
+                writer.close()
+            except Exception as exc:  # the log's last parts could not be written
+                close_error = one_line(f"{type(exc).__name__}: {exc}")
         if session is not None:
             session.close()
         else:
             drive.close()
+    r = report.result
+    if close_error and r.stopped_by is not StopCause.HOST_FAILURE:
+        failure = f"the log could not be completed ({close_error})"
+        report = dataclasses.replace(
+            report,
+            result=dataclasses.replace(r, stopped_by=StopCause.HOST_FAILURE, host_failure=failure),
+        )
+    return report
