@@ -1,14 +1,16 @@
 """Benchmark of the runtime: compute per cycle.
 
 1. ``runtime.cycle_compute_s`` — median wall time of one control cycle's own work (sensor
-   conversion, the mode, the supervisor, the H∞ torque loop, the output guard and the
-   telemetry row), the drive's calls excluded, with the runtime on the simulated orthosis
+   conversion, the mode, the supervisor, the H∞ torque loop, the output guard, the telemetry
+   row and the loop's bookkeeping): the runtime on the simulated orthosis
    (:class:`~kneesea.sim.plant_drive.PlantDrive`, lock-step) in variable impedance along a
-   gait, so every part does real work and no safe stop is latched;
-   ``runtime.cycle_compute_without_supervisor_s`` the same without the supervisor's rules,
-   and ``runtime.cycle_part_<part>_s`` the median of each part (each call timed by a thin
-   wrapper, about 0.2 µs). The anchor is the 200 Hz period, so ``ratio`` is how many such
-   cycles fit in one period.
+   gait — every part does real work, no safe stop is latched — is recorded, then played back
+   to a fresh runtime by a drive that costs nothing (``_mean_s``: the mean).
+   ``runtime.cycle_part_<part>_s`` is the median of each part on the recording run (each call
+   timed by a thin wrapper), ``runtime.cycle_compute_timed_parts_s`` that run's whole cycle
+   without the drive's calls (wrappers included), ``…_without_supervisor_s`` the same less
+   the supervisor's rules and guard. The anchor is the 200 Hz period, so ``ratio`` is how many
+   such cycles fit in one period.
 
 The rate achieved over the simulated bus is in ``bench/bench_rate.py``.
 """
@@ -217,11 +219,94 @@ def _cycle_parts(cycles: int = 2000) -> dict[str, float]:
     return out
 
 
+class _ReplayDrive:
+    """Plays back the feedback a PlantDrive gave, call for call: the runtime, deterministic,
+    sees the same inputs and does the same work, and the drive costs nothing."""
+
+    def __init__(self, feedback) -> None:
+        self._feedback = iter(feedback)
+        self.sent: list[float] = []
+
+    def enable(self) -> None: ...
+    def disable(self) -> None: ...
+    def quick_stop(self) -> None: ...
+    def fault_reset(self) -> None: ...
+    def close(self) -> None: ...
+
+    def send_velocity(self, motor_velocity_rad_s: float) -> None:
+        self.sent.append(motor_velocity_rad_s)
+
+    def read_feedback(self) -> DriveFeedback:
+        return next(self._feedback)
+
+
+def _replayed_cycle(cycles: int = 2000) -> tuple[float, float]:
+    """(median, mean) wall time (s) of one loop iteration of the runtime alone: the walking
+    run of :func:`_walking_runtime` recorded on PlantDrive, then played back to a fresh
+    runtime through :class:`_ReplayDrive` (its commands checked equal to the recorded ones)."""
+    import tempfile
+    from pathlib import Path
+
+    def session(drive_of):
+        writer = TelemetryWriter(Path(tempfile.mkdtemp()) / "log", config={})
+        writer.open()
+        rt, clk, mode = _walking_runtime(writer)
+        rt.drive = drive_of(rt.drive)
+        return rt, clk, mode, writer
+
+    feedback: list[DriveFeedback] = []
+    sent: list[float] = []
+
+    def recording(drive):
+        class Recording:
+            def __getattr__(self, name):
+                return getattr(drive, name)
+
+            def read_feedback(self):
+                fb = drive.read_feedback()
+                feedback.append(fb)
+                return fb
+
+            def send_velocity(self, v):
+                sent.append(v)
+                drive.send_velocity(v)
+
+        return Recording()
+
+    rt, clk, mode, writer = session(recording)
+    rt.run(1.0, mode=mode)
+    rt.run(cycles * PERIOD_200)
+    writer.close()
+    replay = _ReplayDrive(feedback)
+    rt, clk, mode, writer = session(lambda _d: replay)
+    rt.run(1.0, mode=mode)
+    marks: list[float] = []
+    sleep = clk.sleep_until_ns
+
+    def mark(t_ns: int) -> None:
+        marks.append(time.perf_counter())
+        sleep(t_ns)
+
+    clk.sleep_until_ns = mark
+    gc.collect()
+    t0 = time.perf_counter()
+    rt.run(cycles * PERIOD_200)
+    total = time.perf_counter() - t0
+    clk.sleep_until_ns = sleep
+    writer.close()
+    assert replay.sent == sent[: len(replay.sent)] and len(replay.sent) >= cycles
+    assert not rt.supervisor_state.is_latched, rt._events
+    return float(np.median(np.diff(np.asarray(marks)))), total / cycles
+
+
 def _compute_records() -> list[dict]:
     """The runtime's own work per cycle, by part (see the module docstring)."""
     parts = _cycle_parts()
+    median, mean = _replayed_cycle()
     recs = [
-        record("runtime.cycle_compute_s", parts["own"], "s", anchor_value=PERIOD_200),
+        record("runtime.cycle_compute_s", median, "s", anchor_value=PERIOD_200),
+        record("runtime.cycle_compute_mean_s", mean, "s", anchor_value=PERIOD_200),
+        record("runtime.cycle_compute_timed_parts_s", parts["own"], "s", anchor_value=PERIOD_200),
         record(
             "runtime.cycle_compute_without_supervisor_s",
             parts["own_without_supervisor"],
