@@ -484,7 +484,23 @@ class Runtime:
         st = self._supervisor.state
         reasons = st.latched or (Reason.OPERATOR_STOP,)
         notes, self._notes = self._notes, []
+        angles: dict[str, Any] = {}
+        if self._est_state is not None:
+            try:  # what the sensors show while the drive comes to rest
+                self._est_state, meas = self._estimator.step(self._est_state, fb)
+                angles = {
+                    "motor_angle_rad": meas.motor_angle_rad,
+                    "knee_angle_rad": meas.knee_angle_rad,
+                    "knee_velocity_rad_s": meas.knee_velocity_rad_s,
+                    "deflection_rad": meas.deflection_rad,
+                    "torque_measured_nm": float(
+                        self.torque_loop.estimator.torque(meas.deflection_rad)
+                    ),
+                }
+            except Exception:  # the stop rows are a record, never a new failure
+                angles = {}
         row: dict[str, Any] = {
+            **angles,
             "t_s": t,
             "cycle": self._index,
             "mode": ModeKind.IDLE.value,

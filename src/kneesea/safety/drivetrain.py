@@ -131,14 +131,7 @@ class DrivetrainBounds(Validated):
     ) -> float:
         """τ_low (N m): the least spring torque, in the direction of the current, that the
         current implies (negative: none is implied)."""
-        net = (
-            self.torque_constant_nm_per_a * abs(current_a)
-            - self.motor_inertia_kg_m2 * abs(motor_accel_rad_s2)
-            - self.motor_viscous_nm_s_per_rad * abs(motor_speed_rad_s)
-            - self.motor_coulomb_nm
-        )
-        scale = (1.0 - self.parameter_uncertainty) * self.efficiency * self.gear_ratio
-        return scale * max(net, 0.0) - self.output_coulomb_nm
+        return self.shortfall_of(current_a, motor_speed_rad_s, motor_accel_rad_s2, 0.0)
 
     def shortfall_nm(
         self,
@@ -149,15 +142,23 @@ class DrivetrainBounds(Validated):
         deflection_rad: float,
     ) -> float:
         """τ_low minus the most spring torque the deflection shows in that direction (N m)."""
-        shown = self.max_spring_stiffness_nm_per_rad * max(
-            math.copysign(1.0, current_a) * deflection_rad, 0.0
+        return self.shortfall_of(current_a, motor_speed_rad_s, motor_accel_rad_s2, deflection_rad)
+
+    def shortfall_of(
+        self, current_a: float, speed_rad_s: float, accel_rad_s2: float, deflection_rad: float
+    ) -> float:
+        """:meth:`shortfall_nm` with positional arguments (the supervisor's cycle calls it)."""
+        net = (
+            self.torque_constant_nm_per_a * abs(current_a)
+            - self.motor_inertia_kg_m2 * abs(accel_rad_s2)
+            - self.motor_viscous_nm_s_per_rad * abs(speed_rad_s)
+            - self.motor_coulomb_nm
         )
-        low = self.least_spring_torque_nm(
-            current_a=current_a,
-            motor_speed_rad_s=motor_speed_rad_s,
-            motor_accel_rad_s2=motor_accel_rad_s2,
-        )
-        return low - shown
+        low = (1.0 - self.parameter_uncertainty) * self.efficiency * self.gear_ratio * (
+            net if net > 0.0 else 0.0
+        ) - self.output_coulomb_nm
+        directed = deflection_rad if current_a >= 0.0 else -deflection_rad
+        return low - self.max_spring_stiffness_nm_per_rad * (directed if directed > 0.0 else 0.0)
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -567,15 +567,21 @@ class Supervisor:
             return reasons, details, code
         w1 = fb.motor_velocity_rad_s
         tau = fb.measured_torque_nm
-        if not _finite(
-            fb.time_s,
-            fb.sample_time_s,
-            period,
-            fb.motor_angle_rad,
-            fb.knee_angle_rad,
-            fb.deflection_rad,
-            fb.current_a,
-        ) or any(v is not None and not _finite(v) for v in (w1, fb.output_sample_time_s, tau)):
+        t_out_given = fb.output_sample_time_s
+        if not (
+            _finite(
+                fb.time_s,
+                fb.sample_time_s,
+                period,
+                fb.motor_angle_rad,
+                fb.knee_angle_rad,
+                fb.deflection_rad,
+                fb.current_a,
+            )
+            and (w1 is None or _finite(w1))
+            and (t_out_given is None or _finite(t_out_given))
+            and (tau is None or _finite(tau))
+        ):
             reasons.append(Reason.SENSOR_NOT_FINITE)
             details.append("non-finite sensor value")
             return reasons, details, code
@@ -583,7 +589,7 @@ class Supervisor:
         # ---- freshness: the motor sample (PDO) and the output sample (SDO) age separately
         last = s.last_sample_time_s
         fresh = last is None or fb.sample_time_s > last
-        t_out = fb.sample_time_s if fb.output_sample_time_s is None else fb.output_sample_time_s
+        t_out = fb.sample_time_s if t_out_given is None else t_out_given
         last_out = s.last_output_time_s
         fresh_out = last_out is None or t_out > last_out
         stale = 0 if fresh else s.stale_cycles + 1
@@ -738,12 +744,9 @@ class Supervisor:
             window.clear()
             s.ct_count = 0
             return
-        shortfall = b.shortfall_nm(
-            current_a=fb.current_a,
-            motor_speed_rad_s=speed,
-            motor_accel_rad_s2=max(abs(accel), abs(prev_accel)),
-            deflection_rad=fb.deflection_rad,
-        )
+        a = abs(accel)
+        pa = abs(prev_accel)
+        shortfall = b.shortfall_of(fb.current_a, speed, a if a > pa else pa, fb.deflection_rad)
         short = shortfall > b.margin_nm
         window.append(short)
         s.ct_count += short
