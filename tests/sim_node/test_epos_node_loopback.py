@@ -159,9 +159,12 @@ def test_quick_stop_ramps_then_disables() -> None:
         states = [rig.cycle().state for _ in range(60)]
         assert states[0] is DriveState.QUICK_STOP
         assert states[-1] is DriveState.DISABLED
-        # 10000 rpm/s from about 1910 rpm: the ramp lasts about 0.19 s = 38 cycles.
+        # 0x6085 = 100 000 rpm/s from about 1910 rpm: the ramp lasts 19 ms (4 cycles); the
+        # loopback plant's first-order velocity loop (τ = 10 ms) trails it by τ × 100 000
+        # rpm/s = 1000 rpm, which decays to the driver's 5 rpm of standstill in τ ln(200) =
+        # 53 ms: about 15 cycles in all (the drive's default 10 000 rpm/s took 38).
         n_quick = sum(s is DriveState.QUICK_STOP for s in states)
-        assert 30 <= n_quick <= 50
+        assert 4 <= n_quick <= 20
         assert rig.node.device_state is DeviceState.SWITCH_ON_DISABLED
 
 
