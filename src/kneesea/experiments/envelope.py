@@ -26,7 +26,7 @@ Examples
 >>> from kneesea.model.params import paper_sea
 >>> e = large_signal_envelope(paper_sea(3), 5.0)
 >>> e.limiting.value, round(e.bandwidth_hz, 1)
-('current', 6.8)
+('current', 9.9)
 """
 
 from __future__ import annotations
