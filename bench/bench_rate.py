@@ -171,6 +171,7 @@ def _session_records() -> list[dict]:
             ),
             record(f"runtime.sim_bus_stopped_{tag}", float(bool(report.result.latched)), "-"),
         ]
+        out[-1]["latched"] = [r.value for r in report.result.latched]
     return out
 
 
