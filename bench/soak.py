@@ -6,8 +6,9 @@ with at most 0.1 % of the deadlines skipped, and in at least 9 of 10 while one b
 burner occupies a core. That is a property of the machine as much as of the code, so it is
 measured here, not asserted by a test: each run is the command a user types, in its own
 process, with a telemetry log; its counts come from the log (``kneesea log summary``'s
-figures): cycles, skipped deadlines, overruns, late cycles, lateness p99 and the safe stop,
-if any. With ``--burner`` a plain Python loop spins on one core for the run's duration (it
+figures): cycles, skipped deadlines, overruns, late cycles, lateness p99 and the stops; a
+run counts as good when it ends by its duration (exit 0; 3 is a latched safe stop) with at
+most 0.1 % of its deadlines skipped. With ``--burner`` a plain Python loop spins on one core for the run's duration (it
 ends by itself; it is killed after the run in any case).
 
 The records go into a results JSON in the format of ``bench/run.py`` (merged by name):
@@ -55,7 +56,9 @@ class SoakRun:
     lateness_p99_s: float
     compute_p99_s: float
     stops: tuple[str, ...]
-    """The safe stops latched (time and reasons), empty when it ended by its duration."""
+    """The stops the log records other than the end's own (time and reasons)."""
+    error: str = ""
+    """The last line of the run's output when it exited neither 0 nor 3."""
 
     @property
     def skipped_fraction(self) -> float:
@@ -63,9 +66,14 @@ class SoakRun:
         return self.skipped / max(self.cycles + self.skipped, 1)
 
     @property
+    def safe_stop(self) -> bool:
+        """The run latched a safe stop (exit code 3 of ``kneesea run``)."""
+        return self.exit_code == 3
+
+    @property
     def ok(self) -> bool:
-        """No safe stop and at most 0.1 % skipped."""
-        return not self.stops and self.skipped_fraction <= SKIPPED_BOUND
+        """Ended by its duration (exit 0) with at most 0.1 % of the deadlines skipped."""
+        return self.exit_code == 0 and self.skipped_fraction <= SKIPPED_BOUND
 
 
 def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int) -> SoakRun:
@@ -98,8 +106,11 @@ def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int)
         if spinner is not None:
             spinner.kill()
             spinner.wait()
+    tail = (proc.stderr.strip() or proc.stdout.strip()).splitlines()[-1:] or [""]
+    error = tail[0] if proc.returncode not in (0, 3) else ""
     if not log.exists():
-        raise RuntimeError(f"soak run {k}: no log ({proc.returncode}): {proc.stderr.strip()}")
+        nan = float("nan")
+        return SoakRun(proc.returncode, load, 0, 0, 0, 0, nan, nan, (), error or "no log")
     s = summarize_log(log)
     t = s.timing
     return SoakRun(
@@ -111,7 +122,10 @@ def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int)
         late_cycles=t.late_cycles,
         lateness_p99_s=t.lateness_s.p99,
         compute_p99_s=t.compute_s.p99,
-        stops=tuple(f"{e.time_s:.3f} s: {e.reasons}" for e in s.stops),
+        stops=tuple(
+            f"{e.time_s:.3f} s: {e.reasons}" for e in s.stops if e.reasons != "operator-stop"
+        ),
+        error=error,
     )
 
 
@@ -129,13 +143,15 @@ def soak(
                 f"{r.cycles} cycles, {r.skipped} skipped ({r.skipped_fraction:.3%}), "
                 f"lateness p99 {r.lateness_p99_s * 1e3:.2f} ms, "
                 f"{'stop ' + '; '.join(r.stops) if r.stops else 'no stop'}, exit {r.exit_code}"
+                + (f" ({r.error})" if r.error else "")
             )
     tag = f"soak.{int(rate_hz)}hz.{int(duration_s)}s" + (".burner" if burner else "")
     n_ok = sum(r.ok for r in out)
     records = [
         record(f"{tag}.runs", float(runs), "-"),
         record(f"{tag}.runs_ok", float(n_ok), "-", anchor_value=float(runs)),
-        record(f"{tag}.runs_without_stop", float(sum(not r.stops for r in out)), "-"),
+        record(f"{tag}.runs_without_safe_stop", float(sum(not r.safe_stop for r in out)), "-"),
+        record(f"{tag}.runs_failed", float(sum(bool(r.error) for r in out)), "-"),
         record(f"{tag}.skipped_fraction_max", max(r.skipped_fraction for r in out), "-"),
         record(f"{tag}.lateness_p99_max", max(r.lateness_p99_s for r in out), "s"),
         record(f"{tag}.load_1min_mean", sum(r.load_1min for r in out) / runs, "-"),
@@ -176,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     tmp.replace(out_path)
     n_ok = sum(r.ok for r in runs)
     print(
-        f"{n_ok}/{len(runs)} runs without a safe stop and with at most "
+        f"{n_ok}/{len(runs)} runs ended by their duration with at most "
         f"{SKIPPED_BOUND:.1%} skipped, in {time.monotonic() - t0:.0f} s; wrote {out_path}"
     )
     return 0

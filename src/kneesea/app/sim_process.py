@@ -238,7 +238,7 @@ def open_sim_process_session(
     human_damping_nm_s_per_rad: float = 1.0,
     cycle_s: float = 2.2,
     seed: int | None = 0,
-    start_timeout_s: float = 60.0,
+    start_timeout_s: float = 180.0,
     cycle_mode: CycleMode = CycleMode.WAIT_FOR_FEEDBACK,
     realtime_priority: int | None = None,
 ) -> SimSession:
