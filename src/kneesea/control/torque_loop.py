@@ -45,12 +45,12 @@ from kneesea.control.lti import (
     MutableVector,
     Rows,
     Vector,
+    rest_state_gain,
     step_flat,
 )
 from kneesea.control.torque_estimation import (
-    BacklashCompensatedSpring,
-    LinearSpring,
     PiecewiseLinear,
+    TorqueEstimator,
     piecewise_linear,
 )
 
@@ -149,6 +149,10 @@ class TorqueLoopTables:
     torque_filter
         The low-pass in flat form (a unit pass-through, D = 1 with no state, when the loop
         has none).
+    filter_rest
+        g with the filter at rest at a constant torque τ in state g τ: where both engines
+        start it, at the first measured torque (a bumpless start,
+        :func:`kneesea.control.bumpless.torque_loop_state_at`).
     estimator
         The deflection → torque segments.
     gear_ratio
@@ -159,6 +163,7 @@ class TorqueLoopTables:
 
     controller: FlatStateSpace
     torque_filter: FlatStateSpace
+    filter_rest: tuple[float, ...]
     estimator: PiecewiseLinear
     gear_ratio: float
     clamp_rad_s: float
@@ -226,7 +231,8 @@ class TorqueLoop:
         motor-velocity command (rad/s). A SISO K(e) enters through
         :meth:`from_error_controller`.
     estimator
-        Deflection → torque map.
+        Deflection → torque map: any :class:`~kneesea.control.torque_estimation.TorqueEstimator`
+        (its ``table()`` is what both engines run).
     gear_ratio
         N, to infer the worm-wheel angle from the motor angle.
     max_motor_velocity_rad_s
@@ -236,7 +242,7 @@ class TorqueLoop:
     """
 
     controller: DiscreteStateSpace
-    estimator: LinearSpring | BacklashCompensatedSpring
+    estimator: TorqueEstimator
     gear_ratio: float
     max_motor_velocity_rad_s: float
     torque_filter: DiscreteStateSpace | None = None
@@ -266,7 +272,7 @@ class TorqueLoop:
     def from_error_controller(
         cls,
         controller: DiscreteStateSpace,
-        estimator: LinearSpring | BacklashCompensatedSpring,
+        estimator: TorqueEstimator,
         gear_ratio: float,
         max_motor_velocity_rad_s: float,
         torque_filter: DiscreteStateSpace | None = None,
@@ -316,6 +322,7 @@ class TorqueLoop:
         return TorqueLoopTables(
             controller=kt.flat(),
             torque_filter=filt.flat(),
+            filter_rest=rest_state_gain(filt) if filt.n_states else (),
             estimator=self.estimator.table(),
             gear_ratio=float(self.gear_ratio),
             clamp_rad_s=float(self.max_motor_velocity_rad_s),
