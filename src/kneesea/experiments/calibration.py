@@ -346,7 +346,7 @@ def calibrate(
     delays: Sequence[int] | None = (0, 1, 2),
     client: Any = None,
     max_iterations: int = 12,
-    diff_step: float = 0.04,
+    diff_step: float = 0.08,
     full_model: Model | None = None,
     settings: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
