@@ -81,6 +81,12 @@ def test_calibrate_command_writes_a_config_reproduce_reads(
     cfg = apply_overrides(ExperimentConfig(), tomllib.loads(out.read_text()))
     assert cfg.sea.drive.peak_current_a == pytest.approx(data["values"]["peak_current"])
     assert cfg.loop.delay_samples == int(data["values"]["delay"])
+    # synth reads the same file (the delay enters the sampled design's loop)
+    synth = CliRunner().invoke(
+        build_app(), ["synth", "--design", "sampled", "--config", str(out), "--json"]
+    )
+    assert synth.exit_code == 0, synth.output
+    assert json.loads(synth.stdout)["stable_sampled"] is True
 
 
 @pytest.mark.parametrize(

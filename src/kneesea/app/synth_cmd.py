@@ -42,7 +42,11 @@ def _num(x: float | None) -> float | None:
 
 
 def synth_report(
-    spring: int, rate_hz: float, design: DesignChoice, variant: VariantChoice
+    spring: int,
+    rate_hz: float,
+    design: DesignChoice,
+    variant: VariantChoice,
+    loop_params: Any = None,
 ) -> tuple[dict[str, Any], Any]:
     """The CLI's result as a JSON-ready dict, and the design object."""
     import dataclasses
@@ -59,7 +63,8 @@ def synth_report(
     from kneesea.units import VelocityUnitReading
 
     v = VelocityUnitReading(variant.value)
-    loop = dataclasses.replace(paper_control_loop(v), rate_hz=rate_hz)
+    base = paper_control_loop(v) if loop_params is None else loop_params  # --config (delay)
+    loop = dataclasses.replace(base, velocity_unit=v, rate_hz=rate_hz)
     if design is DesignChoice.PAPER:
         d = synthesize(spring)
     elif design is DesignChoice.SAMPLED:
@@ -161,13 +166,27 @@ def register(app: typer.Typer) -> None:
             Path | None,
             typer.Option("--out", help="Save the design as JSON.", callback=K.OUTPUT_FILE.callback),
         ] = None,
+        config: Annotated[
+            Path | None,
+            typer.Option(
+                "--config",
+                help="TOML file of overrides, e.g. from kneesea calibrate --out (its loop's delay "
+                "enters the sampled designs).",
+            ),
+        ] = None,
     ) -> None:
         """Synthesise (or tune) a torque controller and analyse its continuous and sampled loops."""
         from kneesea.model.files import dumps_json
         from kneesea.synthesis import SynthesisError, save_design
 
+        loop_params = None
+        if config is not None:
+            from kneesea.experiments.config import ExperimentConfig, apply_overrides
+            from kneesea.experiments.presets import overrides_file
+
+            loop_params = apply_overrides(ExperimentConfig(), overrides_file(config)).loop
         try:
-            report, d = synth_report(spring, rate, design, variant)
+            report, d = synth_report(spring, rate, design, variant, loop_params)
         except SynthesisError as exc:  # no controller for this input: refused, exit code 2
             typer.echo(f"error: kneesea synth: {one_line(str(exc))}", err=True)
             raise typer.Exit(2) from exc

@@ -26,7 +26,7 @@ from typing import Any
 from kneesea.experiments.registry import LoopVariant
 from kneesea.experiments.unpublished import UNPUBLISHED, UnpublishedValueError, overrides_of
 
-__all__ = ["PRESETS", "preset_file", "preset_overrides"]
+__all__ = ["PRESETS", "overrides_file", "preset_file", "preset_overrides"]
 
 PRESETS: tuple[str, ...] = (
     "default",
@@ -75,3 +75,22 @@ def preset_overrides(name: str) -> dict[str, Any]:
     if unknown:
         raise UnpublishedValueError(str(path), unknown[0], "is not an unpublished parameter")
     return overrides_of({by_path[k]: v for k, v in flat.items()})
+
+
+def overrides_file(path: Path) -> dict[str, Any]:
+    """The TOML file of overrides ``path`` (what ``kneesea calibrate --out`` writes and
+    ``reproduce``/``synth --config`` read) as nested tables.
+
+    Raises
+    ------
+    InputError
+        Unreadable, or not valid TOML (one line naming the file).
+    """
+    from kneesea.model.files import read_text
+    from kneesea.model.validation import InputError
+
+    text = read_text(path, what="TOML file of overrides")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("", allowed=f"not valid TOML: {exc}", source=str(path)) from None
