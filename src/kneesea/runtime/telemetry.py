@@ -191,7 +191,7 @@ class TelemetryWriter:
         self._first_t: float | None = None
         self._parts = 0
         self._rows = 0
-        self._queue: queue.Queue[pa.Table | None] = queue.Queue()
+        self._queue: queue.Queue[dict[str, list[Any]] | None] = queue.Queue()
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._lock_fd: int | None = None
@@ -276,11 +276,11 @@ class TelemetryWriter:
         n = len(self._columns["t_s"])
         if n == 0:
             return
-        table = pa.Table.from_pydict(self._columns, schema=_SCHEMA)
+        columns = self._columns  # Arrow's conversion runs in the writer thread, not here
         self._new_columns()
         self._first_t = None
         self._rows += n
-        self._queue.put(table)
+        self._queue.put(columns)
 
     def close(self) -> None:
         """Flush the rest and wait for the writer thread."""
@@ -319,10 +319,11 @@ class TelemetryWriter:
 
     def _writer(self) -> None:
         while True:
-            table = self._queue.get()
-            if table is None:
+            columns = self._queue.get()
+            if columns is None:
                 return
             try:
+                table = pa.Table.from_pydict(columns, schema=_SCHEMA)
                 name = f"part-{self._parts:06d}.parquet"
                 tmp = self.path / f".{name}.tmp"
                 pq.write_table(table, tmp)
