@@ -202,3 +202,24 @@ def test_runtime_and_kernel_give_the_same_torque_bandwidth(variant: LoopVariant)
     cfg = _short_chirp_config()
     bw = _bandwidths(cfg, make_design(cfg, 3, variant).torque_loop, variant)
     assert bw[Engine.RUNTIME] == pytest.approx(bw[Engine.KERNEL], rel=0.01)
+
+
+def test_a_runtime_run_with_stop_rows_is_written_with_its_simulator_columns(tmp_path) -> None:
+    # the stop sequence adds telemetry rows after the last cycle, which have no simulator sample
+    import numpy as np
+
+    from kneesea.experiments.outcome import RunRecord
+    from kneesea.runtime.telemetry import read_log
+
+    n = 5
+    telemetry = {"t_s": [0.005 * i for i in range(n + 2)], "cycle": list(range(n + 2))}
+    rec = RunRecord(
+        "r",
+        {"time_s": np.arange(n) * 0.005, "torque_spring_nm": np.arange(n, dtype=float)},
+        200.0,
+        telemetry=telemetry,
+    )
+    frame = read_log(rec.write(tmp_path))
+    assert len(frame) == n + 2
+    col = frame["sim_torque_spring_nm"].to_numpy()
+    assert col[:n].tolist() == list(range(n)) and np.isnan(col[n:]).all()

@@ -65,6 +65,14 @@ SIM_COLUMNS: tuple[str, ...] = (
 ``sim_<name>``): what a rig's torque sensor and a motion capture would add to a session."""
 
 
+def _to_rows(x: NDArray[np.float64], rows: int) -> NDArray[np.float64]:
+    """``x`` (one value per cycle) on ``rows`` telemetry rows: the rows of a stop sequence
+    after the last cycle have no simulator sample (NaN); a shorter log keeps its first rows."""
+    if x.size >= rows:
+        return x[:rows]
+    return np.concatenate([x, np.full(rows - x.size, np.nan)])
+
+
 @dataclass(frozen=True, eq=False)
 class RunRecord:
     """The raw time series of one simulated run, as written to ``DIR/data/``.
@@ -107,8 +115,11 @@ class RunRecord:
         if self.telemetry is not None:
             from kneesea.runtime.telemetry import write_log
 
+            rows = len(next(iter(self.telemetry.values()), []))
             extra = {
-                f"sim_{k}": np.asarray(self.columns[k]) for k in SIM_COLUMNS if k in self.columns
+                f"sim_{k}": _to_rows(np.asarray(self.columns[k], dtype=float), rows)
+                for k in SIM_COLUMNS
+                if k in self.columns
             }
             config = {
                 "source": "kneesea reproduce (runtime on the simulated orthosis)",
