@@ -102,3 +102,54 @@ def test_compare_json_lists_every_controller_with_bandwidths_and_z_width(tmp_pat
         assert imp["bandwidth_hz"] >= (pub["bandwidth_at_amplitude_hz"]["5"] or 0.0)
     assert (tmp_path / "index.html").read_text().count("<figure") >= 4
     assert json.loads((tmp_path / "comparison.json").read_text()) == data
+
+
+def _entry(kind, bw5, z_sim, spring=3):  # type: ignore[no-untyped-def]
+    from kneesea.experiments.controller_comparison import (
+        AmplitudeBandwidth,
+        ComparedController,
+        ZWidth,
+        ZWidthCheck,
+    )
+    from kneesea.experiments.registry import LoopVariant
+
+    env = large_signal_envelope(SEA, 5.0)
+    return ComparedController(
+        name=kind.value,
+        kind=kind,
+        spring=spring,
+        rate_hz=200.0,
+        variant=LoopVariant.AS_DESIGNED,
+        rule="",
+        gains={},
+        stable=True,
+        small_signal_bandwidth_hz=20.0,
+        gain_margin_db=6.0,
+        phase_margin_deg=45.0,
+        peak_sensitivity_db=5.0,
+        peak_tracking_db=1.0,
+        bandwidth=(AmplitudeBandwidth(5.0, bw5, "", env, 1.0, ()),),
+        intrinsic_damping_nm_s_per_rad=0.5,
+        z_width=ZWidth(0.0, 100.0, 0.5, -0.1, 30.0, ZWidthCheck((z_sim,), (0.5,), z_sim)),
+    )
+
+
+def test_improvements_are_better_on_one_and_not_worse_on_the_other():
+    from kneesea.experiments.controller_comparison import Comparison, ComparisonSettings
+
+    c = Comparison(
+        entries=(
+            _entry(ControllerKind.PAPER, 8.0, 100.0),
+            _entry(ControllerKind.PI, 9.0, 120.0),  # better on both
+            _entry(ControllerKind.DOB, 9.5, 90.0),  # faster, but a narrower Z-width
+            _entry(ControllerKind.CASCADE, 8.0, 130.0),  # as fast, wider Z-width
+            _entry(ControllerKind.SAMPLED, 9.9, 150.0, spring=2),  # no published entry there
+        ),
+        settings=ComparisonSettings(),
+    )
+    got = {i.kind: i.on for i in c.improvements()}
+    assert got == {
+        ControllerKind.PI: ("bandwidth", "Z-width"),
+        ControllerKind.CASCADE: ("Z-width",),
+    }
+    assert c.to_dict()["improvements"][0]["published_bandwidth_hz"] == 8.0
