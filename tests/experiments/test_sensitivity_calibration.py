@@ -158,3 +158,11 @@ def test_evaluate_runs_the_section_45_experiments_on_the_kernel() -> None:
         hi["torque_tracking.resisting.rms_error.as_built"]
     )
     assert len(UNPUBLISHED) == 16
+
+
+def test_the_search_starts_the_fit_from_its_best_point() -> None:
+    res = calibrate(_stand_in, V, delays=None, search=16, max_iterations=3)
+    (s,) = res.settings["search_costs"]
+    assert s["n"] == 16
+    assert res.cost <= min(s["best"], s["start"]) + 1e-12
+    assert res.n_evaluations >= 17

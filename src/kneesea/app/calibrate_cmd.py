@@ -3,7 +3,7 @@
 ::
 
     kneesea calibrate --recordings DIR [--parameters a,b,...] [--json] [--out config.toml]
-    kneesea calibrate --paper [--variant as-built|as-designed] [--iterations N]
+    kneesea calibrate --paper [--variant as-built|as-designed] [--iterations N] [--search M]
                       [--workers N | --scheduler ADDRESS] [--json] [--out config.toml]
                       [--result FILE.json]
 
@@ -93,6 +93,7 @@ def _twin(recordings: Path, parameters: str | None, json_out: bool, out: Path | 
 def _paper(
     variant: str,
     iterations: int,
+    search: int,
     workers: int | None,
     scheduler: str | None,
     json_out: bool,
@@ -120,6 +121,7 @@ def _paper(
             v,
             client=client,
             max_iterations=iterations,
+            search=search,
             full_model=full,
             settings={"quick": True, "tasks": [t.key for t in section_45_tasks((v,))]},
             provenance=_provenance(n, scheduler) | {"command": "kneesea calibrate --paper"},
@@ -187,6 +189,10 @@ def register(app: typer.Typer) -> None:
         iterations: Annotated[
             int, typer.Option("--iterations", help="Most fit iterations per delay (--paper).")
         ] = 8,
+        search: Annotated[
+            int,
+            typer.Option("--search", help="Latin-hypercube points searched first (--paper)."),
+        ] = 32,
         workers: Annotated[
             int | None,
             typer.Option("--workers", help="Local worker processes.", callback=K.WORKERS.callback),
@@ -223,4 +229,6 @@ def register(app: typer.Typer) -> None:
         else:
             if iterations < 1 or iterations > 200:
                 raise InputError("--iterations", iterations, "must be a whole number in [1, 200]")
-            _paper(variant, iterations, workers, scheduler, json_out, out, result)
+            if search < 0 or search > 10_000:
+                raise InputError("--search", search, "must be a whole number in [0, 10000]")
+            _paper(variant, iterations, search, workers, scheduler, json_out, out, result)

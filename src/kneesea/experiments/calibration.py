@@ -347,6 +347,8 @@ def calibrate(
     client: Any = None,
     max_iterations: int = 12,
     diff_step: float = 0.08,
+    search: int = 0,
+    seed: int = 2015,
     full_model: Model | None = None,
     settings: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
@@ -368,6 +370,11 @@ def calibrate(
         A ``distributed.Client`` for the finite differences (``None``: in this process).
     max_iterations
         Most Jacobian evaluations per delay.
+    search
+        Points of a Latin-hypercube search of the unit cube (seeded by ``seed``) evaluated
+        first, in parallel; the best of them and the start point starts the local fit. The
+        training numbers are piecewise in the parameters (a bandwidth jumps where a crossing
+        changes), so a local fit from the defaults alone can stall.
     diff_step
         Finite-difference step in the unit cube.
     full_model
@@ -441,16 +448,36 @@ def calibrate(
             for d, v in zip(delays, vals, strict=True)
         }
 
+    def searched(delay: int | None) -> np.ndarray:
+        """The best of the start point and ``search`` Latin-hypercube points."""
+        nonlocal n_eval
+        if search <= 0:
+            return u0
+        from scipy.stats import qmc
+
+        pts = qmc.LatinHypercube(d=len(u0), seed=seed).random(search)
+        vals = _map(model, [point(u, delay) for u in pts], client)
+        n_eval += len(pts)
+        costs = [
+            0.5 * float(np.sum(full_residual(v, u) ** 2)) for u, v in zip(pts, vals, strict=True)
+        ]
+        start_cost = 0.5 * float(np.sum(full_residual(model(point(u0, delay)), u0) ** 2))
+        n_eval += 1
+        i = int(np.argmin(costs))
+        search_costs.append({"start": start_cost, "best": costs[i], "n": len(pts)})
+        return np.asarray(pts[i]) if costs[i] < start_cost else u0
+
+    search_costs: list[dict[str, float]] = []
     profiles: list[dict[int, float]] = []
     if delays is None:
         delay_best: int | None = None
-        cost, u_best = fit_at(None, u0)
+        cost, u_best = fit_at(None, searched(None))
     else:
         # the integer delay is profiled: chosen at the start point, the continuous parameters
         # fitted at it, and refitted once if another delay is better at the fitted point
         profiles.append(profile(u0))
         delay_best = min(profiles[0], key=profiles[0].__getitem__)
-        cost, u_best = fit_at(delay_best, u0)
+        cost, u_best = fit_at(delay_best, searched(delay_best))
         profiles.append(profile(u_best))
         other = min(profiles[1], key=profiles[1].__getitem__)
         if other != delay_best and profiles[1][other] < cost:
@@ -484,6 +511,9 @@ def calibrate(
             "parameters": list(parameters),
             "delays": None if delays is None else list(delays),
             "delay_profiles": [{str(k): v for k, v in p.items()} for p in profiles],
+            "search": search,
+            "search_costs": search_costs,
+            "seed": seed,
             "max_iterations": max_iterations,
             "diff_step": diff_step,
             "prior_weight": PRIOR_WEIGHT,
