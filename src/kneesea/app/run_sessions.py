@@ -225,6 +225,8 @@ def make_torque_loop(
 ) -> tuple[TorqueLoop, str]:
     """The torque loop: the saved design (``design_file``) or a fresh sampled H∞ design.
 
+    The file holds an error-form design or a four-input controller (DOB, cascade;
+    :func:`kneesea.synthesis.io.read_design_file`); a four-input one runs only at its own rate.
     Refuses (``UnstableDesignError``) a design whose sampled loop is unstable for ``variant``.
     The torque estimate is the paper's backlash-compensated one (Fig. 7d) for ``spring``.
 
@@ -233,12 +235,14 @@ def make_torque_loop(
     loop, name
         The torque loop and the design's name.
     """
-    from kneesea.synthesis import build_torque_loop, load_design, synthesize_sampled
+    from kneesea.synthesis import build_torque_loop, read_design_file, synthesize_sampled
     from kneesea.synthesis.export import paper_torque_estimator
 
     lp = dataclasses.replace(paper_control_loop(variant), rate_hz=rate_hz)
     design = (
-        load_design(design_file) if design_file is not None else synthesize_sampled(spring, loop=lp)
+        read_design_file(design_file)
+        if design_file is not None
+        else synthesize_sampled(spring, loop=lp)
     )
     loop = build_torque_loop(design, lp, estimator=paper_torque_estimator(spring))
     return loop, str(design.name)

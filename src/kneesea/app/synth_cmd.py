@@ -5,6 +5,7 @@ Examples (shell)::
     kneesea synth --spring 3                         # the paper's H∞ design, analysed
     kneesea synth --spring 1 --variant as-built --json
     kneesea synth --spring 2 --design sampled --out k2.json --plots figs/
+    kneesea synth --spring 3 --design dob --rate 1000 --out dob.json   # four-input (DOB)
 """
 
 from __future__ import annotations
@@ -28,6 +29,12 @@ class DesignChoice(enum.StrEnum):
     PAPER = "paper"
     SAMPLED = "sampled"
     PI = "pi"
+    DOB = "dob"
+    CASCADE = "cascade"
+
+
+FOUR_INPUT_DESIGNS = frozenset({DesignChoice.DOB, DesignChoice.CASCADE})
+"""``--design`` values that make a four-input controller (contract 1), saved as version 2."""
 
 
 class VariantChoice(enum.StrEnum):
@@ -65,6 +72,8 @@ def synth_report(
     v = VelocityUnitReading(variant.value)
     base = paper_control_loop(v) if loop_params is None else loop_params  # --config (delay)
     loop = dataclasses.replace(base, velocity_unit=v, rate_hz=rate_hz)
+    if design in FOUR_INPUT_DESIGNS:
+        return _four_input_report(spring, design, loop)
     if design is DesignChoice.PAPER:
         d = synthesize(spring)
     elif design is DesignChoice.SAMPLED:
@@ -126,6 +135,50 @@ def synth_report(
     return report, d
 
 
+def _four_input_report(spring: int, design: DesignChoice, loop: Any) -> tuple[dict[str, Any], Any]:
+    """The report of a DOB or cascade controller tuned by its rule for ``loop``.
+
+    Raises
+    ------
+    kneesea.synthesis.SynthesisError
+        If the rule finds no gains whose sampled loop (delay, unit reading) meets the margins.
+    """
+    from kneesea.synthesis.analysis import PAPER_MEASURED_BANDWIDTH_HZ
+    from kneesea.synthesis.controllers import require_stable, tune_cascade, tune_dob
+
+    tune = tune_dob if design is DesignChoice.DOB else tune_cascade
+    tc = tune(spring, loop=loop)
+    samp = require_stable(tc)  # the tuners accept only stable loops; the gate says so once more
+    notes: dict[str, str] = {
+        "gamma": "null: a four-input controller tuned by a rule has no H-infinity level",
+        "bandwidth_hz_continuous": "null: the controller exists only at its sample time",
+    }
+    if samp.bandwidth_hz is None:
+        notes["bandwidth_hz_sampled"] = "null: |T| stays above -3 dB up to the Nyquist frequency"
+    if samp.gain_margin_db is None:
+        notes["gain_margin_db"] = "null: the loop never crosses the negative real axis"
+    report: dict[str, Any] = {
+        "design": design.value,
+        "name": tc.name,
+        "spring": spring,
+        "rate_hz": loop.rate_hz,
+        "variant": loop.velocity_unit.value,
+        "designed_for_variant": loop.velocity_unit.value,
+        "rule": tc.rule,
+        "gains": dict(tc.gains),
+        "order": tc.controller.n_states,
+        "stable_sampled": samp.stable,
+        "max_pole_magnitude_sampled": samp.max_pole_magnitude,
+        "bandwidth_hz_sampled": _num(samp.bandwidth_hz),
+        "gain_margin_db": _num(samp.gain_margin_db),
+        "phase_margin_deg": _num(samp.phase_margin_deg),
+        "peak_sensitivity_db_sampled": _num(samp.peak_sensitivity_db),
+        "paper_measured_bandwidth_hz": PAPER_MEASURED_BANDWIDTH_HZ.get(spring),
+        "notes": notes,
+    }
+    return report, tc
+
+
 def register(app: typer.Typer) -> None:
     """Add ``synth`` to the application."""
 
@@ -146,8 +199,10 @@ def register(app: typer.Typer) -> None:
             typer.Option(
                 "--design",
                 help="paper: continuous H-infinity of section 4.3; sampled: H-infinity on the "
-                "sampled loop; pi: PI baseline with the same sampled margins. sampled and pi "
-                "are designed for the drive of --variant.",
+                "sampled loop; pi: PI baseline with the same sampled margins; dob: "
+                "disturbance-observer torque control; cascade: velocity-sourced cascade (dob "
+                "and cascade are four-input controllers, tuned by their rules at --rate). All "
+                "but paper are designed for the drive of --variant.",
             ),
         ] = DesignChoice.PAPER,
         variant: Annotated[
@@ -179,6 +234,13 @@ def register(app: typer.Typer) -> None:
         from kneesea.model.files import dumps_json
         from kneesea.synthesis import SynthesisError, save_design
 
+        if plots is not None and design in FOUR_INPUT_DESIGNS:
+            typer.echo(
+                f"error: kneesea synth: --plots: not available for --design {design.value} "
+                "(its figures are in kneesea compare)",
+                err=True,
+            )
+            raise typer.Exit(2)
         loop_params = None
         if config is not None:
             from kneesea.experiments.config import ExperimentConfig, apply_overrides

@@ -40,7 +40,7 @@ from kneesea.synthesis.hinf import (
     NumericalSynthesisError,
     SynthesisError,
 )
-from kneesea.synthesis.io import DesignFileError, load_design, save_design
+from kneesea.synthesis.io import DesignFileError, load_design, read_design_file, save_design
 from kneesea.synthesis.mixsens import ExogenousInputs
 from kneesea.synthesis.results import ControllerDesign, DesignKind, MixedSensitivityResult
 from kneesea.synthesis.weights import (
@@ -83,6 +83,7 @@ __all__ = [
     "discretise",
     "load_design",
     "paper_torque_estimator",
+    "read_design_file",
     "require_stable_sampled",
     "save_design",
     "synthesize",

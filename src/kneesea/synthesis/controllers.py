@@ -122,6 +122,8 @@ class TorqueController:
         Its sampled loop, output locked, with ``loop.velocity_unit``.
     design
         The error-form design it came from (H∞, PI), if any.
+    spring
+        The paper spring (1, 2, 3) of ``plant_params``, ``None`` for a custom plant.
     """
 
     name: str
@@ -133,6 +135,7 @@ class TorqueController:
     gains: Mapping[str, float]
     analysis: LoopAnalysis = field(repr=False)
     design: ControllerDesign | None = field(default=None, repr=False)
+    spring: int | None = None
 
     @property
     def rate_hz(self) -> float:
@@ -307,6 +310,7 @@ def tune_dob(
             ),
             gains={"kp_rad_s_per_nm": kp, "q_cutoff_hz": fq},
             analysis=analyse_general(k, p, lp, name=name),
+            spring=spring,
         )
         if best is None or (cand.analysis.bandwidth_hz or 0.0) > (
             best.analysis.bandwidth_hz or 0.0
@@ -370,6 +374,7 @@ def tune_cascade(
             "velocity_cutoff_hz": fv,
         },
         analysis=analyse_general(k, p, lp, name=name),
+        spring=spring,
     )
 
 
@@ -397,4 +402,5 @@ def from_design(
         gains=gains,
         analysis=analyse_general(k4, design.plant_params, lp, name=design.name),
         design=design,
+        spring=design.spring,
     )

@@ -5,7 +5,10 @@
 * :func:`build_torque_loop` — the :class:`~kneesea.control.torque_loop.TorqueLoop` of Fig. 9
   (estimator, 50 Hz Butterworth, the controller, a clamp at the motor's maximum speed). By
   default it refuses a design whose sampled loop is unstable for the loop's drive variant
-  (:func:`~kneesea.synthesis.analysis.require_stable_sampled`).
+  (:func:`~kneesea.synthesis.analysis.require_stable_sampled`). A four-input controller
+  (:class:`~kneesea.synthesis.controllers.TorqueController`: DOB, cascade) runs as it is, at its
+  own rate, gated by its sampled loop in the runtime's loop
+  (:func:`~kneesea.synthesis.controllers.require_stable`).
 
 The controller is the same for both drive variants: "as built" is how the drive *reads*
 the rad/s command (as rpm), a property of the drive path (``loop.velocity_unit``, applied by
@@ -32,7 +35,9 @@ from kneesea.control.torque_estimation import (
 )
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.model.params import ControlLoopParams, SEAParams, maxon_re40, paper_sea
-from kneesea.synthesis.analysis import require_stable_sampled
+from kneesea.model.validation import InputError
+from kneesea.synthesis.analysis import UnstableDesignError, require_stable_sampled
+from kneesea.synthesis.controllers import TorqueController
 from kneesea.synthesis.discretise import DiscretisationMethod
 from kneesea.synthesis.results import ControllerDesign
 
@@ -77,7 +82,7 @@ def paper_torque_estimator(
 
 
 def build_torque_loop(
-    design: ControllerDesign,
+    design: ControllerDesign | TorqueController,
     loop: ControlLoopParams | None = None,
     *,
     sea: SEAParams | None = None,
@@ -91,7 +96,8 @@ def build_torque_loop(
     Parameters
     ----------
     design
-        The controller design.
+        The controller design: an error-form design (H∞, PI), or a four-input controller,
+        which runs only at its own rate.
     loop
         Rate, filter and drive variant; default the design's loop (else the paper's).
     sea
@@ -100,12 +106,21 @@ def build_torque_loop(
     estimator
         Deflection → torque; default a linear spring of the design's k_s.
     method, prewarp_hz
-        Discretisation of a continuous design.
+        Discretisation of a continuous design (a four-input controller is discrete).
     require_stable
         Refuse (:class:`~kneesea.synthesis.analysis.UnstableDesignError`) a design whose
         sampled loop is unstable with ``loop.velocity_unit``. Only analyses of instability
         itself should turn this off.
+
+    Raises
+    ------
+    UnstableDesignError
+        See ``require_stable``.
+    InputError
+        A four-input controller asked to run at a rate other than its own.
     """
+    if isinstance(design, TorqueController):
+        return _four_input_loop(design, loop, sea, estimator, require_stable)
     lp = design.default_loop() if loop is None else loop
     if require_stable:
         require_stable_sampled(design, lp, method=method, prewarp_hz=prewarp_hz)
@@ -120,6 +135,50 @@ def build_torque_loop(
     )
     return TorqueLoop.from_error_controller(
         controller=controller_state_space(design, lp, method=method, prewarp_hz=prewarp_hz),
+        estimator=est,
+        gear_ratio=gear_ratio,
+        max_motor_velocity_rad_s=vmax,
+        torque_filter=butterworth_lowpass(
+            lp.torque_filter_cutoff_hz, lp.rate_hz, lp.torque_filter_order
+        ),
+    )
+
+
+def _four_input_loop(
+    tc: TorqueController,
+    loop: ControlLoopParams | None,
+    sea: SEAParams | None,
+    estimator: TorqueEstimator | None,
+    require_stable: bool,
+) -> TorqueLoop:
+    """:func:`build_torque_loop` of a four-input controller (same clamp, filter, estimate)."""
+    from kneesea.synthesis.general_loop import analyse_general
+
+    lp = tc.loop if loop is None else loop
+    if lp.rate_hz != tc.loop.rate_hz:
+        raise InputError(
+            "--rate",
+            lp.rate_hz,
+            f"{tc.name} runs at {tc.loop.rate_hz:g} Hz only (tune it for this rate: "
+            f"kneesea synth --design {tc.kind.value} --rate {lp.rate_hz:g})",
+        )
+    if require_stable:
+        res = analyse_general(tc.controller, tc.plant_params, lp, name=tc.name)
+        if not res.stable:
+            raise UnstableDesignError(
+                tc.name, res.variant, lp.rate_hz, float(res.max_pole_magnitude or np.inf)
+            )
+    if sea is None and tc.spring is not None:
+        sea = paper_sea(tc.spring)
+    gear_ratio = sea.gear.ratio if sea is not None else tc.plant_params.gear_ratio
+    vmax = sea.motor.max_speed_rad_s if sea is not None else maxon_re40().max_speed_rad_s
+    est = (
+        estimator
+        if estimator is not None
+        else LinearSpring(stiffness_nm_per_rad=tc.plant_params.spring_stiffness_nm_per_rad)
+    )
+    return TorqueLoop(
+        controller=tc.controller,
         estimator=est,
         gear_ratio=gear_ratio,
         max_motor_velocity_rad_s=vmax,

@@ -1,10 +1,22 @@
 """Saving and loading designs as JSON, so the runtime and the report use exactly what was designed.
 
-The file holds the controller matrices and sample time, the plant parameters, the synthesis
+Two layouts share the ``format`` key, told apart by ``version``:
+
+* **version 1 — an error-form design** (:class:`ControllerDesign`: H∞, sampled H∞, PI). The file holds the controller matrices and sample time, the plant parameters, the synthesis
 data (weights and their Table 4 reading, exogenous inputs, integrator shift, the synthesis
 plant, γ), the PI gains or the reduction, the loop a design was made for (rate, delay,
 filter, drive variant) and the library versions. Floats are written with ``repr`` precision,
 so a loaded design is bit-for-bit the saved one.
+* **version 2 — a four-input controller** (:class:`~kneesea.synthesis.controllers.TorqueController`
+  of contract 1: DOB, cascade), ``"form": "four-input"``. The file holds its ``kind``, the
+  tuning ``rule`` and its ``gains`` (names with units), the plant and the loop it was tuned for
+  (rate, delay, filter, drive reading), the matrices with inputs [τ_d, τ_f, θ_l, θ_ww] and
+  sample time, and ``sampled_check``: the sampled-loop analysis it passed (stable, largest
+  closed-loop |z|, margins, bandwidth). Loading recomputes that analysis from the matrices and
+  refuses the file if its loop is not stable or does not match the record.
+
+:func:`save_design` writes either; :func:`load_design` reads version 1 only (callers that need
+a :class:`ControllerDesign`), :func:`read_design_file` either.
 
 Examples
 --------
@@ -31,7 +43,9 @@ import numpy as np
 import control
 from kneesea.model.files import read_text, write_text_atomic
 from kneesea.model.params import ControlLoopParams, SEALinearParams
-from kneesea.model.validation import NO_VALUE, InputError, ParameterError
+from kneesea.model.validation import NO_VALUE, InputError, ParameterError, one_line
+from kneesea.synthesis.analysis import LoopAnalysis
+from kneesea.synthesis.controllers import ControllerKind, TorqueController
 from kneesea.synthesis.mixsens import ExogenousInputs
 from kneesea.synthesis.results import (
     ControllerDesign,
@@ -40,6 +54,7 @@ from kneesea.synthesis.results import (
     PIGains,
     ReductionMethod,
     ReductionReport,
+    library_versions,
 )
 from kneesea.synthesis.weights import (
     ControlWeight,
@@ -49,19 +64,36 @@ from kneesea.synthesis.weights import (
 )
 
 __all__ = [
+    "CONTROLLER_FORMAT_VERSION",
     "DESIGN_FORMAT",
     "DESIGN_FORMAT_VERSION",
+    "FOUR_INPUT_KINDS",
+    "MAX_CONTROLLER_STATES",
     "DesignFileError",
+    "controller_from_dict",
+    "controller_to_dict",
+    "design_file_from_dict",
     "design_from_dict",
     "design_to_dict",
     "load_design",
+    "read_design_file",
     "save_design",
 ]
 
 DESIGN_FORMAT = "kneesea.synthesis.design"
 """Value of the ``format`` key of every design file."""
 DESIGN_FORMAT_VERSION = 1
-"""Version of the layout below; loading refuses other versions."""
+"""Version of the error-form layout (:class:`ControllerDesign`)."""
+CONTROLLER_FORMAT_VERSION = 2
+"""Version of the four-input layout (:class:`TorqueController`); loading refuses others."""
+FOUR_INPUT_KINDS: tuple[ControllerKind, ...] = (ControllerKind.DOB, ControllerKind.CASCADE)
+"""Controller kinds a version-2 file may hold (the others are error-form designs, version 1)."""
+MAX_CONTROLLER_STATES = 64
+"""Largest controller order a file may hold (the rules make ≤ 4; bounds the load's analysis)."""
+CONTROLLER_INPUT_NAMES: tuple[str, ...] = ("tau_d_nm", "tau_f_nm", "theta_l_rad", "theta_ww_rad")
+"""The ``controller.inputs`` record of a version-2 file (contract 1's order)."""
+_CHECK_RTOL = 1e-6
+"""Relative agreement of the recomputed sampled-loop analysis with the file's record."""
 
 
 class DesignFileError(InputError):
@@ -140,9 +172,74 @@ def design_to_dict(design: ControllerDesign) -> dict[str, Any]:
     }
 
 
-def save_design(design: ControllerDesign, path: str | Path) -> Path:
-    """Write ``design`` to ``path`` as JSON; return the path."""
-    text = json.dumps(design_to_dict(design), indent=1, allow_nan=False) + "\n"
+def _loop_to_dict(loop: ControlLoopParams) -> dict[str, Any]:
+    d = dataclasses.asdict(loop)
+    d["velocity_unit"] = loop.velocity_unit.value
+    return d
+
+
+def _check_to_dict(a: LoopAnalysis) -> dict[str, Any]:
+    def fin(x: float | None) -> float | None:
+        return None if x is None or not math.isfinite(x) else float(x)
+
+    return {
+        "stable": bool(a.stable),
+        "variant": a.variant.value,
+        "rate_hz": a.rate_hz,
+        "max_pole_magnitude": fin(a.max_pole_magnitude),
+        "gain_margin_db": fin(a.gain_margin_db),
+        "phase_margin_deg": fin(a.phase_margin_deg),
+        "bandwidth_hz": fin(a.bandwidth_hz),
+        "peak_sensitivity_db": fin(a.peak_sensitivity_db),
+    }
+
+
+def controller_to_dict(tc: TorqueController) -> dict[str, Any]:
+    """The JSON-ready description (version 2) of a four-input controller.
+
+    Raises
+    ------
+    ValueError
+        If ``tc`` is an error-form design (save its :class:`ControllerDesign`, version 1) or
+        its sampled loop is not stable (a file records only a check that passed).
+    """
+    if tc.kind not in FOUR_INPUT_KINDS or tc.design is not None:
+        raise ValueError(f"{tc.name}: an error-form design; save its ControllerDesign instead")
+    if not tc.analysis.stable:
+        raise ValueError(f"{tc.name}: its sampled loop is unstable; not saved")
+    k = tc.controller
+    return {
+        "format": DESIGN_FORMAT,
+        "version": CONTROLLER_FORMAT_VERSION,
+        "form": "four-input",
+        "name": tc.name,
+        "kind": tc.kind.value,
+        "spring": tc.spring,
+        "rule": tc.rule,
+        "gains": {str(n): float(v) for n, v in tc.gains.items()},
+        "plant_params": dataclasses.asdict(tc.plant_params),
+        "loop": _loop_to_dict(tc.loop),
+        "controller": {
+            "inputs": list(CONTROLLER_INPUT_NAMES),
+            "a": k.a.tolist(),
+            "b": k.b.tolist(),
+            "c": k.c.tolist(),
+            "d": k.d.tolist(),
+            "dt": float(k.dt),
+        },
+        "sampled_check": _check_to_dict(tc.analysis),
+        "library_versions": library_versions(),
+    }
+
+
+def save_design(design: ControllerDesign | TorqueController, path: str | Path) -> Path:
+    """Write ``design`` to ``path`` as JSON (version 1 or, four-input, version 2); the path."""
+    doc = (
+        controller_to_dict(design)
+        if isinstance(design, TorqueController)
+        else design_to_dict(design)
+    )
+    text = json.dumps(doc, indent=1, allow_nan=False) + "\n"
     return write_text_atomic(path, text, what="design file")
 
 
@@ -229,8 +326,17 @@ def design_from_dict(data: Any, source: str = "<design>") -> ControllerDesign:
     r = _Reader(source)
     if not isinstance(data, dict) or data.get("format") != DESIGN_FORMAT:
         raise r.fail("format", f"not a kneesea design file (expected format {DESIGN_FORMAT!r})")
+    if data.get("version") == CONTROLLER_FORMAT_VERSION:
+        raise r.fail(
+            "version",
+            "a four-input controller file (version 2); read it with read_design_file",
+            data.get("version"),
+        )
     if data.get("version") != DESIGN_FORMAT_VERSION:
-        raise r.fail("version", f"must be {DESIGN_FORMAT_VERSION}", data.get("version"))
+        allowed = (
+            f"{DESIGN_FORMAT_VERSION} (error form) or {CONTROLLER_FORMAT_VERSION} (four-input)"
+        )
+        raise r.fail("version", f"must be {allowed}", data.get("version"))
     try:
         plant = SEALinearParams(**r.obj(data, "plant_params", "design"))
         ms_d = r.get(data, "mixed_sensitivity", "design")
@@ -285,9 +391,7 @@ def design_from_dict(data: Any, source: str = "<design>") -> ControllerDesign:
                 if red_d.get("full_order_gamma") is None
                 else r.num(red_d, "full_order_gamma", "reduction"),
             )
-        spring = r.get(data, "spring", "design")
-        if spring is not None and (isinstance(spring, bool) or spring not in (1, 2, 3)):
-            raise r.fail("design.spring", "must be 1, 2, 3 or null", spring)
+        spring = _spring(r, data)
         versions = r.obj(data, "library_versions", "design")
         return ControllerDesign(
             name=r.text(data, "name", "design"),
@@ -309,25 +413,162 @@ def design_from_dict(data: Any, source: str = "<design>") -> ControllerDesign:
         raise r.fail("design", f"inconsistent content ({exc})") from exc
 
 
-def load_design(path: str | Path) -> ControllerDesign:
-    """Read a design written by :func:`save_design`.
+def _spring(r: _Reader, data: dict[str, Any]) -> int | None:
+    spring = r.get(data, "spring", "design")
+    if spring is not None and (isinstance(spring, bool) or spring not in (1, 2, 3)):
+        raise r.fail("design.spring", "must be 1, 2, 3 or null", spring)
+    return None if spring is None else int(spring)
+
+
+def _agrees(recorded: float | None, computed: float | None) -> bool:
+    if recorded is None or computed is None or not math.isfinite(computed):
+        return recorded is None and (computed is None or not math.isfinite(computed))
+    return math.isclose(recorded, computed, rel_tol=_CHECK_RTOL, abs_tol=1e-9)
+
+
+def controller_from_dict(data: Any, source: str = "<design>") -> TorqueController:
+    """Rebuild a four-input controller from :func:`controller_to_dict` output (version 2).
+
+    The sampled-loop analysis is recomputed from the matrices, the plant and the loop; the
+    file is refused unless that loop is stable and agrees with ``sampled_check``.
 
     Raises
     ------
     DesignFileError
-        If the file cannot be read, is not JSON, or is not a valid kneesea design.
+        For anything missing, of the wrong type, inconsistent, unstable or of another format.
     """
+    from kneesea.control.lti import DiscreteStateSpace
+    from kneesea.synthesis.general_loop import analyse_general
+
+    r = _Reader(source)
+    if not isinstance(data, dict) or data.get("format") != DESIGN_FORMAT:
+        raise r.fail("format", f"not a kneesea design file (expected format {DESIGN_FORMAT!r})")
+    if data.get("version") != CONTROLLER_FORMAT_VERSION:
+        raise r.fail("version", f"must be {CONTROLLER_FORMAT_VERSION}", data.get("version"))
+    try:
+        if r.get(data, "form", "design") != "four-input":
+            raise r.fail("design.form", "must be 'four-input'", data.get("form"))
+        kind = r.enum(ControllerKind, data, "kind", "design")
+        if kind not in FOUR_INPUT_KINDS:
+            allowed = ", ".join(repr(k.value) for k in FOUR_INPUT_KINDS)
+            raise r.fail(
+                "design.kind",
+                f"must be one of {allowed} (error-form designs are version 1)",
+                kind.value,
+            )
+        name = r.text(data, "name", "design")
+        spring = _spring(r, data)
+        rule = r.text(data, "rule", "design")
+        gains_d = r.obj(data, "gains", "design")
+        gains = {str(k): r.num(gains_d, k, "gains") for k in gains_d}
+        plant = SEALinearParams(**r.obj(data, "plant_params", "design"))
+        loop = ControlLoopParams(**r.obj(data, "loop", "design"))
+        kd = r.obj(data, "controller", "design")
+        if r.get(kd, "inputs", "controller") != list(CONTROLLER_INPUT_NAMES):
+            raise r.fail("controller.inputs", f"must be {list(CONTROLLER_INPUT_NAMES)}")
+        sys = r.state_space(kd, "controller")
+        n_states = int(sys.nstates)
+        if sys.ninputs != 4 or sys.noutputs != 1:
+            raise r.fail(
+                "controller",
+                f"must have 4 inputs and 1 output, has {sys.ninputs} and {sys.noutputs}",
+            )
+        if n_states > MAX_CONTROLLER_STATES:
+            raise r.fail("controller.a", f"at most {MAX_CONTROLLER_STATES} states", n_states)
+        dt = r.num(kd, "dt", "controller")
+        if not math.isclose(dt, loop.sample_time_s, rel_tol=1e-12):
+            raise r.fail("controller.dt", f"must be the loop's {loop.sample_time_s!r} s", dt)
+        k = DiscreteStateSpace(
+            np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D), dt
+        )
+        check = r.obj(data, "sampled_check", "design")
+        if r.get(check, "stable", "sampled_check") is not True:
+            raise r.fail("sampled_check.stable", "must be true (a file holds a passed check)")
+        variant = r.get(check, "variant", "sampled_check")
+        if variant != loop.velocity_unit.value:
+            raise r.fail("sampled_check.variant", "must be the loop's velocity_unit", variant)
+        analysis = analyse_general(k, plant, loop, name=name)
+        if not analysis.stable:
+            raise r.fail(
+                "controller",
+                "its sampled loop is unstable (largest closed-loop |z| = "
+                f"{float(analysis.max_pole_magnitude or math.inf):.4f}); refused",
+            )
+        recomputed = _check_to_dict(analysis)
+        for key in ("max_pole_magnitude", "phase_margin_deg", "bandwidth_hz"):
+            got = r.get(check, key, "sampled_check")
+            rec = None if got is None else r.num(check, key, "sampled_check")
+            if not _agrees(rec, recomputed[key]):
+                raise r.fail(
+                    f"sampled_check.{key}",
+                    f"does not match the matrices (recomputed {recomputed[key]!r})",
+                    got,
+                )
+        versions = r.obj(data, "library_versions", "design")
+        del versions  # recorded for the reader; the loaded controller does not depend on them
+        return TorqueController(
+            name=name,
+            kind=kind,
+            controller=k,
+            plant_params=plant,
+            loop=loop,
+            rule=rule,
+            gains=gains,
+            analysis=analysis,
+            spring=spring,
+        )
+    except DesignFileError:
+        raise
+    except ParameterError as exc:
+        raise r.fail(exc.where, exc.allowed, exc.value) from exc
+    except (TypeError, ValueError, AttributeError, KeyError, OverflowError) as exc:
+        raise r.fail("design", f"inconsistent content ({one_line(str(exc))})") from exc
+
+
+def design_file_from_dict(
+    data: Any, source: str = "<design>"
+) -> ControllerDesign | TorqueController:
+    """Either layout, by its ``version`` (:func:`design_from_dict`, :func:`controller_from_dict`)."""
+    if isinstance(data, dict) and data.get("version") == CONTROLLER_FORMAT_VERSION:
+        return controller_from_dict(data, source)
+    return design_from_dict(data, source)
+
+
+def _read_json(path: str | Path) -> tuple[Any, str]:
     p = Path(path)
     try:
         text = read_text(p, what="kneesea design file (JSON)")
     except InputError as exc:
         raise DesignFileError(str(p), "", exc.allowed) from None
     try:
-        data = json.loads(text)
+        return json.loads(text), str(p)
     except json.JSONDecodeError as exc:
         raise DesignFileError(
             str(p), "", f"not valid JSON ({exc.msg} at line {exc.lineno})"
         ) from None
     except RecursionError:
         raise DesignFileError(str(p), "", "not valid JSON (nested too deeply)") from None
-    return design_from_dict(data, str(p))
+
+
+def load_design(path: str | Path) -> ControllerDesign:
+    """Read an error-form design (version 1) written by :func:`save_design`.
+
+    Raises
+    ------
+    DesignFileError
+        If the file cannot be read, is not JSON, or is not a valid kneesea error-form design
+        (a four-input controller file is read by :func:`read_design_file`).
+    """
+    return design_from_dict(*_read_json(path))
+
+
+def read_design_file(path: str | Path) -> ControllerDesign | TorqueController:
+    """Read a design file of either layout: a :class:`ControllerDesign` or a
+    :class:`~kneesea.synthesis.controllers.TorqueController`.
+
+    Raises
+    ------
+    DesignFileError
+        If the file cannot be read, is not JSON, or is not a valid kneesea design.
+    """
+    return design_file_from_dict(*_read_json(path))
