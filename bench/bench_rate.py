@@ -13,8 +13,9 @@
    fraction of deadlines skipped, the lateness p99, the compute p50 and whether a safe stop
    latched (1) or not (0). Issue 11 aims at 1 kHz with < 1 % skipped.
 
-The load average is recorded beside them (``runtime.sim_bus_load_1min``): on a shared machine
-these figures are indicative only; ``bench/soak.py`` runs the long sessions.
+The load average is recorded beside them (``runtime.sim_bus_load_1min``), and whether the OS
+granted SCHED_FIFO (``runtime.realtime_granted``, 1 or 0): on a shared machine these figures
+are indicative only; ``bench/soak.py`` runs the long sessions.
 """
 
 from __future__ import annotations
@@ -125,7 +126,7 @@ def _node_records() -> list[dict]:
         group, port = session.channel.split(":")
         raw = can.Bus(interface="udp_multicast", channel=group, port=int(port))
         try:
-            with realtime(DEFAULT_PRIORITY):
+            with realtime(DEFAULT_PRIORITY) as status:
                 node = _answer_times(raw, SYNCS, period)
         finally:
             raw.shutdown()
@@ -144,6 +145,7 @@ def _node_records() -> list[dict]:
         record("runtime.sim_node_sync_answer_missing", 1.0 - node.size / SYNCS, "-"),
         record("runtime.udp_multicast_sync_echo_p50_s", float(np.percentile(floor, 50)), "s"),
         record("runtime.udp_multicast_sync_echo_p99_s", floor_p99, "s"),
+        record("runtime.realtime_granted", float(status.granted), "-"),
     ]
 
 
