@@ -144,6 +144,8 @@ def realtime(priority: int | None = DEFAULT_PRIORITY) -> Iterator[RealtimeStatus
             old_handler = signal.signal(signal.SIGXCPU, _demote)
         threads = _set_all(os.SCHED_FIFO, priority)
     except (OSError, ValueError) as exc:
+        with contextlib.suppress(OSError):  # threads switched before the refusal go back
+            _set_all(previous[0], previous[1])
         with contextlib.suppress(OSError, ValueError):
             resource.setrlimit(resource.RLIMIT_RTTIME, limits)
             if old_handler is not None:
