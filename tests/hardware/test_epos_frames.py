@@ -21,6 +21,7 @@ from scripted_epos import NODE, FrameRecorder, ScriptedEpos, unique_channel
 from kneesea.hal import DriveState, DriveUnavailableError, FaultSeverity
 from kneesea.hardware import CanBusConfig, CycleMode, EposConfig, EposDrive, HeartbeatMode
 from kneesea.hardware.faults import FEEDBACK_LATE
+from kneesea.hardware.link import RESYNC_READS
 from kneesea.units import VelocityUnitReading
 
 
@@ -254,15 +255,17 @@ def test_pipelined_missing_tpdos_are_late_and_the_old_sample_is_kept() -> None:
         assert late.sample_age_s > 0.005  # honest: older than a period
         assert b.drive.statistics.late_feedback == 1
         # Pipelining goes on after a late read. The lost answer's SYNC is still outstanding:
-        # the next pair is taken for its (dated a period early), the one after resyncs.
+        # each next pair is taken for the SYNC before its own (dated a period early) until
+        # RESYNC_READS reads in a row have been so; then the newest pair is the newest SYNC's.
         b.host_frames()
         b.epos.tpdos = {0x181: struct.pack("<HiH", 0x0337, 88, 0), 0x281: bytes(4)}
-        b.drive.send_velocity(10.0)
-        assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]
-        early = b.cycle()
-        assert b.host_frames() == []
-        assert (early.motor_position_counts, early.faults) == (88, (FEEDBACK_LATE,))
-        assert early.sample_age_s == pytest.approx(0.010)
+        for _ in range(RESYNC_READS - 1):
+            b.drive.send_velocity(10.0)
+            assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]
+            early = b.cycle()
+            assert b.host_frames() == []
+            assert (early.motor_position_counts, early.faults) == (88, (FEEDBACK_LATE,))
+            assert early.sample_age_s == pytest.approx(0.010)
         b.drive.send_velocity(10.0)
         assert b.host_frames() == [RPM_95, (0x080, b""), OUTPUT_REQUEST]
         again = b.cycle()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import struct
 
-from kneesea.hardware.link import DriveLink
+from kneesea.hardware.link import RESYNC_READS, DriveLink
 
 PERIOD = 0.005
 
@@ -65,28 +65,35 @@ def test_a_backlog_answered_in_a_burst_is_dated_sync_by_sync():
     assert link.syncs_unanswered == 0
 
 
-def test_after_a_lost_answer_the_second_read_that_finds_it_matches_again():
-    """Lost answer: the next pair is taken for the lost SYNC's, and the read of the next
-    SYNC is late with it (dated a period early, the safe side); the read after, again late
-    though a pair came, takes the newest pair for the newest SYNC's and gives the older up."""
+def test_after_a_lost_answer_the_reads_lag_then_the_pairs_are_matched_again():
+    """Lost answer: each next pair is taken for the SYNC before its own, and the reads are
+    late with it (dated a period early, the safe side); after RESYNC_READS such reads the
+    newest pair is the newest SYNC's and the older SYNCs are given up."""
     link, clock = _link()
     a = link.arm(0.0)  # its answer never comes
     assert not link.wait_sample(a, 0.0)
-    clock.t_s = PERIOD
-    b = link.arm(PERIOD)
-    _pair(link, 30)
-    assert not link.wait_sample(b, 0.0)
-    assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (30, 0.0)
-    clock.t_s = 2 * PERIOD
-    c = link.arm(2 * PERIOD)
-    _pair(link, 31)
-    assert link.wait_sample(c, 0.0)
-    assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (31, 2 * PERIOD)
+    for k in range(1, RESYNC_READS):
+        clock.t_s = k * PERIOD
+        n = link.arm(k * PERIOD)
+        _pair(link, 30 + k)
+        assert not link.wait_sample(n, 0.0)
+        assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (
+            30 + k,
+            (k - 1) * PERIOD,
+        )
+    clock.t_s = RESYNC_READS * PERIOD
+    n = link.arm(RESYNC_READS * PERIOD)
+    _pair(link, 40)
+    assert link.wait_sample(n, 0.0)
+    assert (link.snapshot().motor_counts, link.snapshot().sample_sync_s) == (
+        40,
+        RESYNC_READS * PERIOD,
+    )
     assert link.syncs_unanswered == 1
-    clock.t_s = 3 * PERIOD
-    d = link.arm(3 * PERIOD)
-    _pair(link, 32)
-    assert link.wait_sample(d, 0.0) and link.snapshot().sample_sync_s == 3 * PERIOD
+    clock.t_s = (RESYNC_READS + 1) * PERIOD
+    d = link.arm(clock.t_s)
+    _pair(link, 41)
+    assert link.wait_sample(d, 0.0) and link.snapshot().sample_sync_s == clock.t_s
 
 
 def test_a_late_burst_is_not_taken_for_lost_answers():

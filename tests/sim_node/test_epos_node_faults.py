@@ -8,6 +8,7 @@ from node_support import PERIOD_S, LockStepRig, lock_step_drive_config, lock_ste
 from kneesea.hal import DriveCommandError, DriveState, DriveUnavailableError, FaultSeverity
 from kneesea.hal.epos.state_machine import DeviceState
 from kneesea.hardware.faults import FEEDBACK_LATE, OUTPUT_POSITION_TIMEOUT
+from kneesea.hardware.link import RESYNC_READS
 from kneesea.sim.epos_faults import FAULT_PARAMETERS, FrameKind, SimFault
 
 # Faults that lose frames must not make every cycle wait long: short, bounded waits. A frame
@@ -76,23 +77,24 @@ def test_drop_half_of_the_sdo_answers_ages_the_output_position() -> None:
 
 
 def test_late_tpdos_make_the_feedback_lag_by_the_delay() -> None:
-    """20 ms late: 4 cycles without fresh data; the first late pair is its own SYNC's (still
-    late, dated 4 periods back); then, the pairs coming once per period behind a backlog of
-    SYNCs, the link takes the older answers for lost (kneesea.hardware.link) and the data,
-    4 cycles old, cannot be told from fresh (an EPOS SYNC carries no counter): the supervisor
-    must catch that."""
+    """20 ms late: 4 cycles without fresh data; then the late pairs are their own SYNCs' (still
+    late, dated 4 periods back); after RESYNC_READS such reads the link takes the older
+    answers for lost (kneesea.hardware.link) and the data, 4 cycles old, cannot be told from
+    fresh (an EPOS SYNC carries no counter): the supervisor must catch that."""
     config = lock_step_drive_config(feedback_timeout_s=0.3, output_position_wait_s=0.05)
     with lock_step_rig(drive_config=config) as rig:
         _moving(rig)
         rig.node.inject(SimFault.LATE_FRAMES, delay_s=0.02, kinds=frozenset({FrameKind.TPDO}))
         truth, feedbacks = [], []
-        for _ in range(12):
+        for _ in range(14):
             feedbacks.append(rig.cycle(100.0))
             truth.append(rig.plant.readout().motor_position_counts)
-        assert all(FEEDBACK_LATE in f.faults for f in feedbacks[:5])
-        assert feedbacks[4].motor_position_counts == truth[0]
-        assert feedbacks[4].sample_age_s == pytest.approx(4 * PERIOD_S)
-        for k in range(5, 12):
+        lagging = 4 + RESYNC_READS - 1  # late reads: 4 with nothing, then with old pairs
+        assert all(FEEDBACK_LATE in f.faults for f in feedbacks[:lagging])
+        for k in range(4, lagging):
+            assert feedbacks[k].motor_position_counts == truth[k - 4]
+            assert feedbacks[k].sample_age_s == pytest.approx(4 * PERIOD_S)
+        for k in range(lagging, 14):
             assert FEEDBACK_LATE not in feedbacks[k].faults
             assert feedbacks[k].motor_position_counts == truth[k - 4]
 

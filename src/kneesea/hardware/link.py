@@ -15,7 +15,7 @@ never by a later one.
 A SYNC whose whole answer is lost would shift every later pair by one SYNC: each read would
 find its own SYNC unanswered while a pair did come, taken for an older SYNC's. A starved
 node answering a backlog does that at most once (its burst drains), so when
-:data:`RESYNC_READS` reads in a row are like that, the newest pair is taken for the newest
+:data:`RESYNC_READS` (4) reads in a row are like that, the newest pair is taken for the newest
 SYNC's and every SYNC before it is given up (``syncs_unanswered``). The read in between
 returns a sample dated too early (older than it is: the safe side for the supervisor's
 checks). The case this cannot tell from a lost answer is a drive that answers every SYNC
@@ -45,8 +45,12 @@ _STATUS_BIT = 1
 _VELOCITY_BIT = 2
 _ALL_TPDOS = _STATUS_BIT | _VELOCITY_BIT
 _EMCY_LOG_LENGTH = 64
-RESYNC_READS = 2
-"""Reads in a row that found their SYNC unanswered though a pair came: the older are lost."""
+RESYNC_READS = 4
+"""Reads in a row that found their SYNC unanswered though a pair came: the older are lost.
+
+Four, not fewer: a node that is only late (a loaded machine) can lag for a read or two with
+its pairs trickling in, and a resync then would date them too late; a lost answer costs four
+late reads whose samples are dated a period early (the safe side)."""
 
 
 @dataclass(frozen=True)
