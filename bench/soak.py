@@ -130,13 +130,21 @@ def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int)
 
 
 def soak(
-    runs: int, duration_s: float, rate_hz: float, burner: bool, echo=print
+    runs: int,
+    duration_s: float,
+    rate_hz: float,
+    burner: bool,
+    echo=print,
+    logs: Path | None = None,
 ) -> tuple[list[SoakRun], list[dict]]:
-    """Run the sessions; their outcomes and the result records."""
+    """Run the sessions; their outcomes and the result records. ``logs``: keep each run's
+    telemetry log there (``run0``, ``run1``, …) instead of in a temporary directory."""
     out: list[SoakRun] = []
     with tempfile.TemporaryDirectory(prefix="kneesea-soak-") as tmp:
+        where = Path(tmp) if logs is None else logs
+        where.mkdir(parents=True, exist_ok=True)
         for k in range(runs):
-            r = _one(duration_s, rate_hz, burner, Path(tmp), k)
+            r = _one(duration_s, rate_hz, burner, where, k)
             out.append(r)
             echo(
                 f"run {k + 1}/{runs}{' (burner)' if burner else ''}: load {r.load_1min:.2f}, "
@@ -169,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=200.0, help="loop rate (Hz)")
     parser.add_argument("--burner", action="store_true", help="one CPU burner during each run")
     parser.add_argument("--out", type=Path, default=HERE / LOCAL_RESULTS)
+    parser.add_argument("--logs", type=Path, default=None, help="keep the runs' logs here")
     parser.add_argument(
         "--update", action="store_true", help="write bench/results.json (the tracked figures)"
     )
@@ -177,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--runs must be at least 1 and --duration positive")
     out_path = HERE / "results.json" if args.update else args.out
     t0 = time.monotonic()
-    runs, records = soak(args.runs, args.duration, args.rate, args.burner)
+    runs, records = soak(args.runs, args.duration, args.rate, args.burner, logs=args.logs)
     existing: list[dict] = []
     if out_path.exists():
         try:
