@@ -43,7 +43,7 @@ def run(*args):
 
 
 def test_cli_paper_json():
-    r = run("--spring", "1", "--json")
+    r = run("--spring", "1", "--design", "paper", "--json")
     assert r.exit_code == 0, r.output
     data = json.loads(r.output)
     assert set(data) >= REQUIRED

@@ -9,7 +9,7 @@ torque loop they run.
   real-time command line puts the node in its own process instead
   (:mod:`kneesea.app.sim_process`).
 * :func:`open_canopen_drive` — the driver on a real bus.
-* :func:`make_torque_loop` — the saved or a fresh sampled H∞ design as a
+* :func:`make_torque_loop` — the saved design or the variant's controller as a
   :class:`~kneesea.control.torque_loop.TorqueLoop`, refused if its sampled loop is unstable.
 """
 
@@ -223,7 +223,9 @@ def make_torque_loop(
     variant: VelocityUnitReading,
     design_file: Path | None = None,
 ) -> tuple[TorqueLoop, str]:
-    """The torque loop: the saved design (``design_file``) or a fresh sampled H∞ design.
+    """The torque loop: the saved design (``design_file``) or the controller of ``variant``
+    (:func:`kneesea.synthesis.variant_design`: the published design as built, the sampled-data
+    design as designed — the loops ``kneesea reproduce`` runs).
 
     Refuses (``UnstableDesignError``) a design whose sampled loop is unstable for ``variant``.
     The torque estimate is the paper's backlash-compensated one (Fig. 7d) for ``spring``.
@@ -233,12 +235,14 @@ def make_torque_loop(
     loop, name
         The torque loop and the design's name.
     """
-    from kneesea.synthesis import build_torque_loop, load_design, synthesize_sampled
+    from kneesea.synthesis import build_torque_loop, load_design, variant_design
     from kneesea.synthesis.export import paper_torque_estimator
 
     lp = dataclasses.replace(paper_control_loop(variant), rate_hz=rate_hz)
     design = (
-        load_design(design_file) if design_file is not None else synthesize_sampled(spring, loop=lp)
+        load_design(design_file)
+        if design_file is not None
+        else variant_design(spring, variant, loop=lp)
     )
     loop = build_torque_loop(design, lp, estimator=paper_torque_estimator(spring))
     return loop, str(design.name)

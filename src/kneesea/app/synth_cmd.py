@@ -2,7 +2,8 @@
 
 Examples (shell)::
 
-    kneesea synth --spring 3                         # the paper's H∞ design, analysed
+    kneesea synth --spring 3 --variant as-built      # the paper's H∞ design, as built
+    kneesea synth --spring 3 --design paper          # the paper's design, rad/s converted
     kneesea synth --spring 1 --variant as-built --json
     kneesea synth --spring 2 --design sampled --out k2.json --plots figs/
 """
@@ -25,6 +26,9 @@ __all__ = ["DesignChoice", "VariantChoice", "register", "synth_report"]
 class DesignChoice(enum.StrEnum):
     """``--design``: which procedure."""
 
+    VARIANT = "variant"
+    """The controller of ``--variant`` (:func:`kneesea.synthesis.variant_design`): the
+    published design as built, the sampled-data design as designed."""
     PAPER = "paper"
     SAMPLED = "sampled"
     PI = "pi"
@@ -54,13 +58,16 @@ def synth_report(
         synthesize,
         synthesize_sampled,
         tune_pi,
+        variant_design,
     )
     from kneesea.synthesis.analysis import PAPER_MEASURED_BANDWIDTH_HZ
     from kneesea.units import VelocityUnitReading
 
     v = VelocityUnitReading(variant.value)
     loop = dataclasses.replace(paper_control_loop(v), rate_hz=rate_hz)
-    if design is DesignChoice.PAPER:
+    if design is DesignChoice.VARIANT:
+        d = variant_design(spring, v, loop=loop)
+    elif design is DesignChoice.PAPER:
         d = synthesize(spring)
     elif design is DesignChoice.SAMPLED:
         d = synthesize_sampled(spring, loop=loop)
@@ -140,11 +147,13 @@ def register(app: typer.Typer) -> None:
             DesignChoice,
             typer.Option(
                 "--design",
-                help="paper: continuous H-infinity of section 4.3; sampled: H-infinity on the "
-                "sampled loop; pi: PI baseline with the same sampled margins. sampled and pi "
-                "are designed for the drive of --variant.",
+                help="variant: the controller of --variant, as kneesea run and reproduce run "
+                "it (as-built: the paper's design; as-designed: the sampled one); paper: "
+                "continuous H-infinity of section 4.3; sampled: H-infinity on the sampled loop; "
+                "pi: PI baseline with the same sampled margins. sampled and pi are designed for "
+                "the drive of --variant.",
             ),
-        ] = DesignChoice.PAPER,
+        ] = DesignChoice.VARIANT,
         variant: Annotated[
             VariantChoice,
             typer.Option(

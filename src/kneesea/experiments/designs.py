@@ -38,8 +38,7 @@ from kneesea.synthesis import (
     analyse_sampled,
     build_torque_loop,
     save_design,
-    synthesize,
-    synthesize_sampled,
+    variant_design,
 )
 from kneesea.synthesis.plots import sensitivity_bounds
 
@@ -109,20 +108,20 @@ def _controller(
     """The controller a variant runs (the published design as built, the sampled-data one as
     designed) and its description."""
     params = config.sea_with(spring).linear()
-    if variant is LoopVariant.AS_BUILT:
-        return (
-            synthesize(spring, params=params, name=f"paper H-infinity, spring {spring}"),
-            "published H∞ design (Tustin), drive reads rad/s as rpm",
-        )
-    return (
-        synthesize_sampled(
-            spring,
-            params=params,
-            loop=loop_params(config, LoopVariant.AS_DESIGNED),
-            name=f"sampled H-infinity, spring {spring}",
+    design = variant_design(
+        spring,
+        variant.velocity_unit,
+        loop=config.loop,
+        params=params,
+        name=(
+            f"paper H-infinity, spring {spring}"
+            if variant is LoopVariant.AS_BUILT
+            else f"sampled H-infinity, spring {spring}"
         ),
-        "sampled-data H∞ design, rad/s → rpm",
     )
+    if variant is LoopVariant.AS_BUILT:
+        return design, "published H∞ design (Tustin), drive reads rad/s as rpm"
+    return design, "sampled-data H∞ design, rad/s → rpm"
 
 
 def make_design(config: ExperimentConfig, spring: int, variant: LoopVariant) -> LoopDesign:

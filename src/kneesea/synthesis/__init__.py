@@ -27,7 +27,7 @@ from kneesea.synthesis.analysis import (
     require_stable_sampled,
 )
 from kneesea.synthesis.baselines import tune_pi
-from kneesea.synthesis.design import synthesize, synthesize_sampled
+from kneesea.synthesis.design import synthesize, synthesize_sampled, variant_design
 from kneesea.synthesis.discretise import DiscretisationMethod, discretise
 from kneesea.synthesis.export import (
     build_torque_loop,
@@ -88,4 +88,5 @@ __all__ = [
     "synthesize",
     "synthesize_sampled",
     "tune_pi",
+    "variant_design",
 ]

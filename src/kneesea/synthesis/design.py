@@ -44,6 +44,7 @@ from kneesea.synthesis.norms import bilinear_to_continuous, bilinear_to_discrete
 from kneesea.synthesis.reduction import reduce_design
 from kneesea.synthesis.results import ControllerDesign, DesignKind, MixedSensitivityResult
 from kneesea.synthesis.weights import PAPER_READING, MixedSensitivityWeights, Table4, Table4Reading
+from kneesea.units import VelocityUnitReading
 
 __all__ = [
     "DEFAULT_INTEGRATOR_SHIFT_RAD_S",
@@ -52,6 +53,7 @@ __all__ = [
     "sampled_synthesis_plant",
     "synthesize",
     "synthesize_sampled",
+    "variant_design",
 ]
 
 DEFAULT_INTEGRATOR_SHIFT_RAD_S: float = 1e-3
@@ -257,3 +259,41 @@ def synthesize_sampled(
         f"no bandwidth scale meets {tg} in the sampled loop at {lp.rate_hz:g} Hz: "
         + "; ".join(tried[-3:])
     )
+
+
+def variant_design(
+    spring: int | None,
+    reading: VelocityUnitReading,
+    *,
+    loop: ControlLoopParams | None = None,
+    params: SEALinearParams | None = None,
+    name: str | None = None,
+) -> ControllerDesign:
+    """The torque controller of a loop variant — the one ``kneesea run``, ``kneesea synth``
+    and ``kneesea reproduce`` mean by ``--variant``.
+
+    * ``AS_BUILT``: the published H∞ design (:func:`synthesize`, Tustin at the loop rate),
+      whose rad/s output the paper's drive reads as rpm (``docs/ambiguities.md``);
+    * ``AS_DESIGNED``: the sampled-data H∞ design (:func:`synthesize_sampled`) for the loop
+      with the command converted to rpm.
+
+    Parameters
+    ----------
+    spring
+        Paper spring 1–3 (``None`` with ``params``).
+    reading
+        The variant.
+    loop
+        The PC loop (rate, delay, filter); its reading is replaced by ``reading``
+        [:func:`~kneesea.model.params.paper_control_loop`].
+    params
+        Linear plant parameters [Table 3 with ``spring``].
+    name
+        Name of the design.
+    """
+    import dataclasses
+
+    lp = dataclasses.replace(loop or paper_control_loop(), velocity_unit=reading)
+    if reading is VelocityUnitReading.AS_BUILT:
+        return synthesize(spring, params=params, name=name)
+    return synthesize_sampled(spring, loop=lp, params=params, name=name)
