@@ -129,9 +129,9 @@ def test_the_velocity_limit_is_physical_for_the_as_built_reading():
     built = dataclasses.replace(LOOP, velocity_unit=VelocityUnitReading.AS_BUILT)
     assert supervisor_limits(limits, LOOP) is limits
     scaled = supervisor_limits(limits, built)
-    assert scaled.max_motor_velocity_rad_s * built.velocity_unit.loop_gain == pytest.approx(
-        limits.max_motor_velocity_rad_s
-    )
+    g = built.velocity_unit.loop_gain
+    assert scaled.velocity_command_gain == g
+    assert scaled.max_motor_velocity_rad_s * g == pytest.approx(limits.max_motor_velocity_rad_s)
 
 
 def _short_chirp_config() -> ExperimentConfig:

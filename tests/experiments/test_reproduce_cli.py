@@ -38,6 +38,11 @@ NOT_DETERMINED_QUICK: dict[str, tuple[str, ...]] = {
 }
 
 
+SETTINGS = (
+    *("kind", "estimator", "window", "segment_length", "overlap_fraction", "detrend"),
+    *("rate_hz", "reference_band_hz", "definition", "max_frequency_hz", "min_coherence"),
+)
+"""The identification settings of a record (what must be equal, not merely close)."""
 QUICK_ARGV = ("reproduce", "--quick", "--workers", "2", "--out")
 TORQUE_COLUMNS = ("--input", "torque_setpoint_nm", "--output", "torque_measured_nm")
 
@@ -113,12 +118,14 @@ def test_reproduce_quick_writes_every_id_the_report_and_the_data(tmp_path: Path)
         )
         assert r.exit_code == 0, r.output
         got = json.loads(r.stdout)["record"]
-        assert {k: v for k, v in got.items() if k != "sources"} == {
-            k: v for k, v in ident.items() if k != "sources"
-        }
+        # the same settings; the raw data are stored compact (docs/experiments.md), so the
+        # value agrees within the reported interval, not to the last bit
+        assert {k: got[k] for k in SETTINGS} == {k: ident[k] for k in SETTINGS}
+        assert got["status"] == ident["status"]
         if d["kneesea"] is not None:
-            lo, hi = got["interval"]
-            assert lo <= d["kneesea"] <= (math.inf if hi == "inf" else hi)
+            lo, hi = ident["interval"]
+            assert lo <= got["value"] <= (math.inf if hi == "inf" else hi)
+            assert got["value"] == pytest.approx(d["kneesea"], rel=1e-3)
         checked += 1
     assert checked == 6
     config = json.loads((out / "config.json").read_text())
@@ -161,9 +168,7 @@ def test_a_runtime_reproduction_is_read_like_a_session(tmp_path: Path) -> None:
         )
         assert r.exit_code == 0, r.output
         got = json.loads(r.stdout)["record"]
-        same = ("kind", "estimator", "window", "segment_length", "overlap_fraction", "detrend")
-        same += ("rate_hz", "reference_band_hz", "definition", "max_frequency_hz", "min_coherence")
-        assert {k: got[k] for k in same} == {k: ident[k] for k in same}
+        assert {k: got[k] for k in SETTINGS} == {k: ident[k] for k in SETTINGS}
         if d["kneesea"] is not None:  # float32 storage: within the interval, not bit-equal
             lo, hi = ident["interval"]
             assert lo <= got["value"] <= (math.inf if hi == "inf" else hi)

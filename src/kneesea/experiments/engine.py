@@ -534,17 +534,19 @@ def _human(sc: Scenario, truth: FloatArray, m: int) -> tuple[FloatArray, FloatAr
 def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLimits:
     """``limits`` for a loop with ``loop``'s velocity-unit reading.
 
-    The supervisor compares the *command* with the motor-velocity limit and, for the frozen
-    motor encoder, the travel the command should make with the counts; both are physical
-    quantities. With the as-built reading (the drive takes the rad/s number as rpm) the motor
-    turns at ``loop_gain`` × the command, so the command's limit and the expected travel per
-    command are divided by the unit gain (the limits, physically, are unchanged).
+    With the as-built reading (the drive takes the rad/s number as rpm) the motor turns at
+    ``loop_gain`` × the command. The supervisor's rules that compare a command with the
+    motor are physical: ``velocity_command_gain`` is set to the unit gain (the
+    drive-not-following rule applies it, as ``kneesea run`` sets it), and the two limits the
+    supervisor compares with the raw command — the motor-velocity limit and the travel a
+    command must make for the frozen-encoder rule — are divided by it (physically unchanged).
     """
     gain = loop.velocity_unit.loop_gain
     if gain == 1.0:
         return limits
     return dataclasses.replace(
         limits,
+        velocity_command_gain=gain,
         max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain,
         frozen_min_expected_motor_travel_rad=limits.frozen_min_expected_motor_travel_rad / gain,
     )

@@ -51,18 +51,12 @@ class FRFCurve:
     )
 
 
-SIM_COLUMNS: tuple[str, ...] = (
-    "torque_spring_nm",
-    "motor_velocity_setpoint_rad_s",
-    "motor_velocity_rad_s",
-    "motor_angle_rad",
-    "output_angle_rad",
-    "output_velocity_rad_s",
-    "human_torque_nm",
-    "human_angle_rad",
-)
+SIM_COLUMNS: tuple[str, ...] = ("torque_spring_nm", "human_torque_nm")
 """Columns of the simulator's true state written beside a runtime run's telemetry (as
-``sim_<name>``): what a rig's torque sensor and a motion capture would add to a session."""
+``sim_<name>``): what a rig's torque sensor would add to a session (the spring characterisation
+reads it), and the simulated person's torque on the shank. The rest of the true state (motor
+and knee angles and velocities, the drive's set-point) differs from the logged measurements by
+an encoder count, an rpm or the delay, and is not written (``docs/experiments.md``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,15 +94,26 @@ class RunRecord:
         the directory ``directory/<name>/`` (:func:`kneesea.runtime.telemetry.write_log`,
         compact: float32 and zstd), with the simulator's true state beside the runtime's
         columns as ``sim_*`` columns (:data:`SIM_COLUMNS`); ``fmt`` does not apply to it.
-        Otherwise ``directory/<name>.parquet`` (or ``.csv``) of :attr:`columns`.
+        Otherwise ``directory/<name>.parquet`` (compact in the same way) or ``.csv`` of
+        :attr:`columns`.
         """
         import pandas as pd
 
         if self.telemetry is not None:
             from kneesea.runtime.telemetry import write_log
 
+            rows = len(self.telemetry["t_s"])
+
+            def padded(v: NDArray[Any]) -> NDArray[np.float64]:
+                # the stop sequence's rows, logged after the run's cycles, have no sim state
+                out = np.full(rows, np.nan)
+                out[: min(rows, v.size)] = v[:rows]
+                return out
+
             extra = {
-                f"sim_{k}": np.asarray(self.columns[k]) for k in SIM_COLUMNS if k in self.columns
+                f"sim_{k}": padded(np.asarray(self.columns[k], dtype=float))
+                for k in SIM_COLUMNS
+                if k in self.columns
             }
             config = {
                 "source": "kneesea reproduce (runtime on the simulated orthosis)",
@@ -133,7 +138,6 @@ class RunRecord:
         import json
 
         import pyarrow as pa
-        import pyarrow.parquet as pq
 
         table = pa.Table.from_pandas(frame, preserve_index=False)
         meta = {
@@ -142,8 +146,10 @@ class RunRecord:
             b"kneesea.columns": json.dumps(list(self.columns)).encode(),
         }
         table = table.replace_schema_metadata({**(table.schema.metadata or {}), **meta})
+        from kneesea.runtime.telemetry import write_compact_parquet
+
         path = directory / f"{self.name}.parquet"
-        pq.write_table(table, path, compression="zstd")
+        write_compact_parquet(table, path)
         return path
 
 

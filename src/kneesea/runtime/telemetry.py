@@ -32,6 +32,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import json
+import math
 import os
 import queue
 import threading
@@ -59,6 +60,7 @@ __all__ = [
     "holds_log",
     "read_log",
     "read_run_info",
+    "write_compact_parquet",
     "write_log",
 ]
 
@@ -325,7 +327,42 @@ class TelemetryWriter:
                 return
 
 
-EXACT_FLOAT_COLUMNS: frozenset[str] = frozenset({"t_s", "sample_time_s"})
+COMPACT_MANTISSA_BITS = 11
+"""Mantissa bits a compact log keeps of a float that is not an angle or a time: relative
+error ≤ 2⁻¹² ≈ 2.4e-4 (0.004 N m at 15 N m, 2.4 mA at 10 A)."""
+COMPACT_ANGLE_MANTISSA_BITS = 16
+"""Mantissa bits a compact log keeps of an angle (rad): relative error ≤ 2⁻¹⁷ ≈ 7.6e-6, 2 µrad
+at the knee's 0.3 rad against its encoder's 3.1 mrad count."""
+FULL_FLOAT32_COLUMNS: frozenset[str] = frozenset({"motor_angle_rad"})
+"""Angles a compact log keeps at float32's full precision: the motor angle reaches hundreds of
+rad, where 16 bits would be coarser than the motor encoder's 1.5 mrad count."""
+
+
+def _round_mantissa(a: Any, bits: int) -> Any:
+    """float32 ``a`` rounded to ``bits`` mantissa bits (to nearest; NaN and infinities
+    unchanged), so that the dropped bits are zero and compress away."""
+    import numpy as np
+
+    out = np.array(a, dtype=np.float32)
+    drop = 23 - bits
+    if drop <= 0:
+        return out
+    u = out.view(np.uint32)
+    finite = np.isfinite(out)
+    half = np.uint32(1 << (drop - 1))
+    mask = np.uint32((0xFFFFFFFF >> drop) << drop)
+    u[finite] = (u[finite] + half) & mask
+    return out
+
+
+def _compact_float(name: str, angle: bool, a: Any) -> Any:
+    """The float32 stored for column ``name`` in a compact log."""
+    if name in FULL_FLOAT32_COLUMNS:
+        return a
+    return _round_mantissa(a, COMPACT_ANGLE_MANTISSA_BITS if angle else COMPACT_MANTISSA_BITS)
+
+
+EXACT_FLOAT_COLUMNS: frozenset[str] = frozenset({"t_s", "sample_time_s", "time_s"})
 """Float columns a compact log keeps in float64 (times: float32 would blur 5 ms steps after
 a few hours)."""
 
@@ -356,8 +393,12 @@ def write_log(
         Further numeric columns (e.g. a simulator's true state), appended after
         :data:`COLUMNS`.
     compact
-        Store float columns other than :data:`EXACT_FLOAT_COLUMNS` as float32 (7 significant
-        digits: far below an encoder count or a milliampere) and compress with zstd.
+        The compact storage of ``kneesea reproduce`` (``docs/experiments.md``): float columns
+        other than :data:`EXACT_FLOAT_COLUMNS` as float32, rounded to
+        :data:`COMPACT_ANGLE_MANTISSA_BITS` mantissa bits for angles (unit rad; the motor
+        angle, :data:`FULL_FLOAT32_COLUMNS`, unrounded) and :data:`COMPACT_MANTISSA_BITS`
+        for every other float (far below the encoders' torque resolution, 0.33 N m);
+        byte-stream-split floats, delta-coded integers, zstd. Counts are exact.
     """
     import numpy as np
 
@@ -378,16 +419,12 @@ def write_log(
             values = columns.get(c.name)
             if values is None:
                 values = [_DEFAULTS[c.name]] * n
-        typ = c.type
-        if compact and pa.types.is_floating(typ) and c.name not in EXACT_FLOAT_COLUMNS:
-            typ = pa.float32()
-        arrays[c.name] = pa.array(values, type=typ)
-        fields.append(pa.field(c.name, typ))
+        if pa.types.is_floating(c.type):
+            values = [math.nan if v is None else v for v in values]
+        arrays[c.name] = pa.array(values, type=c.type)
+        fields.append(pa.field(c.name, c.type))
     for name, values in (extra or {}).items():
-        a = np.asarray(values)
-        if compact and a.dtype.kind == "f":
-            a = a.astype(np.float32)
-        arrays[name] = pa.array(a)
+        arrays[name] = pa.array(np.asarray(values))
         fields.append(pa.field(name, arrays[name].type))
     table = pa.Table.from_pydict(arrays, schema=pa.schema(fields))
     info = {"config": dict(config), "config_hash": h, "version": __version__}
@@ -395,11 +432,44 @@ def write_log(
     part = p / "part-000000.parquet"
     tmp = p / ".part-000000.parquet.tmp"
     if compact:
-        pq.write_table(table, tmp, compression="zstd", compression_level=9)
+        write_compact_parquet(table, tmp)
     else:
         pq.write_table(table, tmp)
     os.replace(tmp, part)
     return p
+
+
+def write_compact_parquet(table: pa.Table, path: str | os.PathLike[str]) -> None:
+    """Write ``table`` as the compact Parquet of ``kneesea reproduce`` (``docs/experiments.md``).
+
+    Float columns other than the times (:data:`EXACT_FLOAT_COLUMNS`) become float32, rounded
+    to :data:`COMPACT_ANGLE_MANTISSA_BITS` mantissa bits for angles (names ending in
+    ``_rad``; :data:`FULL_FLOAT32_COLUMNS` unrounded) and :data:`COMPACT_MANTISSA_BITS` for
+    the others; integers stay exact (delta-coded); floats byte-stream-split; zstd.
+    """
+    import numpy as np
+
+    arrays = []
+    for name, col in zip(table.column_names, table.columns, strict=True):
+        if pa.types.is_floating(col.type) and name not in EXACT_FLOAT_COLUMNS:
+            a = np.asarray(col.to_numpy(zero_copy_only=False), dtype=np.float32)
+            arrays.append(pa.array(_compact_float(name, name.endswith("_rad"), a)))
+        else:
+            arrays.append(col)
+    compact = pa.Table.from_arrays(arrays, names=table.column_names).replace_schema_metadata(
+        table.schema.metadata
+    )
+    floats = [f.name for f in compact.schema if pa.types.is_floating(f.type)]
+    ints = [f.name for f in compact.schema if pa.types.is_integer(f.type)]
+    pq.write_table(
+        compact,
+        path,
+        compression="zstd",
+        compression_level=19,
+        use_dictionary=[n for n in compact.column_names if n not in floats and n not in ints],
+        use_byte_stream_split=floats,
+        column_encoding=dict.fromkeys(ints, "DELTA_BINARY_PACKED"),
+    )
 
 
 def holds_log(path: str | os.PathLike[str]) -> bool:
