@@ -8,7 +8,9 @@ relative to the low-frequency gain.
 
 To say what limits the bandwidth, the same chirp is also run (i) with the drive's current limit
 switched off and (ii) at a tenth of the amplitude, where no limit is reached; the linear
-sampled-loop analysis of the design gives a third reference. The large-torque limit in
+sampled-loop analysis of the design gives a third reference. The experiment itself runs on the
+configuration's engine (the runtime by default); these counterfactual runs on the kernel,
+the accelerator. The large-torque limit in
 numbers: to make τ at frequency ω with the output fixed the wheel must accelerate as
 ω²τ/k_s, so the drive must supply N k_t i ≥ τ |1 − J_eq ω²/k_s|; with the EPOS's 10 A peak,
 k_t = 0.03 N m/A, N = 150 and the gear's efficiency this caps the 5 N m bandwidth.

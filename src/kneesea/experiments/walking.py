@@ -16,7 +16,9 @@ transient and is left out of every number.
   (``people.resisting``) or letting it move (``people.compliant``); the rms of τ_d − τ_l.
 * **Impedance on the gait** — θ_d = the 2.2 s gait, k_v = 20 and 100 N m/rad, b_v = 0, the
   wearer compliant and walking along; the rms of θ_d − θ_l.
-* **Variable impedance** — k_v = K1 in stance (0–60 % of the cycle) and K2 in swing; without
+* **Variable impedance** — k_v = K1 in stance and K2 in swing, the phase found by the runtime's
+  gait-phase detector (:class:`~kneesea.control.gait_phase.KneeAnglePhaseDetector`, the mode
+  of ``kneesea run``; on the kernel engine a time mask, stance 0–60 % of the cycle); without
   external torque, then with the subject pushing towards extension with ``gait.push_torque_nm``
   (an assumption: the paper does not say how hard); the rms error in each phase.
 """
