@@ -134,6 +134,17 @@ def test_the_velocity_limit_is_physical_for_the_as_built_reading():
     assert scaled.max_motor_velocity_rad_s * g == pytest.approx(limits.max_motor_velocity_rad_s)
 
 
+def test_as_built_impedance_runs_on_the_runtime_are_not_stopped_by_the_following_rule():
+    from kneesea.experiments.designs import make_designs
+    from kneesea.experiments.impedance_control import run_stiffness_control
+
+    cfg = dataclasses.replace(ExperimentConfig.quick(), engine=Engine.RUNTIME)
+    cfg = dataclasses.replace(cfg, operator=dataclasses.replace(cfg.operator, duration_s=30.0))
+    design = make_designs(cfg)[0][(3, LoopVariant.AS_BUILT)]
+    out = run_stiffness_control(cfg, 3, LoopVariant.AS_BUILT, design)
+    assert all(r.supervision is None or r.supervision.stopped_at_s is None for r in out.runs)
+
+
 def _short_chirp_config() -> ExperimentConfig:
     cfg = ExperimentConfig.quick()
     return dataclasses.replace(cfg, torque_chirp=ChirpSpec(amplitude=5.0, period_s=20.0, repeats=2))
@@ -189,3 +200,24 @@ def test_runtime_and_kernel_give_the_same_torque_bandwidth(variant: LoopVariant)
     cfg = _short_chirp_config()
     bw = _bandwidths(cfg, make_design(cfg, 3, variant).torque_loop, variant)
     assert bw[Engine.RUNTIME] == pytest.approx(bw[Engine.KERNEL], rel=0.01)
+
+
+def test_a_runtime_run_with_stop_rows_is_written_with_its_simulator_columns(tmp_path) -> None:
+    # the stop sequence adds telemetry rows after the last cycle, which have no simulator sample
+    import numpy as np
+
+    from kneesea.experiments.outcome import RunRecord
+    from kneesea.runtime.telemetry import read_log
+
+    n = 5
+    telemetry = {"t_s": [0.005 * i for i in range(n + 2)], "cycle": list(range(n + 2))}
+    rec = RunRecord(
+        "r",
+        {"time_s": np.arange(n) * 0.005, "torque_spring_nm": np.arange(n, dtype=float)},
+        200.0,
+        telemetry=telemetry,
+    )
+    frame = read_log(rec.write(tmp_path))
+    assert len(frame) == n + 2
+    col = frame["sim_torque_spring_nm"].to_numpy()
+    assert col[:n].tolist() == list(range(n)) and np.isnan(col[n:]).all()

@@ -159,9 +159,12 @@ def test_quick_stop_ramps_then_disables() -> None:
         states = [rig.cycle().state for _ in range(60)]
         assert states[0] is DriveState.QUICK_STOP
         assert states[-1] is DriveState.DISABLED
-        # 10000 rpm/s from about 1910 rpm: the ramp lasts about 0.19 s = 38 cycles.
+        # 0x6085 = 100 000 rpm/s from about 1910 rpm: the ramp lasts 19 ms (4 cycles); the
+        # loopback plant's first-order velocity loop (τ = 10 ms) trails it by τ × 100 000
+        # rpm/s = 1000 rpm, which decays to the driver's 5 rpm of standstill in τ ln(200) =
+        # 53 ms: about 15 cycles in all (the drive's default 10 000 rpm/s took 38).
         n_quick = sum(s is DriveState.QUICK_STOP for s in states)
-        assert 30 <= n_quick <= 50
+        assert 4 <= n_quick <= 20
         assert rig.node.device_state is DeviceState.SWITCH_ON_DISABLED
 
 
@@ -212,16 +215,15 @@ def test_real_time_loopback(compiled_plant_kernel: None, mode: CycleMode) -> Non
         EposDrive(CanBusConfig(channel=channel), config) as drive,
     ):
         drive.enable()
-        t_end = time.monotonic() + 0.4
         feedback = drive.read_feedback()
-        while time.monotonic() < t_end:
+        for _ in range(40):  # counted, not timed: a loaded machine only makes it longer
             feedback = drive.read_feedback()
             drive.send_velocity(5.0)
             time.sleep(0.005)
         assert feedback.state is DriveState.ENABLED
         assert feedback.motor_position_counts > 0
-        assert node.time_s > 0.3
-        assert drive.statistics.cycles > 10
+        assert node.time_s >= 40 * 0.005  # node time follows the wall clock: 40 sleeps passed
+        assert drive.statistics.cycles >= 40
         if mode is CycleMode.PIPELINED:  # the SYNC left with the last set-point, before the sleep
             assert feedback.sample_age_s >= 0.005
         else:

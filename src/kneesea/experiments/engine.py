@@ -290,7 +290,7 @@ def _check_velocity_filter(program: ImpedanceControl, cutoff_hz: float, rate_hz:
 def _mode_of(sc: Scenario, n: int) -> tuple[Mode, TorqueLoop]:
     p = sc.program
     rate = sc.loop.rate_hz
-    t = np.arange(n, dtype=np.float64) / rate
+    t = sc.sample_times()[:n]  # the kernel's instants: the same reference samples
 
     def ref(sig: Any, name: str) -> FloatArray:
         return sample_signal(sig, t, f"program.{name}", array_rate_hz=rate)

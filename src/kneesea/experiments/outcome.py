@@ -59,6 +59,14 @@ and knee angles and velocities, the drive's set-point) differs from the logged m
 an encoder count, an rpm or the delay, and is not written (``docs/experiments.md``)."""
 
 
+def _to_rows(x: NDArray[np.float64], rows: int) -> NDArray[np.float64]:
+    """``x`` (one value per cycle) on ``rows`` telemetry rows: the rows of a stop sequence
+    after the last cycle have no simulator sample (NaN); a shorter log keeps its first rows."""
+    if x.size >= rows:
+        return x[:rows]
+    return np.concatenate([x, np.full(rows - x.size, np.nan)])
+
+
 @dataclass(frozen=True, eq=False)
 class RunRecord:
     """The raw time series of one simulated run, as written to ``DIR/data/``.
@@ -102,16 +110,9 @@ class RunRecord:
         if self.telemetry is not None:
             from kneesea.runtime.telemetry import write_log
 
-            rows = len(self.telemetry["t_s"])
-
-            def padded(v: NDArray[Any]) -> NDArray[np.float64]:
-                # the stop sequence's rows, logged after the run's cycles, have no sim state
-                out = np.full(rows, np.nan)
-                out[: min(rows, v.size)] = v[:rows]
-                return out
-
+            rows = len(next(iter(self.telemetry.values()), []))
             extra = {
-                f"sim_{k}": padded(np.asarray(self.columns[k], dtype=float))
+                f"sim_{k}": _to_rows(np.asarray(self.columns[k], dtype=float), rows)
                 for k in SIM_COLUMNS
                 if k in self.columns
             }
