@@ -170,6 +170,7 @@ class Runtime:
         self._reasons_text = ""
         self.last_decision: Decision | None = None
         self.stats = TimingStats(self.config.period_ns)
+        self._period_s = self.config.period_ns * 1e-9
 
     # ---------------------------------------------------------------- operator API (threads)
 
@@ -626,7 +627,7 @@ class Runtime:
         assert self._t0_ns is not None and self._est_state is not None
         c = self.config
         t = (due_ns - self._t0_ns) * 1e-9
-        dt = c.period_ns * 1e-9 * (1 + skipped_before)
+        dt = self._period_s * (1 + skipped_before)
         if self.watchdog is not None:
             self.watchdog.kick(start_ns)
         events: list[str] = []
@@ -683,7 +684,7 @@ class Runtime:
         sfb = SafetyFeedback(
             time_s=t,
             sample_time_s=self._sample_t,
-            period_s=c.period_ns * 1e-9,
+            period_s=self._period_s,
             drive_state=fb.state,
             motor_angle_rad=meas.motor_angle_rad,
             knee_angle_rad=meas.knee_angle_rad,
