@@ -221,3 +221,26 @@ def test_a_runtime_run_with_stop_rows_is_written_with_its_simulator_columns(tmp_
     assert len(frame) == n + 2
     col = frame["sim_torque_spring_nm"].to_numpy()
     assert col[:n].tolist() == list(range(n)) and np.isnan(col[n:]).all()
+
+
+def test_fig21_phases_come_from_the_runtimes_gait_phase_detector():
+    """The variable impedance on the runtime: stance and swing are the phases the runtime's
+    detector found (its log), near the gait's 60 % toe-off; on the kernel, the time mask."""
+    from kneesea.experiments.designs import make_design
+    from kneesea.experiments.walking import run_variable_impedance
+
+    cfg = ExperimentConfig.quick()
+    design = make_design(cfg, 3, LoopVariant.AS_BUILT)
+    rt = run_variable_impedance(cfg, LoopVariant.AS_BUILT, design)
+    run = next(r for r in rt.runs if r.name.endswith("free.as_built"))
+    assert run.telemetry is not None
+    n = len(rt.series["free"]["stance"])
+    detected = np.array([p == "stance" for p in run.telemetry["phase"][:n]])
+    np.testing.assert_array_equal(rt.series["free"]["stance"].astype(bool), detected)
+    assert 0.55 < detected.mean() < 0.65
+    kernel = run_variable_impedance(
+        apply_overrides(cfg, {"engine": "kernel"}), LoopVariant.AS_BUILT, design
+    )
+    mask = kernel.series["free"]["stance"].astype(bool)
+    assert not np.array_equal(mask, detected)  # a detector is not a clock
+    assert abs(mask.mean() - detected.mean()) < 0.05

@@ -37,10 +37,10 @@ __all__ = [
 DesignKey = tuple[int, LoopVariant]
 
 TASK_COST: dict[ExperimentId, float] = {
+    ExperimentId.SPRING_CHARACTERISATION: 4.0,
     ExperimentId.DAMPING_CONTROL: 3.0,
     ExperimentId.STIFFNESS_CONTROL: 3.0,
-    ExperimentId.TORQUE_BANDWIDTH: 3.0,
-    ExperimentId.SPRING_CHARACTERISATION: 2.0,
+    ExperimentId.TORQUE_BANDWIDTH: 1.5,
     ExperimentId.VARIABLE_IMPEDANCE: 1.0,
     ExperimentId.IMPEDANCE_GAIT: 1.0,
     ExperimentId.TORQUE_TRACKING: 1.0,
@@ -48,7 +48,9 @@ TASK_COST: dict[ExperimentId, float] = {
     ExperimentId.DESIGN: 0.2,
     ExperimentId.HINF_SYNTHESIS: 0.1,
 }
-"""Relative cost of a task, to start the long ones first."""
+"""Relative cost of a task on the runtime engine, to start the long ones first (full
+records: the spring characterisation's 200 000 cycles, three 160 s operator records, the chirp's
+16 000 cycles and its kernel diagnostics)."""
 
 
 def run_task(
