@@ -158,6 +158,8 @@ def test_identify_with_default_options_agrees_with_results_json(
 
 def test_identify_reads_a_telemetry_log_directory(torque: TaskOutcome, tmp_path: Path) -> None:
     """The run-log format of ``kneesea run`` (Parquet parts): the same record."""
+    import pyarrow.parquet as pq
+
     from kneesea.runtime.telemetry import TelemetryWriter
 
     run = torque.runs[0]
@@ -174,7 +176,14 @@ def test_identify_reads_a_telemetry_log_directory(torque: TaskOutcome, tmp_path:
     ):
         w.append({"t_s": t, "cycle": k, "torque_setpoint_nm": ref, "torque_measured_nm": meas})
     w.close()
-    assert len(list(log.glob("part-*.parquet"))) > 1
+    # close() compacts the run into one part; a run killed before its close leaves many. Split
+    # the part in two, as such a crash would, so the reader's merging of parts is exercised.
+    (part,) = log.glob("part-*.parquet")
+    table = pq.read_table(part)
+    half = table.num_rows // 2
+    part.unlink()
+    pq.write_table(table.slice(0, half), log / "part-000000.parquet")
+    pq.write_table(table.slice(half), log / "part-000001.parquet")
     got = _identify_json(
         str(log), "--input", "torque_setpoint_nm", "--output", "torque_measured_nm"
     )
