@@ -223,3 +223,21 @@ def test_a_runtime_run_with_stop_rows_is_written_with_its_simulator_columns(tmp_
     assert len(frame) == n + 2
     col = frame["sim_torque_spring_nm"].to_numpy()
     assert col[:n].tolist() == list(range(n)) and np.isnan(col[n:]).all()
+
+
+def test_the_variable_impedance_phases_are_read_from_the_cycles_not_the_stop_rows() -> None:
+    import numpy as np
+
+    from kneesea.control.gait_phase import GaitPhase
+    from kneesea.experiments.engine import EngineRun
+    from kneesea.experiments.walking import _phases
+
+    n = 4
+    stance = np.array([True, True, False, False])
+    schedule = np.where(stance, 100.0, 25.0)
+    phases = [GaitPhase.STANCE.value] * 2 + [GaitPhase.SWING.value] * 2
+    tel = {"phase": phases + ["stance"] * 3, "stiffness_nm_per_rad": list(schedule) + [0.0] * 3}
+    run = EngineRun(result=None, engine=Engine.RUNTIME, telemetry=tel)  # type: ignore[arg-type]
+    got_stance, got_k = _phases(run, stance, schedule)
+    assert got_stance.size == n and got_stance.tolist() == stance.tolist()
+    assert got_k.tolist() == schedule.tolist()

@@ -344,8 +344,9 @@ def _phases(
     tel = run.telemetry
     if tel is None:
         return stance_of_time, schedule
-    stance = np.array([p == GaitPhase.STANCE.value for p in tel["phase"]], dtype=bool)
-    stiffness = np.asarray(tel["stiffness_nm_per_rad"], dtype=np.float64)
+    n = stance_of_time.size  # the run's cycles; the stop sequence's rows follow them
+    stance = np.array([p == GaitPhase.STANCE.value for p in tel["phase"][:n]], dtype=bool)
+    stiffness = np.asarray(tel["stiffness_nm_per_rad"][:n], dtype=np.float64)
     return stance, stiffness
 
 
