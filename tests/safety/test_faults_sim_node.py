@@ -186,7 +186,13 @@ def test_every_mode_over_canopen_after_the_calibration_with_bumpless_switches():
 @pytest.mark.parametrize(
     ("fault", "reason"),
     [
-        pytest.param("frozen-motor-encoder", "motor-encoder-frozen", marks=pytest.mark.slow),
+        # The drive's velocity (0x606C) comes from the same encoder: frozen, the motor seems
+        # not to follow the command either, and that rule may see it first.
+        pytest.param(
+            "frozen-motor-encoder",
+            "motor-encoder-frozen|drive-not-following",
+            marks=pytest.mark.slow,
+        ),
         ("spike-motor-encoder", "motor-encoder-spike"),
         pytest.param("spike-output-encoder", "output-encoder-spike", marks=pytest.mark.slow),
         ("encoder-disagreement", "encoder-disagreement|output-encoder-spike"),
