@@ -125,6 +125,7 @@ def open_sim_session(
         active_torque=walk.torque,
     )
     plant = OrthosisPlant(sea, load)
+    walk.on_change(plant.invalidate_load)  # the plant samples the load's signals ahead
     channel = channel or f"kneesea-{uuid.uuid4().hex[:12]}"
     period = 1.0 / loop.rate_hz
     node_cfg = SimulatedEposConfig(

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,16 +83,29 @@ class Walk:
         self.offset_s = 0.0  # plant time − runtime time
         self._perturbations: list[_Perturbation] = []
         self._lock = threading.Lock()
+        self._listeners: list[Callable[[], None]] = []
+
+    def on_change(self, callback: Callable[[], None]) -> None:
+        """Call ``callback()`` whenever the walk changes (its start, a perturbation): e.g. the
+        plant's :meth:`~kneesea.sim.plant.OrthosisPlant.invalidate_load`, which samples the
+        load's signals a block ahead."""
+        self._listeners.append(callback)
+
+    def _changed(self) -> None:
+        for callback in self._listeners:
+            callback()
 
     def begin(self, plant_time_s: float, runtime_time_s: float) -> None:
         """Start walking: the ramp begins now, the gait ``ramp_s`` later."""
         self.offset_s = plant_time_s - runtime_time_s
         self.start_plant_s = plant_time_s + self.ramp_s
+        self._changed()
 
     def perturb(self, plant_time_s: float, amplitude_rad: float, duration_s: float) -> None:
         """Add a smooth jerk of ``amplitude_rad`` over ``duration_s`` from ``plant_time_s``."""
         with self._lock:
             self._perturbations.append(_Perturbation(plant_time_s, amplitude_rad, duration_s))
+        self._changed()
 
     def _base(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """θ, θ̇, θ̈ of the intended walk without perturbations."""

@@ -90,6 +90,7 @@ def _child(conn: Connection, spec: NodeProcessSpec) -> None:  # pragma: no cover
         active_torque=walk.torque,
     )
     plant = OrthosisPlant(sea, load)
+    walk.on_change(plant.invalidate_load)  # the plant samples the load's signals ahead
     period = 1.0 / spec.rate_hz
     cfg = SimulatedEposConfig(
         timing=TimingMode.REAL_TIME,

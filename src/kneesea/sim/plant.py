@@ -299,6 +299,11 @@ class OrthosisPlant:
             0.5 * (tau_b[1:] + tau_b[:-1]),
         )
 
+    def invalidate_load(self) -> None:
+        """Forget the block of the load's signals sampled ahead: they changed (a person's
+        perturbation, the start of the walk) and are sampled afresh at the next step."""
+        self._cache = (0, (_EMPTY, _EMPTY, _EMPTY, _EMPTY, 0))
+
     def _block(
         self, start: int, n: int
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
