@@ -244,3 +244,21 @@ def test_fig21_phases_come_from_the_runtimes_gait_phase_detector():
     mask = kernel.series["free"]["stance"].astype(bool)
     assert not np.array_equal(mask, detected)  # a detector is not a clock
     assert abs(mask.mean() - detected.mean()) < 0.05
+
+
+def test_the_variable_impedance_phases_are_read_from_the_cycles_not_the_stop_rows() -> None:
+    import numpy as np
+
+    from kneesea.control.gait_phase import GaitPhase
+    from kneesea.experiments.engine import EngineRun
+    from kneesea.experiments.walking import _phases
+
+    n = 4
+    stance = np.array([True, True, False, False])
+    schedule = np.where(stance, 100.0, 25.0)
+    phases = [GaitPhase.STANCE.value] * 2 + [GaitPhase.SWING.value] * 2
+    tel = {"phase": phases + ["stance"] * 3, "stiffness_nm_per_rad": list(schedule) + [0.0] * 3}
+    run = EngineRun(result=None, engine=Engine.RUNTIME, telemetry=tel)  # type: ignore[arg-type]
+    got_stance, got_k = _phases(run, stance, schedule)
+    assert got_stance.size == n and got_stance.tolist() == stance.tolist()
+    assert got_k.tolist() == schedule.tolist()

@@ -145,14 +145,7 @@ def test_identify_with_default_options_agrees_with_results_json(
     lo, hi = rec.identification.interval
     assert lo <= got["bandwidth_hz"] <= hi
     assert got["interval_hz"][0] <= rec.kneesea <= got["interval_hz"][1]
-    # the same settings; the stored data are compact (float32, rounded mantissas: see
-    # docs/experiments.md), so the value agrees to 0.1 %, not to the last bit
-    want = _without_sources(rec.identification.to_dict())
-    have = _without_sources(got["record"])
-    settings = ("kind", "estimator", "window", "segment_length", "overlap_fraction", "detrend")
-    settings += ("rate_hz", "reference_band_hz", "definition", "max_frequency_hz", "status")
-    assert {k: have[k] for k in settings} == {k: want[k] for k in settings}
-    assert have["value"] == pytest.approx(want["value"], rel=1e-3)
+    assert _without_sources(got["record"]) == _without_sources(rec.identification.to_dict())
     # ... and the human-readable record names the settings, value, interval and coherence.
     r = CliRunner().invoke(
         build_app(),
@@ -165,6 +158,8 @@ def test_identify_with_default_options_agrees_with_results_json(
 
 def test_identify_reads_a_telemetry_log_directory(torque: TaskOutcome, tmp_path: Path) -> None:
     """The run-log format of ``kneesea run`` (Parquet parts): the same record."""
+    import pyarrow.parquet as pq
+
     from kneesea.runtime.telemetry import TelemetryWriter
 
     run = torque.runs[0]
@@ -181,7 +176,14 @@ def test_identify_reads_a_telemetry_log_directory(torque: TaskOutcome, tmp_path:
     ):
         w.append({"t_s": t, "cycle": k, "torque_setpoint_nm": ref, "torque_measured_nm": meas})
     w.close()
-    assert list(log.glob("part-*.parquet"))  # the writer merges its parts when it closes
+    # close() compacts the run into one part; a run killed before its close leaves many. Split
+    # the part in two, as such a crash would, so the reader's merging of parts is exercised.
+    (part,) = log.glob("part-*.parquet")
+    table = pq.read_table(part)
+    half = table.num_rows // 2
+    part.unlink()
+    pq.write_table(table.slice(0, half), log / "part-000000.parquet")
+    pq.write_table(table.slice(half), log / "part-000001.parquet")
     got = _identify_json(
         str(log), "--input", "torque_setpoint_nm", "--output", "torque_measured_nm"
     )
