@@ -148,11 +148,13 @@ def _run(
 ) -> None:
     """Run the orthosis: calibrate, then the mode; on the sim backend the person walks.
 
-    Exit codes: 0 ended by --duration or Ctrl-C (SIGINT) after a clean stop; 2 refused input
-    (one line, nothing moved); 3 a latched safe stop of the supervisor (or a failed
-    calibration); 4 a host failure (the log cannot be written, an exception in the loop,
-    SIGTERM, SIGHUP) — the zero set-point, quick stop and disable are sent first. The last
-    line says how the run ended: the stop, its reason and its time (docs/runtime.md).
+    Exit codes (docs/runtime.md):
+    0 = ended by --duration or Ctrl-C (SIGINT) after a clean stop;
+    2 = refused input (one line; nothing moved);
+    3 = a latched safe stop of the supervisor (or a failed calibration);
+    4 = a host failure: the log cannot be written, an exception in the loop, SIGTERM, SIGHUP
+    (the zero set-point, quick stop and disable are sent first).
+    The last line says how the run ended: the stop, its reason and its time.
     """
     from kneesea.app.run_backend import (
         Backend,
