@@ -129,11 +129,9 @@ def test_the_velocity_limit_is_physical_for_the_as_built_reading():
     built = dataclasses.replace(LOOP, velocity_unit=VelocityUnitReading.AS_BUILT)
     assert supervisor_limits(limits, LOOP) is limits
     scaled = supervisor_limits(limits, built)
-    assert scaled.max_motor_velocity_rad_s * built.velocity_unit.loop_gain == pytest.approx(
-        limits.max_motor_velocity_rad_s
-    )
-    # the drive-not-following rule compares the physical speed with command × gain
-    assert scaled.velocity_command_gain == built.velocity_unit.loop_gain
+    g = built.velocity_unit.loop_gain
+    assert scaled.velocity_command_gain == g
+    assert scaled.max_motor_velocity_rad_s * g == pytest.approx(limits.max_motor_velocity_rad_s)
 
 
 def test_as_built_impedance_runs_on_the_runtime_are_not_stopped_by_the_following_rule():
@@ -223,3 +221,44 @@ def test_a_runtime_run_with_stop_rows_is_written_with_its_simulator_columns(tmp_
     assert len(frame) == n + 2
     col = frame["sim_torque_spring_nm"].to_numpy()
     assert col[:n].tolist() == list(range(n)) and np.isnan(col[n:]).all()
+
+
+def test_fig21_phases_come_from_the_runtimes_gait_phase_detector():
+    """The variable impedance on the runtime: stance and swing are the phases the runtime's
+    detector found (its log), near the gait's 60 % toe-off; on the kernel, the time mask."""
+    from kneesea.experiments.designs import make_design
+    from kneesea.experiments.walking import run_variable_impedance
+
+    cfg = ExperimentConfig.quick()
+    design = make_design(cfg, 3, LoopVariant.AS_BUILT)
+    rt = run_variable_impedance(cfg, LoopVariant.AS_BUILT, design)
+    run = next(r for r in rt.runs if r.name.endswith("free.as_built"))
+    assert run.telemetry is not None
+    n = len(rt.series["free"]["stance"])
+    detected = np.array([p == "stance" for p in run.telemetry["phase"][:n]])
+    np.testing.assert_array_equal(rt.series["free"]["stance"].astype(bool), detected)
+    assert 0.55 < detected.mean() < 0.65
+    kernel = run_variable_impedance(
+        apply_overrides(cfg, {"engine": "kernel"}), LoopVariant.AS_BUILT, design
+    )
+    mask = kernel.series["free"]["stance"].astype(bool)
+    assert not np.array_equal(mask, detected)  # a detector is not a clock
+    assert abs(mask.mean() - detected.mean()) < 0.05
+
+
+def test_the_variable_impedance_phases_are_read_from_the_cycles_not_the_stop_rows() -> None:
+    import numpy as np
+
+    from kneesea.control.gait_phase import GaitPhase
+    from kneesea.experiments.engine import EngineRun
+    from kneesea.experiments.walking import _phases
+
+    n = 4
+    stance = np.array([True, True, False, False])
+    schedule = np.where(stance, 100.0, 25.0)
+    phases = [GaitPhase.STANCE.value] * 2 + [GaitPhase.SWING.value] * 2
+    tel = {"phase": phases + ["stance"] * 3, "stiffness_nm_per_rad": list(schedule) + [0.0] * 3}
+    run = EngineRun(result=None, engine=Engine.RUNTIME, telemetry=tel)  # type: ignore[arg-type]
+    got_stance, got_k = _phases(run, stance, schedule)
+    assert got_stance.size == n and got_stance.tolist() == stance.tolist()
+    assert got_k.tolist() == schedule.tolist()
