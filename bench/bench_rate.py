@@ -95,8 +95,8 @@ def _answer_times(bus, n: int, period_s: float) -> np.ndarray:
 def _node_records() -> list[dict]:
     import can
 
-    from kneesea.app.sim_process import open_sim_process_session
     from kneesea.model.params import paper_control_loop
+    from kneesea.rig.process import open_sim_process_session
     from kneesea.runtime.realtime import DEFAULT_PRIORITY, NODE_PRIORITY, realtime
 
     period = 0.005

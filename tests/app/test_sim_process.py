@@ -1,4 +1,4 @@
-"""The simulated node's own process (kneesea.app.sim_process): it ends with its parent."""
+"""The simulated node's own process (kneesea.rig.process): it ends with its parent."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 
 _PARENT = """
 import multiprocessing, sys, time
-from kneesea.app.sim_process import open_sim_process_session
+from kneesea.rig.process import open_sim_process_session
 from kneesea.model.params import paper_control_loop
 
 if __name__ == "__main__":

@@ -183,7 +183,7 @@ def test_a_full_disk_under_kneesea_run_stops_the_drive_and_exits_4(tmp_path, mon
         return real(table, where, *args, **kw)
 
     monkeypatch.setattr(telemetry.pq, "write_table", write_table)
-    import kneesea.app.run_sessions as sessions
+    import kneesea.rig.session as sessions
 
     states: list[str] = []
     close = sessions.SimSession.close

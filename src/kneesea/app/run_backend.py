@@ -2,10 +2,11 @@
 
 This is the only place where the runtime meets :mod:`kneesea.sim`, :mod:`kneesea.hardware`
 and :mod:`kneesea.synthesis`; the runtime itself knows only the :class:`kneesea.hal.Drive`
-protocol. The pieces live beside it: :mod:`kneesea.app.run_walk` (the simulated person),
-:mod:`kneesea.app.run_sessions` (the backends and the torque loop),
-:mod:`kneesea.app.run_faults` (the injectable faults) and :mod:`kneesea.app.sim_process` (the
-simulated node in its own process). Their public names are re-exported here.
+protocol. The pieces live beside it: :mod:`kneesea.app.run_sessions` (a real EPOS and the
+torque loop), :mod:`kneesea.app.run_faults` (the injectable faults); the simulated orthosis is
+in :mod:`kneesea.rig` (:mod:`~kneesea.rig.session` in this process, :mod:`~kneesea.rig.process`
+in its own) and the simulated person in :mod:`kneesea.sim.walk`.
+Their public names are re-exported here.
 """
 
 from __future__ import annotations
@@ -30,19 +31,14 @@ from kneesea.app.run_faults import (
     inject,
     parse_injection,
 )
-from kneesea.app.run_sessions import (
-    SimSession,
-    drive_config,
-    make_torque_loop,
-    open_canopen_drive,
-    open_sim_session,
-)
-from kneesea.app.run_walk import Walk
+from kneesea.app.run_sessions import make_torque_loop, open_canopen_drive
 from kneesea.hardware.config import CycleMode
 from kneesea.model.params import LegParams, paper_control_loop
 from kneesea.model.validation import one_line
+from kneesea.rig.session import SimSession, drive_config, open_sim_session
 from kneesea.runtime import Runtime, RuntimeFault, StopCause
 from kneesea.safety import Reason
+from kneesea.sim.walk import Walk
 from kneesea.units import VelocityUnitReading
 
 __all__ = [
@@ -464,7 +460,7 @@ def execute_run(
     drive: Any
     if opts.backend is Backend.SIM:
         if not lock_step and opts.sim_process:
-            from kneesea.app.sim_process import open_sim_process_session
+            from kneesea.rig.process import open_sim_process_session
 
             session = open_sim_process_session(
                 spring=sea_spring,

@@ -25,10 +25,10 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-from kneesea.app.run_sessions import SimSession, drive_config
-from kneesea.app.run_walk import Walk
 from kneesea.hardware.config import CycleMode
 from kneesea.model.params import ControlLoopParams, LegParams
+from kneesea.rig.session import SimSession, drive_config
+from kneesea.sim.walk import Walk
 
 __all__ = ["NodeProcessSpec", "open_sim_process_session"]
 

@@ -1,0 +1,172 @@
+"""The simulated orthosis of ``kneesea run`` on a virtual CAN bus, and the driver's settings.
+
+* :func:`open_sim_session` — an :class:`~kneesea.sim.plant.OrthosisPlant` with a
+  :class:`~kneesea.sim.loads.HumanLeg` walking (:class:`~kneesea.sim.walk.Walk`), driven
+  by the simulated EPOS (:class:`~kneesea.sim.epos_node.SimulatedEpos`) on python-can's
+  virtual bus, and the unchanged :class:`~kneesea.hardware.EposDrive` talking to it. Real time,
+  or lock-step (each SYNC advances the plant one loop period) for deterministic tests. The
+  real-time command line puts the node in its own process instead
+  (:mod:`kneesea.rig.process`).
+* :func:`drive_config` — the driver's settings for the runtime (also those of a real EPOS).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from kneesea.hardware.config import CycleMode
+from kneesea.model.params import ControlLoopParams, LegParams, SEAParams
+from kneesea.sim.walk import Walk
+
+__all__ = ["SimSession", "drive_config", "open_sim_session"]
+
+
+@dataclass
+class SimSession:
+    """The simulated orthosis on a virtual CAN bus (close it when done)."""
+
+    plant: Any
+    node: Any
+    drive: Any
+    walk: Walk
+    channel: str
+    lock_step: bool
+    network: Any = None
+    """A bus the session opened itself (the multi-process session), closed last."""
+
+    @property
+    def plant_time_s(self) -> float:
+        """The node's (plant's) time (s)."""
+        return float(self.node.time_s)
+
+    def close(self) -> None:
+        """Disconnect the driver (and its bus), stop the node."""
+        try:
+            self.drive.close()
+            if self.network is not None:
+                self.network.disconnect()
+        finally:
+            self.node.stop()
+
+
+def open_sim_session(
+    *,
+    sea: SEAParams,
+    loop: ControlLoopParams,
+    clock_s: Callable[[], float] = time.monotonic,
+    lock_step: bool = False,
+    human_stiffness_nm_per_rad: float = 10.0,
+    human_damping_nm_s_per_rad: float = 1.0,
+    cycle_s: float = 2.2,
+    channel: str | None = None,
+    seed: int | None = 0,
+    lock_step_wait_s: float = 0.5,
+    cycle_mode: CycleMode = CycleMode.WAIT_FOR_FEEDBACK,
+) -> SimSession:
+    """Plant + human leg + simulated EPOS + driver, connected (drive disabled).
+
+    Parameters
+    ----------
+    sea
+        The actuator (spring preset).
+    loop
+        Loop rate and the drive's velocity-unit reading (the "as built" variant).
+    clock_s
+        The driver's clock (s): ``time.monotonic`` in real time; the runtime's simulated clock
+        in lock-step.
+    lock_step
+        Lock-step node (deterministic tests) instead of real time.
+    human_stiffness_nm_per_rad, human_damping_nm_s_per_rad
+        The person's joint impedance about their intended trajectory (a relaxed subject;
+        the inverse-dynamics torque carries the leg).
+    cycle_s
+        Gait cycle (s).
+    channel
+        Virtual-bus channel (a fresh one by default).
+    seed
+        Seed of the node's fault injector.
+    lock_step_wait_s
+        Lock-step: how long (wall time) the driver waits for the answers to a SYNC; a frame
+        the node drops or delays costs this much.
+    cycle_mode
+        Where the driver sends the SYNC (:class:`~kneesea.hardware.config.CycleMode`).
+    """
+    from kneesea.hardware import CanBusConfig, EposDrive, HeartbeatMode
+    from kneesea.sim.epos_node import SimulatedEpos, SimulatedEposConfig, TimingMode
+    from kneesea.sim.loads import HumanLeg, HumanParams
+    from kneesea.sim.plant import OrthosisPlant
+
+    leg = LegParams.from_anthropometry(70.0, 1.75)
+    walk = Walk(leg, cycle_s)
+    load = HumanLeg(
+        leg=leg,
+        human=HumanParams(
+            stiffness_nm_per_rad=human_stiffness_nm_per_rad,
+            damping_nm_s_per_rad=human_damping_nm_s_per_rad,
+        ),
+        trajectory=walk.angle,
+        active_torque=walk.torque,
+    )
+    plant = OrthosisPlant(sea, load)
+    walk.on_change(plant.invalidate_load)  # the plant samples the load's signals ahead
+    channel = channel or f"kneesea-{uuid.uuid4().hex[:12]}"
+    period = 1.0 / loop.rate_hz
+    node_cfg = SimulatedEposConfig(
+        timing=TimingMode.LOCK_STEP if lock_step else TimingMode.REAL_TIME,
+        sync_period_s=period,
+        # Each SYNC brings the plant up to date; the tick only serves heartbeats and
+        # time-outs between SYNCs, so one per loop period is enough (fewer wake-ups).
+        tick_s=period,
+        motor_encoder_pulses_per_rev=sea.motor_encoder.counts_per_rev // 4,
+    )
+    node = SimulatedEpos(plant, node_cfg, channel=channel, seed=seed)
+    drive_cfg = drive_config(loop, cycle_mode=cycle_mode)
+    if lock_step:
+        drive_cfg = dataclasses.replace(
+            drive_cfg,
+            heartbeat_mode=HeartbeatMode.CYCLE,
+            feedback_timeout_s=lock_step_wait_s,
+            output_position_wait_s=lock_step_wait_s,
+            sdo_timeout_s=max(lock_step_wait_s, 0.2),
+        )
+    drive = EposDrive(CanBusConfig(interface="virtual", channel=channel), drive_cfg, clock=clock_s)
+    node.start()
+    try:
+        drive.connect()
+    except BaseException:
+        node.stop()
+        raise
+    return SimSession(plant, node, drive, walk, channel, lock_step)
+
+
+def drive_config(
+    loop: ControlLoopParams,
+    feedback_wait_periods: float | None = None,
+    cycle_mode: CycleMode = CycleMode.WAIT_FOR_FEEDBACK,
+) -> Any:
+    """The driver's settings for the runtime.
+
+    A lost answer to the output-encoder SDO is abandoned after two loop periods (the driver's
+    default is 50 ms): the supervisor tolerates three cycles of stale samples, so a single
+    lost frame must not keep the knee angle stale for ten. ``feedback_wait_periods``: how
+    long to wait for the SYNC's answers, in periods (driver default: half a period);
+    ``cycle_mode``: where the SYNC is sent (the sample-to-actuation delay is one period in
+    both modes, as ``loop.delay_samples = 1`` says).
+    """
+    from kneesea.hardware import EposConfig
+
+    period = 1.0 / loop.rate_hz
+    return EposConfig(
+        loop_rate_hz=loop.rate_hz,
+        velocity_unit=loop.velocity_unit,
+        output_sdo_timeout_s=2.0 * period,
+        cycle_mode=cycle_mode,
+        feedback_timeout_s=None
+        if feedback_wait_periods is None
+        else feedback_wait_periods * period,
+    )
