@@ -261,19 +261,19 @@ def _rel(r: ResultRecord | None) -> str:
 
 
 _CSS = """
-body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1180px;margin:2em auto;
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1400px;margin:2em auto;
 padding:0 1em;color:#222;line-height:1.45}
 h1{font-size:1.6em}h2{margin-top:2em;border-bottom:1px solid #ccc}
 table{border-collapse:collapse;font-size:.86em;width:100%}
 th,td{border:1px solid #ddd;padding:3px 6px;vertical-align:top}
 th{background:#f3f3f3;position:sticky;top:0}
 td.num{text-align:right;white-space:nowrap;font-variant-numeric:tabular-nums}
-td.id{font-family:ui-monospace,monospace;font-size:.92em;white-space:nowrap}
+td.id{font-family:ui-monospace,monospace;font-size:.85em;width:11em;max-width:11em}
 .good{color:#176117}.fair{color:#8a6100}.bad{color:#a11}
 figure{margin:1.5em 0;page-break-inside:avoid}figure img{max-width:100%;border:1px solid #eee}
 figcaption{font-size:.9em;color:#444}.note{color:#666;font-size:.9em}
 code{background:#f5f5f5;padding:0 3px}
-td.lim{font-size:.9em;color:#444;white-space:nowrap}
+td.lim{font-size:.9em;color:#666;min-width:13em}td.expl{min-width:18em}td.lim span,td.lim b{white-space:nowrap}td.lim b{color:#222}
 details summary{cursor:pointer;color:#444}details[open] summary{color:#222}
 """
 
@@ -290,7 +290,7 @@ def _table_html(rows: Sequence[TableRow], limits: Mapping[str, Sequence[Limit]])
     body: list[str] = []
     for row in rows:
         cells = [
-            f'<td class="id">{html.escape(row.base_id)}</td>',
+            f'<td class="id">{html.escape(row.base_id).replace(".", ".<wbr>")}</td>',  # breaks at the dots
             f"<td>{html.escape(row.quantity)}"
             + (f'<br><span class="note">{html.escape(row.source)}</span>' if row.source else "")
             + "</td>",
@@ -323,7 +323,7 @@ def _table_html(rows: Sequence[TableRow], limits: Mapping[str, Sequence[Limit]])
                     )
                     summary.append(f"{_SHORT[v]}: {rv.explanation}")
         cells.append('<td class="lim">' + "<br>".join(c for c in limit_cells if c) + "</td>")
-        cells.append("<td>" + _folded(summary, explanations) + "</td>")
+        cells.append('<td class="expl">' + _folded(summary, explanations) + "</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table>\n<thead>{head}</thead>\n<tbody>\n" + "\n".join(body) + "\n</tbody></table>"
 
