@@ -44,7 +44,15 @@ from kneesea.model.config import (
 from kneesea.model.design import design_summary
 from kneesea.model.files import dumps_json
 from kneesea.model.validation import InputError, Range
-from kneesea.synthesis.io import DesignFileError, design_from_dict, design_to_dict, load_design
+from kneesea.synthesis.io import (
+    DesignFileError,
+    controller_to_dict,
+    design_file_from_dict,
+    design_from_dict,
+    design_to_dict,
+    load_design,
+    read_design_file,
+)
 
 FUZZ = settings(
     max_examples=int(os.environ.get("KNEESEA_FUZZ_EXAMPLES", "25")),
@@ -284,6 +292,67 @@ def test_design_files_of_random_bytes_are_refused(tmp_path: Path, blob: bytes) -
     with pytest.raises(DesignFileError) as info:
         load_design(path)
     _one_line(info.value)
+    with pytest.raises(DesignFileError) as info:
+        read_design_file(path)
+    _one_line(info.value)
+
+
+@functools.cache
+def _four_input_dict() -> dict[str, Any]:
+    """A cascade controller's version-2 file (gains of its rule at spring 3, not re-tuned)."""
+    from kneesea.model.params import paper_control_loop
+    from kneesea.synthesis.controllers import ControllerKind, TorqueController, cascade_controller
+    from kneesea.synthesis.design import plant_parameters
+    from kneesea.synthesis.general_loop import analyse_general
+
+    p, lp = plant_parameters(3, None), paper_control_loop()
+    gains = {
+        "deflection_gain_rad_s_per_rad": 80.0,
+        "integral_gain_rad_s": 16.0,
+        "velocity_cutoff_hz": 20.0,
+    }
+    k = cascade_controller(p, lp, **gains)
+    tc = TorqueController(
+        name="cascade, spring 3, 200 Hz",
+        kind=ControllerKind.CASCADE,
+        controller=k,
+        plant_params=p,
+        loop=lp,
+        rule="fixed gains (fuzz seed)",
+        gains=gains,
+        analysis=analyse_general(k, p, lp),
+        spring=3,
+    )
+    return controller_to_dict(tc)
+
+
+@FUZZ
+@given(data=st.data())
+def test_mutated_four_input_design_files_load_or_fail_in_one_line(data: st.DataObject) -> None:
+    """Version 2 (DOB, cascade): a mutation is refused in one line, or the file loads and the
+    runtime's gate either builds its torque loop or refuses it in one line."""
+    doc = json.loads(json.dumps(_four_input_dict()))
+    for _ in range(data.draw(st.integers(1, 2))):
+        path = data.draw(st.sampled_from(_paths(doc)))
+        parent: Any = doc
+        for k in path[:-1]:
+            parent = parent[k]
+        if data.draw(st.booleans()) and isinstance(parent, dict):
+            parent.pop(path[-1], None)
+        else:
+            parent[path[-1]] = data.draw(JSON_VALUE)
+    try:
+        tc = design_file_from_dict(doc, "fuzz.json")
+    except DesignFileError as err:
+        _one_line(err)
+        assert str(err).startswith("fuzz.json: ")
+        return
+    from kneesea.synthesis import build_torque_loop
+
+    try:
+        build_torque_loop(tc)
+    except InputError as err:  # UnstableDesignError, or a rate it does not run at
+        _one_line(err)
 
 
 # -- the recording reader --------------------------------------------------------------------
