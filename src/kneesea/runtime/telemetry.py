@@ -474,7 +474,7 @@ def write_compact_parquet(table: pa.Table, path: str | os.PathLike[str]) -> None
         compact,
         path,
         compression="zstd",
-        compression_level=19,
+        compression_level=6,
         use_dictionary=[n for n in compact.column_names if n not in floats and n not in ints],
         use_byte_stream_split=floats,
         column_encoding=dict.fromkeys(ints, "DELTA_BINARY_PACKED"),
