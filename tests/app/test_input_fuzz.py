@@ -452,6 +452,10 @@ CLI_OPTIONS = (
         for opt in ["--set", "--format", "--out"]
     ]
     + [(["design"], "--config", ["--plots", "README.md"])]
+    + [
+        (["sensitivity"], opt, ["--levels", "5"])
+        for opt in ["--samples", "--levels", "--seed", "--workers", "--scheduler", "--out"]
+    ]
     + [(["run", "--console"], opt, ["--duration", "-1"]) for opt in ["--host", "--port"]]
     + [
         (["log", "export", "missing-log", "--format", "csv"], "--out", ["--format", "xlsx"]),
