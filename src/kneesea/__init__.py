@@ -2,10 +2,11 @@
 
 The system is the one of dos Santos, Caurin & Siqueira, "Design and control of an active knee
 orthosis driven by a rotary Series Elastic Actuator", Control Engineering Practice 45 (2015).
-Layers (see ``docs/architecture.md``): :mod:`kneesea.hal`, :mod:`kneesea.model`,
-:mod:`kneesea.synthesis`, :mod:`kneesea.control`, :mod:`kneesea.safety`, :mod:`kneesea.sim`,
-:mod:`kneesea.hardware`, :mod:`kneesea.runtime`, :mod:`kneesea.identification`,
-:mod:`kneesea.experiments`, :mod:`kneesea.spring` and :mod:`kneesea.app`.
+Layers, top to bottom (``docs/architecture.md``; ``tests/test_layers.py`` enforces them):
+:mod:`kneesea.app`, :mod:`kneesea.experiments`, :mod:`kneesea.rig`, :mod:`kneesea.runtime`,
+:mod:`kneesea.hardware`, :mod:`kneesea.sim`, :mod:`kneesea.spring`, :mod:`kneesea.synthesis`,
+:mod:`kneesea.identification`, :mod:`kneesea.safety`, :mod:`kneesea.control`,
+:mod:`kneesea.cluster`, :mod:`kneesea.model`, :mod:`kneesea.hal` and :mod:`kneesea.units`.
 """
 
 from importlib.metadata import PackageNotFoundError, version
