@@ -134,3 +134,47 @@ def test_unknown_parameter_and_unreplayable_mode_are_refused(
         df.to_parquet(part)
     with pytest.raises(RecordingSetError, match="must be one mode of torque"):
         read_sessions(bad)
+
+
+def test_an_impedance_session_recovers_the_hidden_velocity_filter(tmp_path: Path) -> None:
+    """An operator moves the output (angles on whole encoder counts, so the log's encoder
+    angle is the angle that moved it); k_v = 30, b_v = 10: the filter of θ̇ shows."""
+    import math
+
+    from kneesea.identification import RandomSpec
+
+    res = 2 * math.pi / 2000
+    a = (
+        RandomSpec(
+            rms=0.05,
+            max_frequency_hz=3.0,
+            min_frequency_hz=0.1,
+            duration_s=10.0,
+            seed=3,
+            filter_order=1,
+        )
+        .samples(200.0)
+        .values
+    )
+    angle = np.round(a / res) * res
+    zeros = np.zeros(len(angle))
+    like = Session(
+        "imp",
+        SessionKind.IMPEDANCE,
+        200.0,
+        3,
+        LoopVariant.AS_BUILT,
+        zeros,
+        zeros,
+        angle,
+        30.0,
+        10.0,
+    )
+    hidden = apply_unpublished(ExperimentConfig(), {"velocity_filter": 8.0})
+    write_recording(tmp_path / "imp", simulate_session(like, hidden), like, noise_nm=NOISE_NM)
+    (session,) = read_sessions(tmp_path)
+    assert session.kind is SessionKind.IMPEDANCE and session.damping_nm_s_per_rad == 10.0
+    fit = fit_twin([session], parameters=("velocity_filter",), delays=None)
+    sd = fit.std["velocity_filter"]
+    assert 0 < sd < 0.5
+    assert abs(fit.values["velocity_filter"] - 8.0) <= 3 * sd
