@@ -30,7 +30,7 @@ class NodeGate(Protocol):
 
     def _admit_rx(self, can_id: int) -> bool: ...
 
-    def _before_dispatch(self, can_id: int, data: bytearray) -> None: ...
+    def _before_dispatch(self, can_id: int, data: bytearray, timestamp: float = 0.0) -> None: ...
 
     def _after_dispatch(self, can_id: int, data: bytearray) -> None: ...
 
@@ -88,6 +88,6 @@ class GatedNetwork(canopen.Network):
             if can_id == SYNC_COB_ID:
                 self._owner._on_sync_isolated()
             return
-        self._owner._before_dispatch(can_id, data)
+        self._owner._before_dispatch(can_id, data, timestamp)
         super().notify(can_id, data, timestamp)
         self._owner._after_dispatch(can_id, data)

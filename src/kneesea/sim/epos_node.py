@@ -599,9 +599,9 @@ class SimulatedEpos:
             sdo_request = can_id == cob_id(SDO_REQUEST_COB_BASE, self._config.node_id)
             return not (sdo_request and self._nmt_state() is NmtState.STOPPED)
 
-    def _before_dispatch(self, can_id: int, data: bytearray) -> None:
+    def _before_dispatch(self, can_id: int, data: bytearray, timestamp: float = 0.0) -> None:
         if can_id == SYNC_COB_ID:
-            self._on_sync()
+            self._on_sync(timestamp)
         elif can_id == self._consumer_cob:
             with self._lock:
                 self._consumer_last_s = self._plant.time_s
@@ -634,12 +634,17 @@ class SimulatedEpos:
 
     # ------------------------------------------------------------------ SYNC and PDOs
 
-    def _on_sync(self) -> None:
+    def _on_sync(self, timestamp: float = 0.0) -> None:
         with self._lock:
             if self._config.timing is TimingMode.LOCK_STEP:
                 self._run_for(self._config.sync_period_s)
-            else:
-                self._catch_up(sync=True)
+            elif self._network is not None:
+                # The EPOS samples when the SYNC reaches it: the frame's reception time stamp
+                # (python-can's, wall clock), not when this thread got to it — a starved node
+                # would otherwise sample later than the host dates the sample (by its SYNC).
+                now = self._clock() - self._clock_offset_s
+                age = time.time() - timestamp if timestamp > 0.0 else 0.0
+                self._advance_to(now - min(max(age, 0.0), self._config.sync_period_s), sync=True)
             if self._nmt_state() is not NmtState.OPERATIONAL:
                 return
             self._refresh_pdos()
