@@ -16,7 +16,7 @@ import pytest
 from typer.testing import CliRunner
 
 from kneesea.app.cli import build_app
-from kneesea.app.run_backend import RunOptions, execute_run
+from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
 from kneesea.control.lti import DiscreteStateSpace
 from kneesea.model.params import paper_control_loop
 from kneesea.model.validation import InputError
@@ -29,9 +29,15 @@ from kneesea.synthesis import (
     load_design,
     read_design_file,
     save_design,
-    tune_pi,
 )
-from kneesea.synthesis.controllers import ControllerKind, TorqueController, tune_cascade, tune_dob
+from kneesea.synthesis.controllers import (
+    ControllerKind,
+    TorqueController,
+    dob_controller,
+    tune_cascade,
+)
+from kneesea.synthesis.design import plant_parameters
+from kneesea.synthesis.general_loop import analyse_general
 from kneesea.synthesis.io import (
     CONTROLLER_FORMAT_VERSION,
     controller_from_dict,
@@ -42,7 +48,23 @@ from kneesea.units import VelocityUnitReading
 
 @functools.cache
 def _tuned(kind: ControllerKind) -> TorqueController:
-    return (tune_dob if kind is ControllerKind.DOB else tune_cascade)(3)
+    """The cascade by its rule; the DOB at gains near its rule's (tuning it takes ~5 s)."""
+    if kind is ControllerKind.CASCADE:
+        return tune_cascade(3)
+    p, lp = plant_parameters(3, None), paper_control_loop()
+    gains = {"kp_rad_s_per_nm": 90.0, "q_cutoff_hz": 2.5}
+    k = dob_controller(p, lp, **gains)
+    return TorqueController(
+        name="DOB, spring 3, 200 Hz",
+        kind=ControllerKind.DOB,
+        controller=k,
+        plant_params=p,
+        loop=lp,
+        rule="fixed gains (test)",
+        gains=gains,
+        analysis=analyse_general(k, p, lp, name="DOB, spring 3, 200 Hz"),
+        spring=3,
+    )
 
 
 @functools.cache
@@ -86,8 +108,10 @@ def test_round_trip_of_each_kind_is_bit_identical(tmp_path: Path, kind: Controll
     )
 
 
-def test_error_form_files_of_today_stay_version_1_and_load_as_before(tmp_path: Path) -> None:
-    d = tune_pi(3)
+def test_error_form_files_of_today_stay_version_1_and_load_as_before(
+    tmp_path: Path, pi_designs: dict[int, ControllerDesign]
+) -> None:
+    d = pi_designs[3]
     path = save_design(d, tmp_path / "pi.json")
     assert json.loads(path.read_text())["version"] == 1
     for loaded in (load_design(path), read_design_file(path)):
@@ -198,16 +222,49 @@ def test_synth_writes_a_four_input_file_that_run_runs_on_the_simulated_clock(
     assert isinstance(tc, TorqueController) and tc.kind is ControllerKind.CASCADE
     assert json.loads(out.read_text())["version"] == CONTROLLER_FORMAT_VERSION
     assert dict(tc.gains) == report["gains"]
+    assert report["phase_margin_deg"] == pytest.approx(45.0, abs=0.5)  # the rule's target
+    _run_on_the_simulated_clock(out, tmp_path / "log", "cascade, spring 3, 200 Hz")
 
-    log = tmp_path / "log"
+
+def _run_on_the_simulated_clock(design: Path, log: Path, name: str) -> None:
+    """``kneesea run --backend sim --mode torque --design FILE`` for 2 s, lock-step."""
     lines: list[str] = []
-    opts = RunOptions(duration_s=2.0, log=log, design=out)
+    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=2.0, log=log, design=design)
     run = execute_run(opts, lock_step=True, echo=lines.append)
     assert run.exit_code == 0 and run.result.stopped_by == "duration"
-    assert any("torque loop: cascade, spring 3, 200 Hz" in x for x in lines)
+    assert f"torque loop: {name} (as-designed)" in lines
     df = read_log(log)
     assert run.result.cycles == 400 and len(df) >= 400
     assert np.all(np.isfinite(df.motor_velocity_cmd_rad_s))
+    assert df.motor_velocity_cmd_rad_s.abs().max() > 0.0  # the controller commanded something
+
+
+def test_a_saved_dob_runs_on_the_simulated_clock(tmp_path: Path) -> None:
+    tc = _tuned(ControllerKind.DOB)
+    path = save_design(tc, tmp_path / "dob.json")
+    _run_on_the_simulated_clock(path, tmp_path / "log", tc.name)
+
+
+def test_synth_refuses_a_controller_whose_sampled_loop_is_unstable(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The gate in ``kneesea synth``: one line, exit 2, no file (the rules themselves accept
+    only stable loops, so an unstable one is made by scaling a tuned controller)."""
+    import kneesea.synthesis.controllers as controllers
+
+    tc = _tuned(ControllerKind.CASCADE)
+    k = tc.controller
+    louder = DiscreteStateSpace(k.a, k.b, 20 * k.c, 20 * k.d, k.dt)
+    bad = dataclasses.replace(
+        tc, controller=louder, analysis=analyse_general(louder, tc.plant_params, tc.loop)
+    )
+    monkeypatch.setattr(controllers, "tune_cascade", lambda *a, **kw: bad)
+    out = tmp_path / "c.json"
+    result = CliRunner().invoke(build_app(), ["synth", "--design", "cascade", "--out", str(out)])
+    assert result.exit_code == 2
+    lines = [x for x in result.output.splitlines() if x.strip()]
+    assert len(lines) == 1 and "is not stable in the sampled loop" in lines[0], result.output
+    assert not out.exists()
 
 
 def test_run_refuses_a_four_input_file_at_another_rate_before_anything_moves(
