@@ -59,7 +59,9 @@ def test_runtime_run_has_the_kernel_columns_and_the_telemetry():
     assert len(run.result) == len(kernel.result) == 100
     # the telemetry is the session's: the 100 cycles, then the rows of the stop sequence
     tel = run.telemetry
-    assert tel is not None and len(tel["t_s"]) > 100 and tel["cycle"][:100] == list(range(100))
+    assert (
+        tel is not None and len(tel["t_s"]) > 100 and list(tel["cycle"][:100]) == list(range(100))
+    )
     assert set(tel["verdict"][:100]) == {"ok"} and tel["mode"][100] == "idle"
     assert run.supervision is not None and run.supervision.cycles == 100
     assert not run.supervision.stopped and run.supervision.clamped_cycles == 0

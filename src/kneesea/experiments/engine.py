@@ -167,7 +167,7 @@ class EngineRun:
     result: SimulationResult
     engine: Engine
     supervision: Supervision | None = None
-    telemetry: dict[str, list[Any]] | None = None
+    telemetry: dict[str, Any] | None = None
 
 
 # ---- sampled references as runtime profiles and trajectories --------------------------------
@@ -435,11 +435,26 @@ def _supervision(rows: list[dict[str, Any]], events: tuple[tuple[float, str], ..
     )
 
 
-def _telemetry_columns(rows: list[dict[str, Any]]) -> dict[str, list[Any]]:
+def _telemetry_columns(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The rows as columns: numbers as numpy arrays (NaN where a row has no value; cheap to
+    send back from a worker process), text and flags with gaps as lists."""
+    import pyarrow as pa
+
     from kneesea.runtime.telemetry import COLUMNS as TCOLS
 
     names = {k for row in rows for k in row}
-    return {c.name: [row.get(c.name) for row in rows] for c in TCOLS if c.name in names}
+    out: dict[str, Any] = {}
+    for c in TCOLS:
+        if c.name not in names:
+            continue
+        values = [row.get(c.name) for row in rows]
+        if pa.types.is_floating(c.type):
+            out[c.name] = np.array([np.nan if v is None else v for v in values], dtype=float)
+        elif pa.types.is_integer(c.type) and None not in values:
+            out[c.name] = np.asarray(values, dtype=np.int64)
+        else:
+            out[c.name] = values
+    return out
 
 
 def _columns(sc: Scenario, rec: _Recorder, m: int) -> SimulationResult:

@@ -93,7 +93,7 @@ class RunRecord:
     rate_hz: float
     description: str = ""
     supervision: Supervision | None = None
-    telemetry: dict[str, list[Any]] | None = None
+    telemetry: dict[str, Any] | None = None
 
     def write(self, directory: Path, fmt: str = "parquet") -> Path:
         """Write the raw data; returns the path.

@@ -428,7 +428,7 @@ def write_log(
             values = columns.get(c.name)
             if values is None:
                 values = [_DEFAULTS[c.name]] * n
-        if pa.types.is_floating(c.type):
+        if pa.types.is_floating(c.type) and not isinstance(values, np.ndarray):
             values = [math.nan if v is None else v for v in values]
         arrays[c.name] = pa.array(values, type=c.type)
         fields.append(pa.field(c.name, c.type))
