@@ -70,6 +70,8 @@ def make_torque_loop(
     (:func:`kneesea.synthesis.variant_design`: the published design as built, the sampled-data
     design as designed — the loops ``kneesea reproduce`` runs).
 
+    The file holds an error-form design or a four-input controller (DOB, cascade;
+    :func:`kneesea.synthesis.io.read_design_file`); a four-input one runs only at its own rate.
     Refuses (``UnstableDesignError``) a design whose sampled loop is unstable for ``variant``.
     The torque estimate is the paper's backlash-compensated one (Fig. 7d) for ``spring``.
 
@@ -78,12 +80,12 @@ def make_torque_loop(
     loop, name
         The torque loop and the design's name.
     """
-    from kneesea.synthesis import build_torque_loop, load_design, variant_design
+    from kneesea.synthesis import build_torque_loop, read_design_file, variant_design
     from kneesea.synthesis.export import paper_torque_estimator
 
     lp = dataclasses.replace(paper_control_loop(variant), rate_hz=rate_hz)
     design = (
-        load_design(design_file)
+        read_design_file(design_file)
         if design_file is not None
         else variant_design(spring, variant, loop=lp)
     )
