@@ -178,3 +178,19 @@ def test_an_impedance_session_recovers_the_hidden_velocity_filter(tmp_path: Path
     sd = fit.std["velocity_filter"]
     assert 0 < sd < 0.5
     assert abs(fit.values["velocity_filter"] - 8.0) <= 3 * sd
+
+
+def test_run_reads_the_config_the_twin_writes(tmp_path: Path) -> None:
+    """``kneesea run --config``: the simulated actuator of the run is the configured one — a
+    drive limited to 0.5 A cannot give the 6 N m sine its 2.4 A (lock-step, simulated clock)."""
+    from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
+    from kneesea.runtime import read_log
+
+    cfg = tmp_path / "weak.toml"
+    cfg.write_text("[sea.drive]\ncontinuous_current_a = 0.5\npeak_current_a = 0.5\n")
+    log = tmp_path / "log"
+    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=6.0, log=log, config=cfg)
+    execute_run(opts, lock_step=True, echo=lambda _: None)
+    current = read_log(log)["current_a"].to_numpy()
+    assert np.nanmax(np.abs(current)) <= 0.5 + 1e-6
+    assert np.nanmax(np.abs(current)) > 0.45  # it is at the limit, not idle

@@ -126,6 +126,9 @@ class RunOptions:
     """Where the EPOS driver sends the SYNC (canopen and sim backends); pipelined: the same
     one-period sample-to-actuation delay, without the round trip in the cycle
     (docs/canopen.md, "Cycle modes")."""
+    config: Path | None = None
+    """TOML of overrides of the experiment configuration (e.g. ``kneesea calibrate --out``):
+    the simulated actuator (drive limits, gear) and the loop's delay (sim backend)."""
 
     def __post_init__(self) -> None:
         from kneesea.app import options as K
@@ -446,6 +449,13 @@ def execute_run(
 
     sea = paper_sea(sea_spring)
     lp = dataclasses.replace(paper_control_loop(opts.variant), rate_hz=opts.rate_hz)
+    if opts.config is not None:  # a TOML of overrides, e.g. from `kneesea calibrate --out`
+        from kneesea.experiments.config import ExperimentConfig, apply_overrides
+        from kneesea.experiments.presets import overrides_file
+
+        overridden = apply_overrides(ExperimentConfig(), overrides_file(opts.config))
+        sea = overridden.sea_with(sea_spring)
+        lp = dataclasses.replace(overridden.loop, velocity_unit=opts.variant, rate_hz=opts.rate_hz)
     torque_loop, design_name = make_torque_loop(
         spring=sea_spring, rate_hz=opts.rate_hz, variant=opts.variant, design_file=opts.design
     )
@@ -464,6 +474,7 @@ def execute_run(
 
             session = open_sim_process_session(
                 spring=sea_spring,
+                sea=sea,
                 loop=lp,
                 human_stiffness_nm_per_rad=opts.human_stiffness_nm_per_rad,
                 cycle_s=opts.cycle_s,

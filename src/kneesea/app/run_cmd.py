@@ -86,6 +86,13 @@ def _run(
     spring: Annotated[
         int, typer.Option(help="paper spring 1, 2 or 3", callback=K.PAPER_SPRING.callback)
     ] = 3,
+    config: Annotated[
+        Path | None,
+        typer.Option(
+            help="TOML of overrides (e.g. kneesea calibrate --out): the simulated actuator and "
+            "the loop's delay"
+        ),
+    ] = None,
     variant: Annotated[
         str, typer.Option(help="as-designed or as-built (rad/s read as rpm)")
     ] = "as-designed",
@@ -195,6 +202,7 @@ def _run(
             sim_process=sim_process,
             stall_cycles=stall_cycles,
             cycle_mode=K.choose(CycleMode, "--cycle-mode", cycle_mode),
+            config=config,
         )
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None

@@ -26,7 +26,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from kneesea.hardware.config import CycleMode
-from kneesea.model.params import ControlLoopParams, LegParams
+from kneesea.model.params import ControlLoopParams, LegParams, SEAParams
 from kneesea.rig.session import SimSession, drive_config
 from kneesea.sim.walk import Walk
 
@@ -47,6 +47,8 @@ class NodeProcessSpec:
     seed: int | None
     realtime_priority: int | None = None
     """``SCHED_FIFO`` priority of the node's threads (None: ordinary scheduling)."""
+    sea: SEAParams | None = None
+    """The simulated actuator (None: the paper's with ``spring``), e.g. from ``--config``."""
 
 
 def _exit_with_parent() -> None:  # pragma: no cover - child
@@ -77,7 +79,7 @@ def _child(conn: Connection, spec: NodeProcessSpec) -> None:  # pragma: no cover
     from kneesea.sim.loads import HumanLeg, HumanParams
     from kneesea.sim.plant import OrthosisPlant
 
-    sea = paper_sea(spec.spring)
+    sea = spec.sea if spec.sea is not None else paper_sea(spec.spring)
     leg = LegParams.from_anthropometry(70.0, 1.75)
     walk = Walk(leg, spec.cycle_s)
     load = HumanLeg(
@@ -242,6 +244,7 @@ def open_sim_process_session(
     start_timeout_s: float = 180.0,
     cycle_mode: CycleMode = CycleMode.WAIT_FOR_FEEDBACK,
     realtime_priority: int | None = None,
+    sea: SEAParams | None = None,
 ) -> SimSession:
     """Plant and simulated EPOS in a child process; the driver here, connected (disabled).
 
@@ -267,6 +270,7 @@ def open_sim_process_session(
         port,
         seed,
         realtime_priority,
+        sea,
     )
     ctx = multiprocessing.get_context("spawn")
     parent, child = ctx.Pipe()
