@@ -304,7 +304,10 @@ def _print_table(report: dict[str, Any]) -> None:
     for key, value in report.items():
         if key in ("notes", "name"):
             continue
-        text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        if isinstance(value, dict):  # a four-input controller's gains
+            text = ", ".join(f"{k} = {v:.6g}" for k, v in value.items())
+        else:
+            text = f"{value:.6g}" if isinstance(value, float) else str(value)
         table.add_row(key, text)
     console = output_console()
     console.print(table)
