@@ -14,9 +14,13 @@ from kneesea.app.cli import build_app
 from kneesea.app.reproduce_cmd import parse_set
 from kneesea.experiments.registry import RESULTS
 
-# The ids that ``reproduce --quick`` legitimately leaves without a number, with the reason the
-# report gives (any one of the listed phrases). The quick records are short, so:
-_INCOHERENT = ("whose coherence is below",)  # the 3 dB crossing lies in bins of low coherence
+# The ids that ``reproduce --quick --engine kernel`` (the run below) legitimately leaves without
+# a number, with the reason the report gives (any one of the listed phrases). The quick records
+# are short, so:
+_INCOHERENT = (  # the 3 dB crossing lies in bins of low coherence
+    "whose coherence is below",
+    "where the median coherence of the nearest bins is",
+)
 _BAND_EDGE = (  # k_v = 60 departs near or above the operator's 8 Hz band edge
     "up to the operator's 8 Hz band edge",
     "within the 95 % random error of |H| up to the last usable bin",
@@ -35,6 +39,9 @@ NOT_DETERMINED_QUICK: dict[str, tuple[str, ...]] = {
         for n in (1, 2, 3)
         for v in ("as_designed", "as_built")
     },
+    # b_v = 15 as built, spring 2: the current limit is reached in 22 % of the samples and two
+    # bins at the crossing fall below the coherence limit.
+    "damping_bandwidth.spring2.bv15.as_built": _INCOHERENT,
 }
 
 
@@ -49,7 +56,7 @@ TORQUE_COLUMNS = ("--input", "torque_setpoint_nm", "--output", "torque_measured_
 
 def test_the_not_determined_list_names_registry_ids() -> None:
     assert set(NOT_DETERMINED_QUICK) <= {s.id for s in RESULTS}
-    assert len(NOT_DETERMINED_QUICK) == 15
+    assert len(NOT_DETERMINED_QUICK) == 16
 
 
 @pytest.mark.slow
