@@ -69,3 +69,25 @@ def test_granted_every_thread_runs_fifo_inside_and_ordinary_after():
     assert seen == [os.SCHED_FIFO]  # a thread started inside inherits the policy
     assert _policy() == before
     assert resource.getrlimit(resource.RLIMIT_RTTIME) == limits
+
+
+@linux
+def test_the_telemetry_writer_runs_below_the_loop():
+    """The bulk-work thread gets the background priority: at equal SCHED_FIFO priority it
+    would keep the CAN receive thread off the CPU for its whole Parquet part."""
+    go = threading.Event()
+    seen: list[int] = []
+
+    def writer() -> None:
+        go.wait()
+        seen.append(os.sched_getparam(0).sched_priority)
+
+    t = threading.Thread(target=writer, name="kneesea-telemetry")
+    t.start()
+    with realtime(20) as status:
+        go.set()
+        t.join()
+        if not status.granted:
+            pytest.skip(f"this machine refuses SCHED_FIFO: {status.reason}")
+        assert _policy() == (os.SCHED_FIFO, 20)
+    assert seen == [rt.BACKGROUND_PRIORITY]

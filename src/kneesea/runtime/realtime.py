@@ -36,7 +36,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 
-__all__ = ["DEFAULT_PRIORITY", "NODE_PRIORITY", "RT_CPU_BUDGET_S", "RealtimeStatus", "realtime"]
+__all__ = [
+    "BACKGROUND_PRIORITY",
+    "BACKGROUND_THREADS",
+    "DEFAULT_PRIORITY",
+    "NODE_PRIORITY",
+    "RT_CPU_BUDGET_S",
+    "RealtimeStatus",
+    "realtime",
+]
 
 DEFAULT_PRIORITY = 20
 """``SCHED_FIFO`` priority of the control loop (1–99): above every ordinary task, below the
@@ -45,6 +53,16 @@ kernel's threaded interrupt handlers (50 by default), which carry the CAN frames
 NODE_PRIORITY = DEFAULT_PRIORITY + 1
 """Priority of a simulated drive's process on the same machine: it answers first, as the
 drive's own processor would."""
+
+BACKGROUND_PRIORITY = 10
+"""Priority of the threads that do bulk work for the loop (the telemetry writer): above
+every ordinary task (so that one holding the interpreter lock is not preempted by them),
+below the loop's threads. At equal ``SCHED_FIFO`` priority a thread runs until it blocks:
+the writer's 10 ms of Parquet work per part then kept the CAN receive thread off the CPU,
+and the cycle waited for its feedback."""
+
+BACKGROUND_THREADS = frozenset({"kneesea-telemetry"})
+"""Names of the threads :func:`realtime` runs at :data:`BACKGROUND_PRIORITY`."""
 
 RT_CPU_BUDGET_S = 0.5
 """``RLIMIT_RTTIME`` soft limit (s): CPU time a real-time thread may use without blocking, a
@@ -89,10 +107,15 @@ def _thread_ids() -> list[int]:
 
 
 def _set_all(policy: int, priority: int) -> int:
-    """Set every thread of the process; the number switched. Raises OSError on the first."""
-    param = os.sched_param(priority)
+    """Set every thread of the process; the number switched. Raises OSError on the first.
+
+    Under ``SCHED_FIFO`` the threads named in :data:`BACKGROUND_THREADS` get
+    :data:`BACKGROUND_PRIORITY` (when it is lower than ``priority``)."""
+    background = {t.native_id for t in threading.enumerate() if t.name in BACKGROUND_THREADS}
     count = 0
     for tid in _thread_ids():
+        low = policy == os.SCHED_FIFO and tid in background and priority > BACKGROUND_PRIORITY
+        param = os.sched_param(BACKGROUND_PRIORITY if low else priority)
         try:
             os.sched_setscheduler(tid, policy, param)
         except ProcessLookupError:  # the thread ended meanwhile
