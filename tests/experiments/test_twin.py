@@ -134,3 +134,63 @@ def test_unknown_parameter_and_unreplayable_mode_are_refused(
         df.to_parquet(part)
     with pytest.raises(RecordingSetError, match="must be one mode of torque"):
         read_sessions(bad)
+
+
+def test_an_impedance_session_recovers_the_hidden_velocity_filter(tmp_path: Path) -> None:
+    """An operator moves the output (angles on whole encoder counts, so the log's encoder
+    angle is the angle that moved it); k_v = 30, b_v = 10: the filter of θ̇ shows."""
+    import math
+
+    from kneesea.identification import RandomSpec
+
+    res = 2 * math.pi / 2000
+    a = (
+        RandomSpec(
+            rms=0.05,
+            max_frequency_hz=3.0,
+            min_frequency_hz=0.1,
+            duration_s=10.0,
+            seed=3,
+            filter_order=1,
+        )
+        .samples(200.0)
+        .values
+    )
+    angle = np.round(a / res) * res
+    zeros = np.zeros(len(angle))
+    like = Session(
+        "imp",
+        SessionKind.IMPEDANCE,
+        200.0,
+        3,
+        LoopVariant.AS_BUILT,
+        zeros,
+        zeros,
+        angle,
+        30.0,
+        10.0,
+    )
+    hidden = apply_unpublished(ExperimentConfig(), {"velocity_filter": 8.0})
+    write_recording(tmp_path / "imp", simulate_session(like, hidden), like, noise_nm=NOISE_NM)
+    (session,) = read_sessions(tmp_path)
+    assert session.kind is SessionKind.IMPEDANCE and session.damping_nm_s_per_rad == 10.0
+    fit = fit_twin([session], parameters=("velocity_filter",), delays=None)
+    sd = fit.std["velocity_filter"]
+    assert 0 < sd < 0.5
+    assert abs(fit.values["velocity_filter"] - 8.0) <= 3 * sd
+
+
+def test_run_reads_the_config_the_twin_writes(tmp_path: Path) -> None:
+    """``kneesea run --config``: the simulated actuator of the run is the configured one — a
+    drive limited to 0.5 A cannot give the 6 N m sine its 2.4 A (lock-step, simulated clock)."""
+    from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
+    from kneesea.runtime import read_log
+
+    cfg = tmp_path / "weak.toml"
+    cfg.write_text("[sea.drive]\ncontinuous_current_a = 0.5\npeak_current_a = 0.5\n")
+    log = tmp_path / "log"
+    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=6.0, log=log, config=cfg)
+    execute_run(opts, lock_step=True, echo=lambda _: None)
+    current = read_log(log)["current_a"].to_numpy()
+    assert np.nanmax(np.abs(current)) <= 0.5 + 1e-6
+    assert np.nanmax(np.abs(current)) > 0.45  # it is at the limit, not idle

@@ -6,6 +6,7 @@ Examples (shell)::
     kneesea synth --spring 3 --design paper          # the paper's design, rad/s converted
     kneesea synth --spring 1 --variant as-built --json
     kneesea synth --spring 2 --design sampled --out k2.json --plots figs/
+    kneesea synth --spring 3 --design dob --rate 1000 --out dob.json   # four-input (DOB)
 """
 
 from __future__ import annotations
@@ -32,6 +33,12 @@ class DesignChoice(enum.StrEnum):
     PAPER = "paper"
     SAMPLED = "sampled"
     PI = "pi"
+    DOB = "dob"
+    CASCADE = "cascade"
+
+
+FOUR_INPUT_DESIGNS = frozenset({DesignChoice.DOB, DesignChoice.CASCADE})
+"""``--design`` values that make a four-input controller (contract 1), saved as version 2."""
 
 
 class VariantChoice(enum.StrEnum):
@@ -70,6 +77,8 @@ def synth_report(
     v = VelocityUnitReading(variant.value)
     base = paper_control_loop(v) if loop_params is None else loop_params  # --config (delay)
     loop = dataclasses.replace(base, velocity_unit=v, rate_hz=rate_hz)
+    if design in FOUR_INPUT_DESIGNS:
+        return _four_input_report(spring, design, loop)
     if design is DesignChoice.VARIANT:
         d = variant_design(spring, v, loop=loop)
     elif design is DesignChoice.PAPER:
@@ -133,6 +142,50 @@ def synth_report(
     return report, d
 
 
+def _four_input_report(spring: int, design: DesignChoice, loop: Any) -> tuple[dict[str, Any], Any]:
+    """The report of a DOB or cascade controller tuned by its rule for ``loop``.
+
+    Raises
+    ------
+    kneesea.synthesis.SynthesisError
+        If the rule finds no gains whose sampled loop (delay, unit reading) meets the margins.
+    """
+    from kneesea.synthesis.analysis import PAPER_MEASURED_BANDWIDTH_HZ
+    from kneesea.synthesis.controllers import require_stable, tune_cascade, tune_dob
+
+    tune = tune_dob if design is DesignChoice.DOB else tune_cascade
+    tc = tune(spring, loop=loop)
+    samp = require_stable(tc)  # the tuners accept only stable loops; the gate says so once more
+    notes: dict[str, str] = {
+        "gamma": "null: a four-input controller tuned by a rule has no H-infinity level",
+        "bandwidth_hz_continuous": "null: the controller exists only at its sample time",
+    }
+    if samp.bandwidth_hz is None:
+        notes["bandwidth_hz_sampled"] = "null: |T| stays above -3 dB up to the Nyquist frequency"
+    if samp.gain_margin_db is None:
+        notes["gain_margin_db"] = "null: the loop never crosses the negative real axis"
+    report: dict[str, Any] = {
+        "design": design.value,
+        "name": tc.name,
+        "spring": spring,
+        "rate_hz": loop.rate_hz,
+        "variant": loop.velocity_unit.value,
+        "designed_for_variant": loop.velocity_unit.value,
+        "rule": tc.rule,
+        "gains": dict(tc.gains),
+        "order": tc.controller.n_states,
+        "stable_sampled": samp.stable,
+        "max_pole_magnitude_sampled": samp.max_pole_magnitude,
+        "bandwidth_hz_sampled": _num(samp.bandwidth_hz),
+        "gain_margin_db": _num(samp.gain_margin_db),
+        "phase_margin_deg": _num(samp.phase_margin_deg),
+        "peak_sensitivity_db_sampled": _num(samp.peak_sensitivity_db),
+        "paper_measured_bandwidth_hz": PAPER_MEASURED_BANDWIDTH_HZ.get(spring),
+        "notes": notes,
+    }
+    return report, tc
+
+
 def register(app: typer.Typer) -> None:
     """Add ``synth`` to the application."""
 
@@ -155,8 +208,10 @@ def register(app: typer.Typer) -> None:
                 help="variant: the controller of --variant, as kneesea run and reproduce run "
                 "it (as-built: the paper's design; as-designed: the sampled one); paper: "
                 "continuous H-infinity of section 4.3; sampled: H-infinity on the sampled loop; "
-                "pi: PI baseline with the same sampled margins. sampled and pi are designed for "
-                "the drive of --variant.",
+                "pi: PI baseline with the same sampled margins; dob: disturbance-observer "
+                "torque control; cascade: velocity-sourced cascade (dob and cascade are "
+                "four-input controllers, tuned by their rules at --rate). sampled, pi, dob and "
+                "cascade are designed for the drive of --variant.",
             ),
         ] = DesignChoice.VARIANT,
         variant: Annotated[
@@ -188,6 +243,13 @@ def register(app: typer.Typer) -> None:
         from kneesea.model.files import dumps_json
         from kneesea.synthesis import SynthesisError, save_design
 
+        if plots is not None and design in FOUR_INPUT_DESIGNS:
+            typer.echo(
+                f"error: kneesea synth: --plots: not available for --design {design.value} "
+                "(its figures are in kneesea compare)",
+                err=True,
+            )
+            raise typer.Exit(2)
         loop_params = None
         if config is not None:
             from kneesea.experiments.config import ExperimentConfig, apply_overrides
@@ -242,7 +304,10 @@ def _print_table(report: dict[str, Any]) -> None:
     for key, value in report.items():
         if key in ("notes", "name"):
             continue
-        text = f"{value:.6g}" if isinstance(value, float) else str(value)
+        if isinstance(value, dict):  # a four-input controller's gains
+            text = ", ".join(f"{k} = {v:.6g}" for k, v in value.items())
+        else:
+            text = f"{value:.6g}" if isinstance(value, float) else str(value)
         table.add_row(key, text)
     console = output_console()
     console.print(table)
