@@ -130,7 +130,7 @@ def test_unknown_parameter_and_unreplayable_mode_are_refused(
     shutil.copytree(recordings / "chirp", bad)
     for part in bad.glob("part-*.parquet"):
         df = pd.read_parquet(part)
-        df["mode"] = "position"
+        df["mode"] = "trajectory"
         df.to_parquet(part)
     with pytest.raises(RecordingSetError, match="must be one mode of torque"):
         read_sessions(bad)

@@ -18,9 +18,9 @@ from kneesea.runtime import (
     ConstantTorque,
     ImpedanceMode,
     ModeInput,
-    PositionMode,
     SineTorque,
     TorqueMode,
+    TrajectoryMode,
     VariableImpedanceMode,
     ZeroTorqueMode,
 )
@@ -121,7 +121,7 @@ def test_torque_and_position_modes():
     st = sine.initial_state(inp(10.0))
     _, out = sine.step(st, inp(12.5))  # a quarter period after entry
     assert out.command.value == pytest.approx(6.0)
-    pos = PositionMode(HoldTrajectory(0.5))
+    pos = TrajectoryMode(HoldTrajectory(0.5))
     _, out = pos.step(None, inp(0.0, theta=0.45, omega=0.1))
     assert out.command.value == pytest.approx(200 * 0.05 + 2.0 * (0.0 - 0.1))
 

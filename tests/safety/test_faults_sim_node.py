@@ -19,10 +19,10 @@ from kneesea.app.run_backend import inject
 from kneesea.hal.epos.state_machine import DeviceState
 from kneesea.runtime import (
     ImpedanceMode,
-    PositionMode,
     RuntimeFault,
     SineTorque,
     TorqueMode,
+    TrajectoryMode,
     VariableImpedanceMode,
     ZeroTorqueMode,
 )
@@ -133,7 +133,7 @@ def test_every_mode_over_canopen_after_the_calibration_with_bumpless_switches():
         TorqueMode(SineTorque(3.0, 0.5)),
         ImpedanceMode(ImpedanceLaw(stiffness_nm_per_rad=20.0, damping_nm_s_per_rad=0.0), traj),
         VariableImpedanceMode(ImpedanceSchedule(), traj, KneeAnglePhaseDetector()),
-        PositionMode(traj),
+        TrajectoryMode(traj),
     ]
     t_cal = 2.5
     for i, m in enumerate(modes):
@@ -155,7 +155,7 @@ def test_every_mode_over_canopen_after_the_calibration_with_bumpless_switches():
         "torque",
         "impedance",
         "variable-impedance",
-        "position",
+        "trajectory",
     ]
     sp = df.torque_setpoint_nm.to_numpy()
     ok = ~np.isnan(sp)
@@ -175,7 +175,7 @@ def test_every_mode_over_canopen_after_the_calibration_with_bumpless_switches():
     assert vi[vi.phase == "stance"].stiffness_nm_per_rad.max() == 100.0
     assert vi[vi.phase == "swing"].stiffness_nm_per_rad.min() == 25.0
     # Position: the stiff impedance tracks closer than the 20 N m/rad one.
-    pos = df[(df["mode"] == "position") & (df.blend_weight == 1.0)]
+    pos = df[(df["mode"] == "trajectory") & (df.blend_weight == 1.0)]
     e_pos = np.abs(pos.desired_angle_rad - pos.knee_angle_rad).mean()
     e_imp = np.abs(imp.desired_angle_rad - imp.knee_angle_rad).mean()
     assert e_pos < e_imp

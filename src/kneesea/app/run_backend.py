@@ -84,7 +84,7 @@ class ModeChoice(enum.StrEnum):
     TORQUE = "torque"
     IMPEDANCE = "impedance"
     VARIABLE_IMPEDANCE = "variable-impedance"
-    POSITION = "position"
+    TRAJECTORY = "trajectory"
 
 
 class PhaseSource(enum.StrEnum):
@@ -193,7 +193,7 @@ MODE_PARAMETERS: dict[ModeChoice, tuple[str, ...]] = {
         "damping",
         "phase-source",
     ),
-    ModeChoice.POSITION: ("stiffness", "damping"),
+    ModeChoice.TRAJECTORY: ("stiffness", "damping"),
 }
 """The options of ``kneesea run`` that set each mode's parameters (without the ``--``)."""
 
@@ -341,9 +341,9 @@ def build_mode(opts: RunOptions, trajectory: Any) -> Any:
     from kneesea.runtime import (
         ConstantTorque,
         ImpedanceMode,
-        PositionMode,
         SineTorque,
         TorqueMode,
+        TrajectoryMode,
         VariableImpedanceMode,
         ZeroTorqueMode,
     )
@@ -360,10 +360,10 @@ def build_mode(opts: RunOptions, trajectory: Any) -> Any:
         k = 20.0 if opts.stiffness_nm_per_rad is None else opts.stiffness_nm_per_rad
         law = ImpedanceLaw(stiffness_nm_per_rad=k, damping_nm_s_per_rad=damping)
         return ImpedanceMode(law, trajectory)
-    if m is ModeChoice.POSITION:
+    if m is ModeChoice.TRAJECTORY:
         k = 200.0 if opts.stiffness_nm_per_rad is None else opts.stiffness_nm_per_rad
         law = ImpedanceLaw(stiffness_nm_per_rad=k, damping_nm_s_per_rad=damping or 2.0)
-        return PositionMode(trajectory, law)
+        return TrajectoryMode(trajectory, law)
     schedule = ImpedanceSchedule(
         stance=ImpedanceLaw(
             stiffness_nm_per_rad=opts.stance_stiffness_nm_per_rad, damping_nm_s_per_rad=damping

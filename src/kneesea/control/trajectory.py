@@ -1,4 +1,4 @@
-"""Desired knee trajectories θ_d(t), θ̇_d(t) for the impedance and position modes.
+"""Desired knee trajectories θ_d(t), θ̇_d(t) for the impedance and trajectory modes.
 
 A :class:`Trajectory` maps time (s) to a :class:`TrajectoryPoint`. :func:`normal_gait` is the
 knee flexion of a normal gait cycle as a 6-harmonic Fourier series; its coefficients are the

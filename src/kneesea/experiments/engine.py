@@ -223,8 +223,8 @@ class WheelPositionMode:
 
     @property
     def kind(self) -> ModeKind:
-        """:attr:`ModeKind.POSITION`."""
-        return ModeKind.POSITION
+        """:attr:`ModeKind.WHEEL_POSITION`."""
+        return ModeKind.WHEEL_POSITION
 
     def initial_state(self, inp: ModeInput) -> None:
         """No state."""
@@ -326,7 +326,7 @@ def _mode_of(sc: Scenario, n: int) -> tuple[Mode, TorqueLoop]:
 
 
 def _position_loop(sc: Scenario, p: MotorPositionControl) -> TorqueLoop:
-    """The torque loop the runtime holds while the position mode runs: only its estimator
+    """The torque loop the runtime holds while the wheel-position mode runs: only its estimator
     is used (for the measured-torque column)."""
     from kneesea.sim.baseline import pi_torque_loop
 

@@ -116,7 +116,7 @@ LEG_MASS_KG = Range(0.0, 30.0, low_open=True, why="shank and foot of a 300 kg pe
 LEG_COM_DISTANCE_M = Range(0.0, 1.0, low_open=True, why="shank of a 2.5 m person: 0.62 m")
 LEG_INERTIA_KG_M2 = Range(0.0, 10.0, low_open=True, why="a 300 kg, 2.5 m person: 2.8 kg m²")
 KNEE_DAMPING_NM_S_PER_RAD = Range(0.0, 100.0, why="7 × the paper's largest b_v of 15")
-KNEE_STIFFNESS_NM_PER_RAD = Range(0.0, 1000.0, why="5 × the position mode's 200 N m/rad")
+KNEE_STIFFNESS_NM_PER_RAD = Range(0.0, 1000.0, why="5 × the trajectory mode's 200 N m/rad")
 KNEE_ANGLE_RAD = Range(-math.pi, math.pi, why="one turn of the knee axis")
 
 # Requirements and selection (sections 2-3)

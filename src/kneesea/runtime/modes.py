@@ -11,7 +11,7 @@ zero-torque            τ_d = 0: the orthosis follows the leg (section 5.1, "tra
 torque                 τ_d = a profile of time (constant, or the paper's 6 N m, 0.1 Hz sine)
 impedance              eq. (17): τ_d = k_v (θ_d − θ) + b_v (θ̇_d − θ̂̇) along a trajectory
 variable-impedance     eq. (17) with (k_v, b_v) scheduled on the detected gait phase
-position               eq. (17) with a high stiffness and damping: trajectory tracking through
+trajectory             eq. (17) with a high stiffness and damping: trajectory tracking through
                        the torque loop (chosen over a dedicated position loop so that the
                        torque limit, the slew limit and the spring's compliance still protect
                        the leg)
@@ -51,10 +51,10 @@ __all__ = [
     "ModeInput",
     "ModeKind",
     "ModeOutput",
-    "PositionMode",
     "SineTorque",
     "TorqueMode",
     "TorqueProfile",
+    "TrajectoryMode",
     "VariableImpedanceMode",
     "VariableImpedanceState",
     "ZeroTorqueMode",
@@ -72,7 +72,10 @@ class ModeKind(enum.Enum):
     TORQUE = "torque"
     IMPEDANCE = "impedance"
     VARIABLE_IMPEDANCE = "variable-impedance"
-    POSITION = "position"
+    TRAJECTORY = "trajectory"
+    """Knee trajectory tracking as a stiff impedance (eq. 17 through the torque loop)."""
+    WHEEL_POSITION = "wheel-position"
+    """The worm-wheel position P loop of section 3.1 (output held): the kernel's position program."""
 
     @property
     def requires_calibration(self) -> bool:
@@ -278,24 +281,24 @@ class ImpedanceMode:
         return None, _impedance(self.law, self.trajectory, inp)
 
 
-def _position_law() -> ImpedanceLaw:
+def _trajectory_law() -> ImpedanceLaw:
     return ImpedanceLaw(stiffness_nm_per_rad=200.0, damping_nm_s_per_rad=2.0)
 
 
 @dataclass(frozen=True)
-class PositionMode:
+class TrajectoryMode:
     """Trajectory tracking as a stiff impedance [200 N m/rad, 2 N m s/rad] (see module doc).
 
     With 200 N m/rad the 15 N m torque limit is reached at 4.3° of tracking error.
     """
 
     trajectory: Trajectory
-    law: ImpedanceLaw = field(default_factory=_position_law)
+    law: ImpedanceLaw = field(default_factory=_trajectory_law)
 
     @property
     def kind(self) -> ModeKind:
-        """:attr:`ModeKind.POSITION`."""
-        return ModeKind.POSITION
+        """:attr:`ModeKind.TRAJECTORY`."""
+        return ModeKind.TRAJECTORY
 
     def initial_state(self, inp: ModeInput) -> None:
         """No state."""

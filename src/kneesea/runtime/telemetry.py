@@ -111,7 +111,7 @@ COLUMNS: tuple[Column, ...] = (
     _f("torque_measured_nm", "N m", "torque estimate from the deflection"),
     _f("torque_filtered_nm", "N m", "after the torque loop's low-pass"),
     _f("motor_velocity_cmd_rad_s", "rad/s", "motor-velocity set-point sent (NaN: none sent)"),
-    _f("desired_angle_rad", "rad", "θ_d of impedance/position modes"),
+    _f("desired_angle_rad", "rad", "θ_d of impedance/trajectory modes"),
     _f("desired_velocity_rad_s", "rad/s", "θ̇_d"),
     _f("stiffness_nm_per_rad", "N m/rad", "k_v in use"),
     _f("damping_nm_s_per_rad", "N m s/rad", "b_v in use"),

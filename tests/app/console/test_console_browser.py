@@ -87,7 +87,7 @@ def test_live_console_plots_switches_refuses_and_stops(tmp_path):
 
         # A command with a wrong token is refused by the server, and nothing changes.
         page.fill("#token", "not-the-token")
-        page.select_option("#mode-select", "position")
+        page.select_option("#mode-select", "trajectory")
         _click(page, "#mode-switch")
         ans = _answer(page, "mode")
         assert ans["status"] == 401 and "token" in ans["error"]
