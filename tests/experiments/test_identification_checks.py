@@ -126,6 +126,18 @@ def _without_sources(d: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in d.items() if k != "sources"}
 
 
+def _assert_same_record(got: dict[str, Any], want: dict[str, Any], rel: float) -> None:
+    """The same settings exactly, the same numbers to ``rel``."""
+    got, want = _without_sources(got), _without_sources(want)
+    assert got.keys() == want.keys()
+    for key, w in want.items():
+        g = got[key]
+        if isinstance(w, float) or (isinstance(w, list) and w and isinstance(w[0], float)):
+            assert g == pytest.approx(w, rel=rel), key
+        else:
+            assert g == w, key
+
+
 def test_identify_with_default_options_agrees_with_results_json(
     torque: TaskOutcome, tmp_path: Path
 ) -> None:
@@ -145,7 +157,10 @@ def test_identify_with_default_options_agrees_with_results_json(
     lo, hi = rec.identification.interval
     assert lo <= got["bandwidth_hz"] <= hi
     assert got["interval_hz"][0] <= rec.kneesea <= got["interval_hz"][1]
-    assert _without_sources(got["record"]) == _without_sources(rec.identification.to_dict())
+    # reproduce stores its raw data compact (float32, torques rounded to 11 mantissa bits:
+    # docs/experiments.md), so the file's estimate differs from the in-memory one by that
+    # rounding (about 1e-5 relative here); the settings are the same exactly.
+    _assert_same_record(got["record"], rec.identification.to_dict(), rel=1e-4)
     # ... and the human-readable record names the settings, value, interval and coherence.
     r = CliRunner().invoke(
         build_app(),
