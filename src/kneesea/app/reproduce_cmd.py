@@ -123,7 +123,6 @@ def reproduce(
     t0 = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
     data_dir = out_dir / "data"
-    data_dir.mkdir(exist_ok=True)
     design_dir = out_dir / "designs"
     design_dir.mkdir(exist_ok=True)
     all_tasks = list(tasks_for_prefixes(only) if only else tasks())
@@ -148,9 +147,7 @@ def reproduce(
         )
         bar.update(job, description="running experiments")
         rep = bar.add_task("writing the report", total=3)
-        for o in outcomes:
-            for run in o.runs:
-                run.write(data_dir, data_format)
+        _write_data_atomically(outcomes, data_dir, data_format)
         bar.update(rep, advance=1)
         records = records_from_outcomes(outcomes)
         check_complete(records)
@@ -350,3 +347,29 @@ def register(app: typer.Typer) -> None:
         typer.echo(
             f"wrote {out / 'index.html'} and {out / 'results.json'} in {summary.seconds:.0f} s"
         )
+
+
+def _write_data_atomically(outcomes: Sequence[Any], data_dir: Path, data_format: str) -> None:
+    """Write every run's raw data into a new directory beside ``data_dir``, then swap it in.
+
+    A run that fails to write (a full disk, an interrupt) leaves the previous ``data/`` whole:
+    the new data replaces it only when all of it is written (two renames in one directory).
+    """
+    import shutil
+    import tempfile
+
+    fresh = Path(tempfile.mkdtemp(prefix=".data-new-", dir=data_dir.parent))
+    try:
+        for o in outcomes:
+            for run in o.runs:
+                run.write(fresh, data_format)
+    except BaseException:
+        shutil.rmtree(fresh, ignore_errors=True)
+        raise
+    old = None
+    if data_dir.exists():
+        old = Path(tempfile.mkdtemp(prefix=".data-old-", dir=data_dir.parent))
+        data_dir.rename(old / "data")
+    fresh.rename(data_dir)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
