@@ -518,9 +518,8 @@ def execute_run(
         cfg = RuntimeConfig(
             rate_hz=opts.rate_hz,
             sensors=SensorModel.from_sea(sea),
-            limits=SafetyLimits(
-                stall_missed_cycles=opts.stall_cycles,
-                velocity_command_gain=opts.variant.loop_gain,
+            limits=SafetyLimits(stall_missed_cycles=opts.stall_cycles).for_command_gain(
+                opts.variant.loop_gain
             ),
         )
         config = {"options": opts.as_dict(), "runtime": cfg.as_dict(), "design": design_name}

@@ -28,7 +28,6 @@ centre, what the calibration of section 3.1 finds) and no blend, as the kernel d
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 from collections import Counter
 from dataclasses import dataclass, field
@@ -547,24 +546,9 @@ def _human(sc: Scenario, truth: FloatArray, m: int) -> tuple[FloatArray, FloatAr
 
 
 def supervisor_limits(limits: SafetyLimits, loop: ControlLoopParams) -> SafetyLimits:
-    """``limits`` for a loop with ``loop``'s velocity-unit reading.
-
-    With the as-built reading (the drive takes the rad/s number as rpm) the motor turns at
-    ``loop_gain`` × the command. The supervisor's rules that compare a command with the
-    motor are physical: ``velocity_command_gain`` is set to the unit gain (the
-    drive-not-following rule applies it, as ``kneesea run`` sets it), and the two limits the
-    supervisor compares with the raw command — the motor-velocity limit and the travel a
-    command must make for the frozen-encoder rule — are divided by it (physically unchanged).
-    """
-    gain = loop.velocity_unit.loop_gain
-    if gain == 1.0:
-        return limits
-    return dataclasses.replace(
-        limits,
-        velocity_command_gain=gain,
-        max_motor_velocity_rad_s=limits.max_motor_velocity_rad_s / gain,
-        frozen_min_expected_motor_travel_rad=limits.frozen_min_expected_motor_travel_rad / gain,
-    )
+    """``limits`` for a loop with ``loop``'s velocity-unit reading
+    (:meth:`~kneesea.safety.SafetyLimits.for_command_gain`, the rule ``kneesea run`` uses)."""
+    return limits.for_command_gain(loop.velocity_unit.loop_gain)
 
 
 def run_scenario(

@@ -17,6 +17,7 @@ kneesea.model.validation.ParameterError: SafetyLimits.torque_limit_nm = nan is n
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -193,6 +194,31 @@ class SafetyLimits(Validated):
     drivetrain: DrivetrainBounds = field(
         default_factory=paper_drivetrain, metadata={"doc": "current/torque consistency"}
     )
+
+    def for_command_gain(self, gain: float) -> SafetyLimits:
+        """These limits for a drive that turns the motor at ``gain`` × the command (-).
+
+        With the as-built reading (the drive takes the rad/s number as rpm) the motor turns at
+        the unit gain × the command. The rules that compare a command with the motor are
+        physical: ``velocity_command_gain`` is set to ``gain`` (the drive-not-following rule
+        applies it), and the two limits compared with the raw command — the motor-velocity
+        limit and the travel a command must make for the frozen-encoder rule — are divided by
+        it, so they are physically unchanged. One rule for ``kneesea run`` and ``reproduce``.
+
+        >>> lim = SafetyLimits().for_command_gain(0.5)
+        >>> round(lim.max_motor_velocity_rad_s / SafetyLimits().max_motor_velocity_rad_s, 3)
+        2.0
+        """
+        if not (math.isfinite(gain) and gain > 0):
+            raise ParameterError(type(self).__name__, "gain", gain, "must be > 0")
+        if gain == 1.0:
+            return self
+        return dataclasses.replace(
+            self,
+            velocity_command_gain=gain,
+            max_motor_velocity_rad_s=self.max_motor_velocity_rad_s / gain,
+            frozen_min_expected_motor_travel_rad=self.frozen_min_expected_motor_travel_rad / gain,
+        )
 
     def frozen_output_detection_speed_rad_s(self, period_s: float) -> float:
         """Least true knee speed (rad/s) at which a frozen output encoder is sure to stop the
