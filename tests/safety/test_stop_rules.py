@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from feedback import DT, fb
 
 from kneesea.hal import DriveState
 from kneesea.model.validation import ParameterError
@@ -17,7 +18,6 @@ from kneesea.safety import (
     Command,
     CommandKind,
     Reason,
-    SafetyFeedback,
     SafetyLimits,
     Supervisor,
     Verdict,
@@ -26,24 +26,8 @@ from kneesea.safety import (
     initial_state,
 )
 
-DT = 0.005
 LIM = SafetyLimits()
 TORQUE0 = Command(CommandKind.TORQUE, 0.0)
-
-
-def fb(k: int, **kw: object) -> SafetyFeedback:
-    base: dict[str, object] = dict(
-        time_s=k * DT,
-        sample_time_s=k * DT,
-        period_s=DT,
-        drive_state=DriveState.ENABLED,
-        motor_angle_rad=0.0,
-        knee_angle_rad=math.radians(30.0),
-        deflection_rad=0.0,
-        current_a=0.0,
-    )
-    base.update(kw)
-    return SafetyFeedback(**base)  # type: ignore[arg-type]
 
 
 def velocity_run(measured: list[float], sent: list[float], limits: SafetyLimits = LIM):

@@ -6,6 +6,7 @@ import dataclasses
 import math
 
 import pytest
+from feedback import DT, fb
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,7 +16,6 @@ from kneesea.safety import (
     Command,
     CommandKind,
     Reason,
-    SafetyFeedback,
     SafetyLimits,
     Verdict,
     check,
@@ -24,25 +24,8 @@ from kneesea.safety import (
     restart,
 )
 
-DT = 0.005
 LIM = SafetyLimits()
 TORQUE0 = Command(CommandKind.TORQUE, 0.0)
-
-
-def fb(k: int, **kw) -> SafetyFeedback:
-    """Feedback of cycle k (fresh sample at k·DT), knee at 30° unless given."""
-    base = dict(
-        time_s=k * DT,
-        sample_time_s=k * DT,
-        period_s=DT,
-        drive_state=DriveState.ENABLED,
-        motor_angle_rad=0.0,
-        knee_angle_rad=math.radians(30.0),
-        deflection_rad=0.0,
-        current_a=0.0,
-    )
-    base.update(kw)
-    return SafetyFeedback(**base)
 
 
 def run(feedbacks, commands, state=None, limits=LIM, velocities=None):
