@@ -69,6 +69,7 @@ __all__ = [
     "Half",
     "NumberRow",
     "calibrate",
+    "calibrate_global",
     "half_of",
     "ids_of",
     "load_calibration",
@@ -531,3 +532,194 @@ def _clean(v: Any) -> float | None:
         return None
     f = float(v)
     return f if math.isfinite(f) else None
+
+
+def calibrate_global(
+    model: Model,
+    variant: LoopVariant,
+    *,
+    parameters: Sequence[str] = TRAINING_PARAMETERS,
+    delays: tuple[int, int] | None = (0, 2),
+    client: Any = None,
+    population: int = 2,
+    generations: int = 10,
+    tol: float = 0.02,
+    seed: int = 2015,
+    start: Mapping[str, float] | None = None,
+    full_model: Model | None = None,
+    settings: Mapping[str, Any] | None = None,
+    provenance: Mapping[str, Any] | None = None,
+) -> CalibrationResult:
+    """Fit ``parameters`` (and the delay) jointly to the training numbers by differential
+    evolution; evaluate both halves at the result.
+
+    The same cost as :func:`calibrate` (½ Σ of the training log residuals squared, a number
+    not determined counting :data:`MISSING_RESIDUAL`, plus the weak pull to the defaults), but
+    minimised globally: :func:`scipy.optimize.differential_evolution` over the unit cube of
+    the continuous parameters and the whole-number delay (``integrality``), every generation's
+    population run at once over ``client``. The training numbers are piecewise in the
+    parameters (a bandwidth jumps where a crossing moves or the coherence gate closes), which
+    is why a gradient fit stalls and a population method does not need one.
+
+    Convergence is SciPy's criterion, std(population costs) ≤ ``tol`` · |mean| (atol 0): the
+    population has collapsed onto one cost. The trace of every generation (best cost, mean,
+    spread) is in ``settings["trace"]``; ``settings["converged"]`` says whether the criterion
+    was met within ``generations``.
+
+    Parameters
+    ----------
+    model
+        Unpublished values → ``{id: value}`` of (at least) the training numbers.
+    variant
+        The loop variant whose numbers are fitted.
+    parameters
+        Names of the continuous unpublished parameters fitted.
+    delays
+        The admissible delay range (whole samples) fitted with them (``None``: not fitted).
+    client
+        A ``distributed.Client`` for each generation (``None``: in this process).
+    population
+        SciPy's ``popsize``: the population is ``population × (number of variables)``.
+    generations
+        Most generations after the initial population.
+    tol
+        Relative convergence tolerance of the population's costs.
+    seed
+        Seed of the initial Latin hypercube and of the mutations.
+    start
+        A point put into the initial population (e.g. a previous calibration), ``None``: none.
+    full_model
+        Computes both halves at the default and the fitted point (default: ``model``).
+
+    Examples
+    --------
+    >>> from kneesea.experiments.registry import result_spec
+    >>> def toy(v):  # training numbers ∝ efficiency; the paper's at 0.65
+    ...     ids = ids_of(Half.TRAINING, LoopVariant.AS_BUILT)
+    ...     return {i: result_spec(i).paper * v["gear_efficiency"] / 0.65 for i in ids}
+    >>> res = calibrate_global(toy, LoopVariant.AS_BUILT, parameters=("gear_efficiency",),
+    ...                        delays=None, population=8, generations=30, tol=1e-4)
+    >>> round(res.values["gear_efficiency"], 2), res.settings["converged"]
+    (0.65, True)
+    """
+    from scipy.optimize import differential_evolution
+
+    t0 = time.perf_counter()
+    ps: list[UnpublishedParameter] = [unpublished(n) for n in parameters]
+    train = ids_of(Half.TRAINING, variant)
+    held = ids_of(Half.HELD_OUT, variant)
+    u0 = to_unit(default_values(None, ps), ps)
+    k = len(ps)
+    n_eval = 0
+
+    def point(x: np.ndarray) -> dict[str, float]:
+        vals = from_unit(x[:k], ps)
+        if delays is not None:
+            vals["delay"] = float(round(float(x[k])))
+        return vals
+
+    def cost_of(values: Mapping[str, float | None], x: np.ndarray) -> float:
+        r = np.concatenate([_residuals(values, train), PRIOR_WEIGHT * (x[:k] - u0)])
+        return 0.5 * float(np.sum(r**2))
+
+    def costs(xs: np.ndarray) -> np.ndarray:  # xs: (variables, S), SciPy's vectorised form
+        nonlocal n_eval
+        cols = [np.asarray(xs[:, j], dtype=float) for j in range(xs.shape[1])]
+        vals = _map(model, [point(x) for x in cols], client)
+        n_eval += len(cols)
+        return np.array([cost_of(v, x) for v, x in zip(vals, cols, strict=True)])
+
+    lo = np.zeros(k + (delays is not None))
+    hi = np.ones(k + (delays is not None))
+    integrality = np.zeros(len(lo), dtype=bool)
+    if delays is not None:
+        lo[k], hi[k] = float(delays[0]), float(delays[1])
+        integrality[k] = True
+    npop = population * len(lo)
+    from scipy.stats import qmc
+
+    init = qmc.LatinHypercube(d=len(lo), seed=seed).random(npop) * (hi - lo) + lo
+    if delays is not None:
+        init[:, k] = np.round(init[:, k])
+    if start is not None:
+        x_start = to_unit(start, ps)
+        init[0, :k] = x_start
+        if delays is not None:
+            init[0, k] = float(start.get("delay", unpublished("delay").default()))
+    trace: list[dict[str, float]] = []
+
+    def record(intermediate_result: Any) -> None:
+        e = np.asarray(intermediate_result.population_energies, dtype=float)
+        trace.append(
+            {
+                "generation": len(trace) + 1,
+                "best": float(np.min(e)),
+                "mean": float(np.mean(e)),
+                "std": float(np.std(e)),
+                "spread": float(np.std(e) / max(abs(float(np.mean(e))), 1e-300)),
+                "evaluations": n_eval,
+            }
+        )
+
+    sol = differential_evolution(
+        costs,
+        bounds=list(zip(lo, hi, strict=True)),
+        popsize=population,
+        maxiter=generations,
+        tol=tol,
+        atol=0.0,
+        init=init,
+        seed=seed,
+        polish=False,
+        integrality=integrality,
+        vectorized=True,
+        updating="deferred",
+        callback=record,
+    )
+    x_best = np.asarray(sol.x, dtype=float)
+    fitted = {n: unpublished(n).check(v) for n, v in point(x_best).items()}
+    defaults = default_values(None, [unpublished(n) for n in fitted])
+    evaluator = full_model if full_model is not None else model
+    at_default, at_fit = _map(evaluator, [defaults, fitted], client)
+    n_eval += 2
+    rows = []
+    for half, ids in ((Half.TRAINING, train), (Half.HELD_OUT, held)):
+        for rid in ids:
+            paper = result_spec(rid).paper
+            assert paper is not None
+            rows.append(
+                NumberRow(rid, half, paper, _clean(at_default.get(rid)), _clean(at_fit.get(rid)))
+            )
+    e = np.asarray(sol.population_energies, dtype=float)
+    converged = bool(np.std(e) <= tol * abs(float(np.mean(e))))
+    return CalibrationResult(
+        variant=variant,
+        values=fitted,
+        defaults=defaults,
+        rows=tuple(rows),
+        cost=float(sol.fun),
+        n_evaluations=n_eval,
+        elapsed_s=time.perf_counter() - t0,
+        settings={
+            "method": "differential evolution (scipy), deferred updating, no polish",
+            "parameters": list(parameters),
+            "delays": None if delays is None else list(delays),
+            "population": npop,
+            "popsize": population,
+            "generations": generations,
+            "generations_run": int(sol.nit),
+            "tol": tol,
+            "convergence_criterion": "std(population costs) <= tol * |mean(population costs)|",
+            "converged": converged,
+            "message": str(sol.message),
+            "start": None if start is None else dict(start),
+            "trace": trace,
+            "seed": seed,
+            "prior_weight": PRIOR_WEIGHT,
+            "missing_residual": MISSING_RESIDUAL,
+            "training": list(train),
+            "held_out": list(held),
+            **dict(settings or {}),
+        },
+        provenance=dict(provenance or {}),
+    )

@@ -17,10 +17,12 @@ points stay within :data:`FIXED_SPREAD` of the default, is *fixed*: no admissibl
 parameter can bring it to the paper. A number not determined at some sampled point (e.g. a
 bandwidth above the excited band) is reported with how often, and without indices.
 
-Morris rather than Sobol: Sobol indices need N (k + 2) runs with N in the hundreds; with
-k = 16 and about 6–12 s per point on one core that is days, while Morris with r = 4–10
-trajectories screens the same question (which parameter matters for which number, which
-numbers nothing moves) in 68–170 points.
+Morris screens all 16 parameters against every number in 17 r runs. :func:`run_sobol` then
+gives first-order and total Sobol indices (Saltelli's scheme, SALib; ``N (k + 2)`` runs, with
+bootstrap intervals) for one experiment at a time, over only the parameters that enter it
+(:func:`entering_parameters`, read from the screening: a parameter that does not enter has
+indices 0 by construction), so that N can be made large enough to say something within a
+budget of runs.
 
 Examples
 --------
@@ -76,11 +78,18 @@ __all__ = [
     "MorrisSettings",
     "OutputSensitivity",
     "SensitivityResult",
+    "SobolOutput",
+    "SobolRun",
+    "SobolSettings",
+    "entering_parameters",
     "evaluate",
     "load_result",
     "run_morris",
+    "run_sobol",
     "section_45_specs",
     "section_45_tasks",
+    "sobol_by_experiment",
+    "task_model",
 ]
 
 SECTION_45: tuple[ExperimentId, ...] = (
@@ -606,16 +615,319 @@ def _num(v: float | None) -> float:
 
 @dataclass(frozen=True)
 class _BoundModel:
-    """:func:`evaluate` with its base configuration and variants bound (picklable for Dask)."""
+    """:func:`evaluate` with its base configuration, variants and (optionally) tasks bound
+    (picklable for Dask)."""
 
     base: ExperimentConfig
     variants: tuple[LoopVariant, ...]
+    tasks: tuple[Task, ...] | None = None
 
     def __call__(self, values: Mapping[str, float]) -> dict[str, float | None]:
-        return evaluate(values, self.base, self.variants)
+        return evaluate(values, self.base, self.variants, self.tasks)
+
+
+def task_model(ids: Sequence[str], quick: bool = True) -> Model:
+    """The section-4–5 model restricted to the tasks that compute ``ids`` (each once)."""
+    from kneesea.experiments.registry import result_spec
+
+    seen: dict[Task, None] = {}
+    for rid in ids:
+        seen.setdefault(result_spec(rid).task, None)
+    base = ExperimentConfig.quick() if quick else ExperimentConfig()
+    return _BoundModel(base, tuple(LoopVariant), tuple(seen))
 
 
 def bound_model(settings: MorrisSettings) -> Model:
     """The section-4–5 model of ``settings`` (quick or full records, its variants)."""
     base = ExperimentConfig.quick() if settings.quick else ExperimentConfig()
     return _BoundModel(base, settings.variants)
+
+
+# --------------------------------------------------------------------------------------------
+# Sobol (Saltelli's estimators, SALib)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SobolSettings:
+    """Settings of a Sobol analysis.
+
+    Attributes
+    ----------
+    base_samples
+        N, the base sample size of Saltelli's scheme (a power of two): ``N (k + 2)`` model
+        runs for ``k`` parameters (first and total order only).
+    seed
+        Seed of the scrambled Sobol' sequence and of the bootstrap of the intervals.
+    resamples
+        Bootstrap resamples of the 95 % confidence intervals.
+    quick
+        Records of ``reproduce --quick`` (True) or the full ones.
+    variants
+        Loop variants run.
+    """
+
+    base_samples: int = 32
+    seed: int = 2015
+    resamples: int = 200
+    quick: bool = True
+    variants: tuple[LoopVariant, ...] = (LoopVariant.AS_BUILT,)
+
+    def __post_init__(self) -> None:
+        n = self.base_samples
+        if isinstance(n, bool) or not 4 <= int(n) <= 2**16 or int(n) & (int(n) - 1):
+            raise InputError("--base-samples", n, "must be a power of two in [4, 65536]")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "method": "sobol (Saltelli 2010 / Jansen estimators, SALib)",
+            "base_samples": self.base_samples,
+            "seed": self.seed,
+            "resamples": self.resamples,
+            "quick": self.quick,
+            "variants": [v.value for v in self.variants],
+        }
+
+
+@dataclass(frozen=True)
+class SobolOutput:
+    """First- and total-order Sobol indices of one number.
+
+    Attributes
+    ----------
+    id
+        Registry id.
+    names
+        The parameters of its analysis, in index order.
+    s1, s1_conf, st, st_conf
+        First-order and total indices and the half-widths of their bootstrap 95 % intervals
+        (empty when the number was not determined at every run, or did not vary).
+    low, high
+        Smallest and largest value over the runs (``None`` if never determined).
+    n_missing
+        Runs at which it was not determined.
+    n_runs
+        Runs of the analysis.
+    """
+
+    id: str
+    names: tuple[str, ...]
+    s1: tuple[float, ...]
+    s1_conf: tuple[float, ...]
+    st: tuple[float, ...]
+    st_conf: tuple[float, ...]
+    low: float | None
+    high: float | None
+    n_missing: int
+    n_runs: int
+
+    def ranked(self) -> tuple[str, ...]:
+        """The parameters by total index, largest first."""
+        order = sorted(range(len(self.st)), key=lambda i: -self.st[i])
+        return tuple(self.names[i] for i in order)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "id": self.id,
+            "names": list(self.names),
+            "S1": list(self.s1),
+            "S1_conf": list(self.s1_conf),
+            "ST": list(self.st),
+            "ST_conf": list(self.st_conf),
+            "low": self.low,
+            "high": self.high,
+            "n_missing": self.n_missing,
+            "n_runs": self.n_runs,
+        }
+
+    @staticmethod
+    def from_dict(d: Mapping[str, Any]) -> SobolOutput:
+        """Inverse of :meth:`to_dict`."""
+        return SobolOutput(
+            str(d["id"]),
+            tuple(d["names"]),
+            tuple(float(x) for x in d["S1"]),
+            tuple(float(x) for x in d["S1_conf"]),
+            tuple(float(x) for x in d["ST"]),
+            tuple(float(x) for x in d["ST_conf"]),
+            d["low"],
+            d["high"],
+            int(d["n_missing"]),
+            int(d["n_runs"]),
+        )
+
+
+@dataclass(frozen=True)
+class SobolRun:
+    """The runs of one Sobol analysis: the points (unit cube) and every number at each."""
+
+    parameters: tuple[str, ...]
+    unit_points: np.ndarray
+    values: tuple[dict[str, float | None], ...]
+
+
+def sobol_points(settings: SobolSettings, parameters: Sequence[UnpublishedParameter]) -> np.ndarray:
+    """Saltelli's design in the unit cube: ``N (k + 2)`` rows of ``k`` columns."""
+    from SALib.sample import sobol as sobol_sample
+
+    return np.asarray(
+        sobol_sample.sample(
+            _problem(parameters),
+            settings.base_samples,
+            calc_second_order=False,
+            seed=settings.seed,
+        ),
+        dtype=float,
+    )
+
+
+def run_sobol(
+    model: Model,
+    settings: SobolSettings,
+    *,
+    parameters: Sequence[UnpublishedParameter],
+    ids: Sequence[str] | None = None,
+    client: Any = None,
+) -> tuple[tuple[SobolOutput, ...], SobolRun]:
+    """First- and total-order Sobol indices of ``model``'s numbers over ``parameters``' box.
+
+    The other unpublished parameters keep their defaults. A number not determined at some run
+    gets no indices (its range only); a constant number gets none either.
+
+    Parameters
+    ----------
+    model
+        Unpublished values → ``{id: value}``.
+    settings
+        Base sample size, seed, bootstrap.
+    parameters
+        The parameters varied (those that enter the numbers analysed).
+    ids
+        The numbers analysed (default: every number the model returns).
+    client
+        A ``distributed.Client`` (``None``: in this process).
+
+    Examples
+    --------
+    >>> from kneesea.experiments.unpublished import unpublished
+    >>> ps = (unpublished("gear_efficiency"), unpublished("gear_friction"))
+    >>> def y(v):  # linear in the unit coordinates: S1 = ST = 4/5 and 1/5
+    ...     return {"y": 2 * ps[0].to_unit(v["gear_efficiency"]) + ps[1].to_unit(v["gear_friction"])}
+    >>> (out,), run = run_sobol(y, SobolSettings(base_samples=1024, seed=1), parameters=ps)
+    >>> [round(s, 1) for s in out.st], run.unit_points.shape
+    ([0.8, 0.2], (4096, 2))
+    """
+    from SALib.analyze import sobol as sobol_analyze
+
+    X = sobol_points(settings, parameters)
+    points = [from_unit(row, parameters) for row in X]
+    if client is None:
+        values = [dict(model(p)) for p in points]
+    else:
+        values = [dict(v) for v in client.gather(client.map(model, points, pure=False))]
+    names = tuple(p.name for p in parameters)
+    todo = tuple(ids) if ids is not None else tuple(values[0])
+    outputs = []
+    for rid in todo:
+        y = np.array([_num(v.get(rid)) for v in values])
+        finite = np.isfinite(y)
+        lo = float(np.min(y[finite])) if finite.any() else None
+        hi = float(np.max(y[finite])) if finite.any() else None
+        idx: dict[str, tuple[float, ...]] = {"s1": (), "s1_conf": (), "st": (), "st_conf": ()}
+        if finite.all() and float(np.ptp(y)) > 1e-12 * max(1.0, abs(float(np.mean(y)))):
+            res = sobol_analyze.analyze(
+                _problem(parameters),
+                y,
+                calc_second_order=False,
+                num_resamples=settings.resamples,
+                seed=settings.seed,
+            )
+            idx = {
+                k.lower(): tuple(float(x) for x in res[k])
+                for k in ("S1", "S1_conf", "ST", "ST_conf")
+            }
+        outputs.append(
+            SobolOutput(
+                rid,
+                names,
+                idx["s1"],
+                idx["s1_conf"],
+                idx["st"],
+                idx["st_conf"],
+                lo,
+                hi,
+                int((~finite).sum()),
+                len(points),
+            )
+        )
+    return tuple(outputs), SobolRun(names, X, tuple(values))
+
+
+def entering_parameters(screening: SensitivityResult, ids: Sequence[str]) -> tuple[str, ...]:
+    """The parameters that enter any of ``ids`` according to a Morris screening: μ* > 0 for a
+    number with indices, or (for a number not determined everywhere) any parameter that
+    enters a number of the same experiment. A parameter that does not enter has Sobol
+    indices 0 by construction, so leaving it out only saves runs."""
+    from kneesea.experiments.registry import result_spec
+
+    names = screening.parameters
+    entered: set[str] = set()
+    by_exp: dict[ExperimentId, set[str]] = {}
+    for o in screening.outputs:
+        exp = result_spec(o.id).experiment
+        if o.mu_star:
+            nz = {n for n, m in zip(names, o.mu_star, strict=True) if m > 1e-9 * o.scale}
+            by_exp.setdefault(exp, set()).update(nz)
+    for rid in ids:
+        o = screening.output(rid)
+        if o.mu_star:
+            entered |= {n for n, m in zip(names, o.mu_star, strict=True) if m > 1e-9 * o.scale}
+        else:
+            entered |= by_exp.get(result_spec(rid).experiment, set())
+    return tuple(n for n in names if n in entered)
+
+
+def sobol_by_experiment(
+    screening: SensitivityResult,
+    settings: SobolSettings,
+    *,
+    base_samples: Mapping[ExperimentId, int] | None = None,
+    client: Any = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Sobol indices of every section-4–5 number of ``settings.variants``, one analysis per
+    experiment over the parameters that enter it (:func:`entering_parameters`).
+
+    Returns the JSON-ready document (settings, per experiment its parameters, N and runs,
+    every number's indices, wall time).
+    """
+    t0 = time.perf_counter()
+    groups: dict[ExperimentId, list[str]] = {}
+    for s in section_45_specs(settings.variants):
+        groups.setdefault(s.experiment, []).append(s.id)
+    doc: dict[str, Any] = {"settings": settings.to_dict(), "experiments": [], "outputs": []}
+    for exp, ids in groups.items():
+        names = entering_parameters(screening, ids)
+        n = (base_samples or {}).get(exp, settings.base_samples)
+        entry: dict[str, Any] = {"experiment": exp.value, "parameters": list(names), "N": n}
+        if not names:
+            entry.update(runs=0, elapsed_s=0.0, note="no unpublished parameter enters")
+            doc["experiments"].append(entry)
+            continue
+        t1 = time.perf_counter()
+        outs, run = run_sobol(
+            task_model(ids, settings.quick),
+            dataclasses.replace(settings, base_samples=n),
+            parameters=[unpublished(x) for x in names],
+            ids=ids,
+            client=client,
+        )
+        entry.update(runs=len(run.values), elapsed_s=time.perf_counter() - t1)
+        doc["experiments"].append(entry)
+        doc["outputs"] += [o.to_dict() for o in outs]
+        if progress is not None:
+            progress(f"sobol {exp.value}: {len(run.values)} runs in {entry['elapsed_s']:.0f} s")
+    doc["elapsed_s"] = time.perf_counter() - t0
+    return doc
