@@ -41,19 +41,19 @@ def _run(
     ] = "socketcan",
     channel: Annotated[str, typer.Option(help="python-can channel (canopen backend)")] = "can0",
     mode: Annotated[
-        str, typer.Option(help="zero-torque, torque, impedance, variable-impedance, position")
+        str, typer.Option(help="zero-torque, torque, impedance, variable-impedance, trajectory")
     ] = "zero-torque",
     stiffness: Annotated[
         float | None,
         typer.Option(
-            help="k_v (N m/rad): impedance [20], position [200]",
+            help="k_v (N m/rad): impedance [20], trajectory [200]",
             callback=K.STIFFNESS_NM_PER_RAD.callback,
         ),
     ] = None,
     damping: Annotated[
         float,
         typer.Option(
-            help="b_v (N m s/rad) [0; position: 2]", callback=K.DAMPING_NM_S_PER_RAD.callback
+            help="b_v (N m s/rad) [0; trajectory: 2]", callback=K.DAMPING_NM_S_PER_RAD.callback
         ),
     ] = 0.0,
     stance_stiffness: Annotated[

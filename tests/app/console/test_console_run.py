@@ -15,6 +15,7 @@ from console_rig import wait_for
 from typer.testing import CliRunner
 
 from kneesea.app.cli import build_app
+from kneesea.app.errors import ExitCode
 from kneesea.app.console import ConsoleOptions
 from kneesea.app.run_backend import ModeChoice, RunOptions, StopToken, execute_run
 from kneesea.runtime import read_log
@@ -66,6 +67,11 @@ def test_a_run_with_the_console_ends_in_the_safe_stop_its_estop_asked_for(tmp_pa
         run.join(timeout=120)
     result = report["r"].result
     assert result.latched == (Reason.ESTOP,) and result.stopped_by == "operator"
+    # Contract 2: a latched safe stop is exit code 3, and the last line names the e-stop.
+    assert report["r"].exit_code is ExitCode.SAFE_STOP
+    assert (
+        "safe stop (estop)" in report["r"].final_line() and "(exit 3)" in report["r"].final_line()
+    )
     df = read_log(tmp_path / "log")
     refused = df[df["cycle"] <= ack["received_after_cycle"]]
     assert not refused["estop"].any() and (refused["verdict"] != "safe-stop").all()
