@@ -15,8 +15,8 @@ from console_rig import wait_for
 from typer.testing import CliRunner
 
 from kneesea.app.cli import build_app
-from kneesea.app.errors import ExitCode
 from kneesea.app.console import ConsoleOptions
+from kneesea.app.errors import ExitCode
 from kneesea.app.run_backend import ModeChoice, RunOptions, StopToken, execute_run
 from kneesea.runtime import read_log
 from kneesea.safety import Reason
