@@ -444,12 +444,11 @@ class _ReachJob:
     search: int
     local_runs: int
     seed: int
+    model_for: Callable[[Sequence[str]], Model]
 
     def __call__(self) -> Reach:
-        from kneesea.experiments.sensitivity import task_model
-
         return reach(
-            task_model([self.result_id]),
+            self.model_for([self.result_id]),
             self.result_id,
             self.paper,
             parameters=[unpublished(n) for n in self.parameters],
@@ -468,6 +467,7 @@ def held_out_reach(
     search: int = 16,
     local_runs: int = 60,
     seed: int = 2015,
+    model_for: Callable[[Sequence[str]], Model] | None = None,
 ) -> tuple[ReachReport, ...]:
     """Why each held-out number of ``calibration`` misses the paper: its reach over the box of
     the parameters that enter its experiment (from ``screening``), the reach over those of
@@ -482,12 +482,19 @@ def held_out_reach(
         that says which parameters enter which number.
     client
         A ``distributed.Client``: one number's search per task (``None``: in this process).
+    search, local_runs, seed
+        Of each :func:`reach`.
+    model_for
+        Registry ids → the model that computes them (default:
+        :func:`kneesea.experiments.sensitivity.task_model`, the section-4–5 experiments on
+        the kernel).
     """
     from kneesea.experiments.calibration import Half
     from kneesea.experiments.registry import result_spec
     from kneesea.experiments.sensitivity import entering_parameters, task_model
     from kneesea.experiments.unpublished import default_values
 
+    make = model_for if model_for is not None else task_model
     start = {**default_values(), **dict(calibration.values)}
     training = calibration.half(Half.TRAINING)
     seen_by_training = set(entering_parameters(screening, [r.id for r in training]))
@@ -499,16 +506,16 @@ def held_out_reach(
     jobs: list[_ReachJob] = []
     for r in missed:
         names = entering_parameters(screening, [r.id])
-        jobs.append(_ReachJob(r.id, r.paper, names, start, search, local_runs, seed))
+        jobs.append(_ReachJob(r.id, r.paper, names, start, search, local_runs, seed, make))
         hidden = tuple(n for n in names if n not in seen_by_training)
         if hidden:
-            jobs.append(_ReachJob(r.id, r.paper, hidden, start, search, local_runs, seed))
+            jobs.append(_ReachJob(r.id, r.paper, hidden, start, search, local_runs, seed, make))
     if client is None:
         reaches = [j() for j in jobs]
     else:
         reaches = list(client.gather([client.submit(j, pure=False) for j in jobs]))
     by_key = {(j.result_id, j.parameters): x for j, x in zip(jobs, reaches, strict=True)}
-    train_model = task_model([t.id for t in training])
+    train_model = make([t.id for t in training])
     box_points = [by_key[(j.result_id, j.parameters)].point for j in jobs if _is_box(j, jobs)]
     if client is None:
         at_points = [dict(train_model(p)) for p in box_points]
