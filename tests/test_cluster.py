@@ -7,11 +7,18 @@ import os
 import socket
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from typer.testing import CliRunner
 
 from kneesea.app import options as K
 from kneesea.app.cli import build_app
-from kneesea.cluster import SchedulerAddress, check_scheduler_address, dask_client
+from kneesea.cluster import (
+    SchedulerAddress,
+    balanced_chunks,
+    check_scheduler_address,
+    dask_client,
+)
 from kneesea.model.validation import InputError
 
 
@@ -82,3 +89,19 @@ def test_a_scheduler_in_a_separate_process_runs_tasks(remote_client):
     assert client.gather(client.map(math.factorial, [3, 4])) == [6, 24]
     pids = client.run(os.getpid)
     assert os.getpid() not in pids.values()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    n=st.integers(0, 2000),
+    workers=st.integers(1, 16),
+    max_size=st.integers(1, 300),
+    per_worker=st.integers(1, 8),
+)
+def test_balanced_chunks_cover_the_items_in_order_evenly(n, workers, max_size, per_worker):
+    chunks = balanced_chunks(list(range(n)), workers, max_size=max_size, per_worker=per_worker)
+    assert [x for c in chunks for x in c] == list(range(n))  # all, once, in order
+    sizes = [len(c) for c in chunks]
+    assert all(s >= 1 for s in sizes) and (not sizes or max(sizes) - min(sizes) <= 1)
+    assert len(chunks) == min(n, max(-(-n // max_size), per_worker * workers))
+    assert all(s <= max_size for s in sizes)

@@ -30,18 +30,21 @@ kneesea.model.validation.InputError: --scheduler = 'tcp://host:99999' is not all
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import re
-from collections.abc import Iterable, Iterator
-from typing import Any
+from collections.abc import Iterable, Iterator, Sequence
+from typing import Any, TypeVar
 
 from kneesea.model.validation import InputError, ParameterError, Rule, one_line
 
 __all__ = [
+    "CHUNKS_PER_WORKER",
     "MAX_WORKERS",
     "SCHEDULER_TIMEOUT_S",
     "SchedulerAddress",
     "as_completed",
+    "balanced_chunks",
     "check_scheduler_address",
     "dask_client",
     "default_workers",
@@ -51,6 +54,11 @@ SCHEDULER_TIMEOUT_S = 10.0
 """How long (s) :func:`dask_client` tries to reach a scheduler before it gives up."""
 MAX_WORKERS = 256
 """Most local worker processes :func:`dask_client` starts."""
+CHUNKS_PER_WORKER = 4
+"""Fewest tasks per worker :func:`balanced_chunks` makes: the last task's tail is then at most
+a quarter of a worker's share, while the scheduler's cost per task (≈ 1 ms) stays negligible."""
+
+_T = TypeVar("_T")
 
 _ADDRESS = re.compile(
     r"^(?:(?P<scheme>tcp|tls)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+):(?P<port>\d{1,5})$"
@@ -92,6 +100,33 @@ def as_completed(futures: Iterable[Any]) -> Iterator[Any]:
     from distributed import as_completed as completed
 
     yield from completed(list(futures))
+
+
+def balanced_chunks(
+    items: Sequence[_T], workers: int, *, max_size: int, per_worker: int = CHUNKS_PER_WORKER
+) -> list[list[_T]]:
+    """``items`` in consecutive chunks of sizes differing by at most one, one task each.
+
+    As few chunks as allowed: at least ``per_worker`` per worker (dynamic scheduling then
+    evens out workers of unequal speed; the idle tail at the end is at most one chunk), at
+    most ``max_size`` items each, never an empty one.
+
+    Examples
+    --------
+    >>> [len(c) for c in balanced_chunks(range(10), 2, max_size=100)]
+    [1, 1, 2, 1, 1, 2, 1, 1]
+    >>> [len(c) for c in balanced_chunks(range(400), 1, max_size=80)]
+    [80, 80, 80, 80, 80]
+    >>> balanced_chunks([1, 2], 4, max_size=100)
+    [[1], [2]]
+    """
+    seq = list(items)
+    if not seq:
+        return []
+    n = max(-(-len(seq) // max(1, max_size)), per_worker * max(1, workers))
+    n = min(n, len(seq))
+    bounds = [round(i * len(seq) / n) for i in range(n + 1)]
+    return [seq[a:b] for a, b in itertools.pairwise(bounds)]
 
 
 def default_workers() -> int:

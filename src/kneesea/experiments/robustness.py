@@ -47,6 +47,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -87,6 +88,7 @@ __all__ = [
     "run_chunk",
     "run_robustness",
     "run_sample",
+    "warm_up",
 ]
 
 STEP_S = 1.0
@@ -103,6 +105,9 @@ OSCILLATION_NM = 0.5
 """Largest standard deviation of the torque (N m) over the end of the step of a stable loop."""
 Z_POINTS = 200
 """Frequencies of the per-sample port impedance."""
+MAX_CHUNK = 100
+"""Most samples in one Dask task (≈ 0.6 s of one core): short enough that the last task's
+tail is small, long enough that the scheduler's ≈ 1 ms per task does not count."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -269,7 +274,9 @@ class SampleOutcome:
     peak_current_fraction: float
 
 
+@functools.lru_cache(maxsize=8)
 def _reference(rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Time (s) and τ_d (N m) of every sample at ``rate_hz`` (computed once, read-only)."""
     n = round((STEP_S + MULTISINE_S) * rate_hz)
     t = np.arange(n) / rate_hz
     ref = np.full(n, STEP_NM)
@@ -278,6 +285,7 @@ def _reference(rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     for k, f in enumerate(freqs):
         phase = -math.pi * k * (k + 1) / len(freqs)  # Schroeder: a low crest factor
         ref[ms] += MULTISINE_NM * np.sin(2 * math.pi * f * (t[ms] - STEP_S) + phase)
+    t.flags.writeable = ref.flags.writeable = False
     return t, ref
 
 
@@ -354,6 +362,16 @@ def run_sample(
         return SampleOutcome(s.index, False, True, False, lin_stable, math.nan, zw, math.nan, 1.0)
     stable, chatter, bw, std, frac = _measure(r, sc.loop.rate_hz, sc.sea.drive.peak_current_a)
     return SampleOutcome(s.index, stable, False, chatter, lin_stable, bw, zw, std, frac)
+
+
+def warm_up(config: ExperimentConfig, spring: int, spec: ControllerSpec) -> None:
+    """Make a worker ready to simulate: its imports, the compiled kernel's cache, the FFT plans.
+
+    One short nominal-ish sample (linear part included), its outcome discarded. Run on every
+    worker (``client.run``) before the timed Monte Carlo, so that no task pays the start-up.
+    """
+    s = UncertainSample(0, 1.0, 1.0, 1.0, 1.0, spec.loop.delay_samples, 1.0, 1.0, 1.0, 50, 1, 0)
+    run_sample(config, spring, spec, s)
 
 
 def run_chunk(
@@ -511,7 +529,10 @@ class RobustnessResult:
     ranges: UncertaintyRanges
     seed: int
     elapsed_s: float
+    """Wall time of the Monte Carlo (s): first task sent to last outcome back."""
     workers: int
+    warmup_s: float = 0.0
+    """Wall time (s) of sending the inputs to every worker and warming it (:func:`warm_up`)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -568,7 +589,7 @@ def run_robustness(
     samples: int = 200,
     ranges: UncertaintyRanges | None = None,
     seed: int = 0,
-    chunk: int = 50,
+    chunk: int | None = None,
     worst: int = 3,
     out_dir: Path | None = None,
     linear: bool = True,
@@ -578,22 +599,36 @@ def run_robustness(
 
     Every controller sees the same samples. Worst cases are written to ``out_dir`` (if given)
     as ``worst-<kind>-<index>.json``.
+
+    How it is distributed (what makes 2 workers twice as fast as one): the configuration and
+    each controller are sent to every worker once (``scatter``); every worker is warmed first
+    (:func:`warm_up`: imports and the compiled kernel's cache, timed apart as ``warmup_s``);
+    the samples go in :func:`~kneesea.cluster.balanced_chunks` — at least
+    :data:`~kneesea.cluster.CHUNKS_PER_WORKER` per worker and controller, at most ``chunk``
+    (default :data:`MAX_CHUNK`) samples each — so the idle tail is short; a task returns its
+    outcomes only (a few hundred bytes per sample). ``elapsed_s`` is the wall time from the
+    first task sent to the last outcome back.
     """
     import time
 
-    from kneesea.cluster import as_completed
+    from kneesea.cluster import as_completed, balanced_chunks
 
     cfg = config if config is not None else ExperimentConfig()
     rg = ranges if ranges is not None else UncertaintyRanges()
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise InputError("--samples", samples, "must be a whole number >= 1")
     draws = draw_samples(rg, samples, seed=seed)
-    chunks = [draws[i : i + chunk] for i in range(0, len(draws), chunk)]
-    t0 = time.perf_counter()
+    workers = len(client.scheduler_info().get("workers", {}))
+    chunks = balanced_chunks(draws, workers, max_size=chunk or MAX_CHUNK)
+    specs = [_spec(tc, cfg, spring) for tc in controllers]
+    t_warm = time.perf_counter()
     cfg_f = client.scatter(cfg, broadcast=True)
+    spec_fs = [client.scatter(sp, broadcast=True) for sp in specs]
+    if specs:
+        client.run(warm_up, cfg, spring, specs[0])
+    t0 = time.perf_counter()
     futures = {}
-    for tc in controllers:
-        spec_f = client.scatter(_spec(tc, cfg, spring), broadcast=True)
+    for tc, spec_f in zip(controllers, spec_fs, strict=True):
         for c in chunks:
             fut = client.submit(run_chunk, cfg_f, spring, spec_f, c, linear, pure=False)
             futures[fut] = tc.kind
@@ -646,8 +681,7 @@ def run_robustness(
                 worst=tuple(kept),
             )
         )
-    workers = len(client.scheduler_info().get("workers", {}))
-    return RobustnessResult(tuple(out), rg, seed, elapsed, workers)
+    return RobustnessResult(tuple(out), rg, seed, elapsed, workers, t0 - t_warm)
 
 
 def _save(rep: ReplayableScenario, out_dir: Path) -> Path:
