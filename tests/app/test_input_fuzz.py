@@ -489,7 +489,7 @@ CLI_OPTIONS = (
             "--rate",
             "--cycle",
             "--human-stiffness",
-            "--stall-cycles",
+            "--max-stall",
             "--mode",
             "--variant",
             "--cycle-mode",

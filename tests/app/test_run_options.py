@@ -15,7 +15,7 @@ from kneesea.app.run_backend import RunOptions
         ({"duration_s": -1.0}, r"duration_s = -1.0 .*\(0, 86400\]"),
         ({"backend": "foo"}, r"--backend = 'foo' .*must be one of sim, canopen"),
         ({"spring": 4}, r"spring = 4"),
-        ({"stall_cycles": 0}, r"stall_cycles = 0"),
+        ({"max_stall_s": 0.0}, r"max_stall_s = 0.0"),
         ({"stiffness_nm_per_rad": -5.0}, r"stiffness_nm_per_rad = -5.0"),
         # the same validator for every kind of option: a torque as a stiffness
         ({"torque_nm": float("nan")}, r"torque_nm = nan .*\[-15, 15\]"),

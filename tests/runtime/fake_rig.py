@@ -352,7 +352,7 @@ def make_rig(
     drive = FakeDrive(clk, p)
     cfg = config or RuntimeConfig(rate_hz=rate_hz)
     period = cfg.period_ns
-    wd = HostWatchdog(period, cfg.limits.stall_missed_cycles, on_trip=drive.quick_stop)
+    wd = HostWatchdog.for_limits(period, cfg.limits, on_trip=drive.quick_stop)
     clk.call_every(period // 4, wd.poll)
     sink = ListSink()
     rt = Runtime(

@@ -74,9 +74,7 @@ def sim_rig(
         cycle_s=cycle_s,
     )
     cfg = config or RuntimeConfig(sensors=SensorModel.from_sea(sea))
-    wd = HostWatchdog(
-        cfg.period_ns, cfg.limits.stall_missed_cycles, on_trip=session.drive.quick_stop
-    )
+    wd = HostWatchdog.for_limits(cfg.period_ns, cfg.limits, on_trip=session.drive.quick_stop)
     clk.call_every(cfg.period_ns // 2, wd.poll)
     sink = ListSink()
     zeros = Zeros(motor_counts=0, output_counts=0, referenced=True) if calibrated else None

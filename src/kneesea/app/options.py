@@ -62,6 +62,7 @@ __all__ = [
     "HUMAN_STIFFNESS_NM_PER_RAD",
     "LOG_DIR",
     "LOOP_RATE_HZ",
+    "MAX_STALL_S",
     "MONTE_CARLO_SAMPLES",
     "NEW_LOG_DIR",
     "OUTPUT_DIR",
@@ -77,7 +78,6 @@ __all__ = [
     "SPRING_LENGTH_MM",
     "SPRING_STIFFNESS_NM_PER_RAD",
     "SPRING_THICKNESS_MM",
-    "STALL_CYCLES",
     "STIFFNESS_NM_PER_RAD",
     "TOLERANCE",
     "TORQUE_AMPLITUDE_NM",
@@ -281,10 +281,11 @@ def _paper_springs() -> Rule:
 
 PAPER_SPRING = OptionKind("paper spring", _paper_springs)
 """Spring 1, 2 or 3 of the paper (kneesea.model.params.PAPER_SPRING_IDS)."""
-STALL_CYCLES = OptionKind(
-    "missed cycles", _rule("kneesea.safety.limits", "SafetyLimits", "stall_missed_cycles")
+MAX_STALL_S = OptionKind(
+    "longest loop stall (s)", _rule("kneesea.safety.limits", "SafetyLimits", "max_stall_s")
 )
-"""Missed cycles that trip the host watchdog: the rule of SafetyLimits."""
+"""The longest loop stall (s) before the host watchdog stops the drive: the rule of
+SafetyLimits.max_stall_s."""
 
 
 def _workers() -> Rule:

@@ -121,7 +121,8 @@ class RunOptions:
     human_stiffness_nm_per_rad: float = 10.0
     sim_process: bool = True
     """Real-time sim backend: the simulated node in its own process (UDP-multicast CAN)."""
-    stall_cycles: int = 3
+    max_stall_s: float = 0.015
+    """The longest loop stall (s): ``SafetyLimits.max_stall_s``, the same at every rate."""
     cycle_mode: CycleMode = CycleMode.PIPELINED
     """Where the EPOS driver sends the SYNC (canopen and sim backends); pipelined: the same
     one-period sample-to-actuation delay, without the round trip in the cycle
@@ -142,7 +143,7 @@ class RunOptions:
         for kind, name in (
             (K.DURATION_S, "duration_s"),
             (K.GAIT_CYCLE_S, "cycle_s"),
-            (K.STALL_CYCLES, "stall_cycles"),
+            (K.MAX_STALL_S, "max_stall_s"),
             (K.STIFFNESS_NM_PER_RAD, "stiffness_nm_per_rad"),
             (K.DAMPING_NM_S_PER_RAD, "damping_nm_s_per_rad"),
             (K.STIFFNESS_NM_PER_RAD, "stance_stiffness_nm_per_rad"),
@@ -518,7 +519,7 @@ def execute_run(
         cfg = RuntimeConfig(
             rate_hz=opts.rate_hz,
             sensors=SensorModel.from_sea(sea),
-            limits=SafetyLimits(stall_missed_cycles=opts.stall_cycles).for_command_gain(
+            limits=SafetyLimits(max_stall_s=opts.max_stall_s).for_command_gain(
                 opts.variant.loop_gain
             ),
         )
@@ -526,9 +527,7 @@ def execute_run(
         if opts.log is not None:  # refused (exit 2) before the drive is enabled
             writer = TelemetryWriter(opts.log, config=config)
             writer.open()
-        watchdog = HostWatchdog(
-            cfg.period_ns, cfg.limits.stall_missed_cycles, on_trip=drive.quick_stop
-        )
+        watchdog = HostWatchdog.for_limits(cfg.period_ns, cfg.limits, on_trip=drive.quick_stop)
         foot = _SimFootSwitch(session) if session is not None else None
         sink = writer if served is None else served.sink(writer)  # console (issue 12)
         runtime = Runtime(

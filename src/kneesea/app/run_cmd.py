@@ -128,12 +128,14 @@ def _run(
     sim_process: Annotated[
         bool, typer.Option(help="run the simulated node in its own process (real time)")
     ] = True,
-    stall_cycles: Annotated[
-        int,
+    max_stall: Annotated[
+        float,
         typer.Option(
-            help="missed cycles that trip the host watchdog [3]", callback=K.STALL_CYCLES.callback
+            help="longest loop stall (s) before the host watchdog stops the drive, the same at "
+            "every rate [0.015]",
+            callback=K.MAX_STALL_S.callback,
         ),
-    ] = 3,
+    ] = 0.015,
     cycle_mode: Annotated[
         str,
         typer.Option(
@@ -200,7 +202,7 @@ def _run(
             cycle_s=cycle,
             human_stiffness_nm_per_rad=human_stiffness,
             sim_process=sim_process,
-            stall_cycles=stall_cycles,
+            max_stall_s=max_stall,
             cycle_mode=K.choose(CycleMode, "--cycle-mode", cycle_mode),
             config=config,
         )

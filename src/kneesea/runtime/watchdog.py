@@ -5,15 +5,16 @@ the control loop hangs — and the drive, still seeing its heartbeat, keeps the 
 set-point. The watchdog closes that gap: the loop :meth:`HostWatchdog.kick`\\ s it every cycle;
 whoever polls it (:class:`WatchdogThread` on the real clock, a
 :meth:`~kneesea.runtime.clock.SimulatedClock.call_every` timer in tests) trips it once more
-than ``missed_cycles`` periods have passed since the last kick, and the trip action stops the
-drive. With a poll every quarter period, the drive is stopped before the fourth missed
-deadline. The loop sees :attr:`HostWatchdog.tripped` on its next cycle and latches a
+than ``stall_ns`` has passed since the last kick, and the trip action stops the drive. The
+limit is a time, not a number of cycles (:attr:`~kneesea.safety.SafetyLimits.max_stall_s`,
+15 ms: 3 periods at 200 Hz, 15 at 1 kHz), so it means the same at every rate; with a poll
+every quarter period the drive is stopped at most a quarter period after it. The loop sees :attr:`HostWatchdog.tripped` on its next cycle and latches a
 ``loop-stall`` safe stop.
 
 Examples
 --------
 >>> stops = []
->>> wd = HostWatchdog(period_ns=5_000_000, missed_cycles=3, on_trip=lambda: stops.append(1))
+>>> wd = HostWatchdog(period_ns=5_000_000, stall_ns=15_000_000, on_trip=lambda: stops.append(1))
 >>> wd.kick(0)
 >>> wd.poll(14_000_000), wd.poll(15_000_001), stops
 (False, True, [1])
@@ -25,33 +26,34 @@ import threading
 from collections.abc import Callable
 
 from kneesea.runtime.clock import Clock
+from kneesea.safety.limits import SafetyLimits
 
 __all__ = ["HostWatchdog", "WatchdogThread"]
 
 
 class HostWatchdog:
-    """Trips when no kick came for ``missed_cycles`` periods.
+    """Trips when no kick came for more than ``stall_ns``.
 
     Parameters
     ----------
     period_ns
-        Loop period (ns).
-    missed_cycles
-        Periods without a kick that trip it [3].
+        Loop period (ns); the polling thread's default interval is a quarter of it.
+    stall_ns
+        Time without a kick that trips it (ns): ``SafetyLimits.max_stall_s`` (see
+        :meth:`for_limits`).
     on_trip
         Called once, from the polling thread, when it trips (e.g. the drive's quick stop).
     """
 
     def __init__(
-        self, period_ns: int, missed_cycles: int = 3, on_trip: Callable[[], None] | None = None
+        self, period_ns: int, *, stall_ns: int, on_trip: Callable[[], None] | None = None
     ) -> None:
-        if period_ns <= 0 or missed_cycles < 1:
+        if period_ns <= 0 or stall_ns <= 0:
             raise ValueError(
-                f"HostWatchdog: period_ns = {period_ns!r} must be > 0 and "
-                f"missed_cycles = {missed_cycles!r} >= 1"
+                f"HostWatchdog: period_ns = {period_ns!r} and stall_ns = {stall_ns!r} must be > 0"
             )
         self.period_ns = int(period_ns)
-        self.timeout_ns = int(period_ns) * int(missed_cycles)
+        self.timeout_ns = int(stall_ns)
         self._on_trip = on_trip
         self._lock = threading.Lock()
         self._last_kick_ns: int | None = None
@@ -60,6 +62,18 @@ class HostWatchdog:
         self.trip_time_ns: int | None = None
         self.last_kick_before_trip_ns: int | None = None
         self.trip_error: BaseException | None = None
+
+    @classmethod
+    def for_limits(
+        cls, period_ns: int, limits: SafetyLimits, on_trip: Callable[[], None] | None = None
+    ) -> HostWatchdog:
+        """The watchdog of a loop of ``period_ns`` under ``limits`` (``max_stall_s``).
+
+        >>> from kneesea.safety import SafetyLimits
+        >>> HostWatchdog.for_limits(1_000_000, SafetyLimits()).timeout_ns
+        15000000
+        """
+        return cls(period_ns, stall_ns=round(limits.max_stall_s * 1e9), on_trip=on_trip)
 
     def kick(self, now_ns: int) -> None:
         """The loop is alive at ``now_ns``; arms the watchdog."""
@@ -100,7 +114,8 @@ class HostWatchdog:
 class WatchdogThread:
     """Polls a :class:`HostWatchdog` on a real clock every ``poll_ns`` (a daemon thread).
 
-    The default poll is half a period: the trip comes at most 3.5 periods after the last kick.
+    The default poll is a quarter period (at least 0.1 ms): the trip comes at most that long
+    after the limit.
     """
 
     def __init__(self, watchdog: HostWatchdog, clock: Clock, poll_ns: int | None = None) -> None:

@@ -59,8 +59,15 @@ class SafetyLimits(Validated):
         window (s) [0.01: two cycles at 200 Hz, so one count is 0.31 rad/s of speed].
     max_stale_cycles
         Consecutive cycles without fresh feedback that are tolerated [3].
-    stall_missed_cycles
-        Missed cycles (one stall) that count as a loop stall [3].
+    max_stall_s
+        Longest time the loop may go without a cycle (s) [0.015]: the host watchdog trips once
+        this long has passed since the last cycle began, and a cycle that begins more than this
+        after the previous one (its skipped deadlines included) latches ``loop-stall``. A time,
+        not a count of cycles, so the rule means the same at every rate (3 cycles at 200 Hz,
+        7.5 at 500 Hz, 15 at 1 kHz). Meanwhile the drive runs on the last velocity command, at
+        most ``max_motor_velocity_rad_s`` (8200 rpm) through the gear: 5.72 rad/s at the worm
+        wheel, which crosses the 5° between the soft and the hard knee range in 15.2 ms
+        (:meth:`stall_travel_rad`; ``docs/safety.md``).
     max_skipped_fraction, overrun_window_s
         More than this fraction of the deadlines of the last ``overrun_window_s`` skipped is a
         fault: the loop no longer keeps its rate [25 % of 1 s]. Isolated overruns are
@@ -141,7 +148,7 @@ class SafetyLimits(Validated):
     max_stale_cycles: int = si(
         "tolerated cycles without fresh feedback", IntRange(0, 1000), default=3
     )
-    stall_missed_cycles: int = si("missed cycles that make a stall", IntRange(1, 1000), default=3)
+    max_stall_s: float = si("longest loop stall (s)", Range(0.0, 1.0, low_open=True), default=0.015)
     max_skipped_fraction: float = si(
         "largest fraction of deadlines skipped per window", Range(0.0, 1.0), default=0.25
     )
@@ -219,6 +226,32 @@ class SafetyLimits(Validated):
             max_motor_velocity_rad_s=self.max_motor_velocity_rad_s / gain,
             frozen_min_expected_motor_travel_rad=self.frozen_min_expected_motor_travel_rad / gain,
         )
+
+    def is_stall(self, interval_s: float) -> bool:
+        """Whether ``interval_s`` (s) between two cycle starts (or since the last one) is a
+        loop stall: longer than ``max_stall_s``, with 1 ns of slack for the float sum of
+        periods (3 × 5 ms at 200 Hz is exactly the limit, not beyond it).
+
+        >>> lim = SafetyLimits()
+        >>> lim.is_stall(3 * 0.005), lim.is_stall(4 * 0.005), lim.is_stall(16 * 0.001)
+        (False, True, True)
+        """
+        return interval_s > self.max_stall_s + 1e-9
+
+    def stall_travel_rad(self) -> float:
+        """How far (rad) the worm wheel turns during the longest tolerated stall when the
+        stale command is the largest one sent: ``max_stall_s`` × the physical motor-velocity
+        limit (``max_motor_velocity_rad_s`` × ``velocity_command_gain``) / the gear ratio.
+
+        A knee that follows the wheel unresisted moves as far; a held knee winds the spring by
+        it. The default stays inside the 5° (0.087 rad) between the soft and the hard range:
+
+        >>> lim = SafetyLimits()
+        >>> round(lim.stall_travel_rad(), 4), round(lim.soft_min_knee_rad - lim.hard_min_knee_rad, 4)
+        (0.0859, 0.0873)
+        """
+        motor = self.max_motor_velocity_rad_s * self.velocity_command_gain
+        return self.max_stall_s * motor / self.drivetrain.gear_ratio
 
     def frozen_output_detection_speed_rad_s(self, period_s: float) -> float:
         """Least true knee speed (rad/s) at which a frozen output encoder is sure to stop the

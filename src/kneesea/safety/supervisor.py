@@ -518,12 +518,19 @@ class Supervisor:
             reasons.append(Reason.LINK_LOST)
             details.append("no feedback from the drive")
         missed = fb.missed_cycles
+        period = fb.period_s
+        # A stall is a time (SafetyLimits.max_stall_s), the same at every rate: this cycle
+        # began (missed + 1) periods after the previous one.
+        gap = (missed + 1) * period if missed > 0 and _finite(period) else 0.0
         if fb.watchdog_tripped:
             reasons.append(Reason.LOOP_STALL)
             details.append("host watchdog tripped")
-        elif missed >= lim.stall_missed_cycles:
+        elif lim.is_stall(gap):
             reasons.append(Reason.LOOP_STALL)
-            details.append(f"{missed} cycles missed in one stall")
+            details.append(
+                f"{missed} cycles missed in one stall: {gap * 1e3:.1f} ms since the previous "
+                f"cycle, beyond {lim.max_stall_s * 1e3:g} ms"
+            )
         overruns = s.overruns
         if missed > 0:
             overruns.append((t, missed))
@@ -531,7 +538,6 @@ class Supervisor:
         window = lim.overrun_window_s
         while overruns and t - overruns[0][0] >= window:
             s.overrun_sum -= overruns.popleft()[1]
-        period = fb.period_s
         run = s.consecutive_overruns + 1 if missed > 0 else 0
         s.consecutive_overruns = run
         if s.overrun_sum:
