@@ -293,6 +293,50 @@ def test_still_motor_without_command_or_current_is_not_frozen():
     assert first_stop(ds) is None
 
 
+# A current-limited limit cycle of the damping-control experiment (reproduce, spring 1, b_v = 15,
+# as designed, 154.675–154.715 s): the motor reverses every sample or two, and three samples in a
+# row end on count 739. Motor counts (4096 per rev), the drive's velocity (rad/s), the command
+# sent in that cycle (rad/s) and the current (A), as recorded.
+_REVERSING_COUNTS = [418, 530, 523, 523, 637, 747, 739, 739, 739]
+_REVERSING_VELOCITY = [52.98, 15.81, -18.74, 17.70, 52.36, 15.18, -19.06, 17.70, -16.13]
+_REVERSING_COMMAND = [-28.05, 246.19, 140.88, -248.81, -170.38, 232.25, -91.03, -379.88, 0.0]
+_REVERSING_CURRENT = [5.0, -5.0, -5.0, 5.0, 5.0, -5.0, -5.0, 5.0, -5.0]
+
+
+def _reversing_motor(frozen_from: int | None = None) -> list:
+    """The recorded reversals as feedback; from ``frozen_from`` on, a frozen encoder instead:
+    the count held and the drive's velocity (from the same encoder) reading 0."""
+    out = []
+    for k, (c, w, i) in enumerate(
+        zip(_REVERSING_COUNTS, _REVERSING_VELOCITY, _REVERSING_CURRENT, strict=True)
+    ):
+        if frozen_from is not None and k >= frozen_from:
+            c, w = _REVERSING_COUNTS[frozen_from - 1], 0.0
+        out.append(
+            fb(k, motor_angle_rad=c * 2 * math.pi / 4096, motor_velocity_rad_s=w, current_a=i)
+        )
+    return out
+
+
+def test_a_motor_reversing_within_the_sample_is_not_a_frozen_encoder():
+    """Still counts for two samples at −91 … −380 rad/s commanded, but the drive's velocity
+    changes sign over each: the motor turned round (the false stop the reproduction had)."""
+    n = len(_REVERSING_COUNTS)
+    ds, _ = run(_reversing_motor(), [TORQUE0] * n, velocities=_REVERSING_COMMAND)
+    assert first_stop(ds) is None
+
+
+def test_a_frozen_motor_encoder_among_reversals_is_still_caught():
+    """The same commands with the encoder frozen after count 747: its velocity reads 0, no
+    sign change — stopped within frozen_cycles samples."""
+    n = len(_REVERSING_COUNTS)
+    k0 = 6
+    ds, _ = run(_reversing_motor(frozen_from=k0), [TORQUE0] * n, velocities=_REVERSING_COMMAND)
+    stop = first_stop(ds)
+    assert stop is not None and stop <= k0 + LIM.frozen_cycles - 1
+    assert Reason.MOTOR_ENCODER_FROZEN in ds[stop].reasons
+
+
 def test_output_encoder_frozen_while_the_knee_moves_stops_within_two_cycles():
     res = 2 * math.pi / 2000
     k0 = 20

@@ -86,7 +86,8 @@ class SafetyLimits(Validated):
         The motor encoder counts as frozen only while |current| ≥ this (A) [0.05].
     frozen_min_expected_motor_travel_rad
         Travel of the motor shaft (rad) expected from the commanded velocity over one cycle
-        above which a still motor encoder is suspicious [0.01 ≈ 6.5 counts of 4096].
+        above which a still motor encoder is suspicious [0.01 ≈ 6.5 counts of 4096] — unless
+        the drive's measured velocity changed sign over the sample (the motor reversed).
     frozen_min_knee_travel_rad
         Least knee travel since the last output-count change that must have crossed an encoder
         edge (rad) [0.0038 ≈ 1.2 counts of 2000]. The travel is bounded below from the speed

@@ -652,9 +652,14 @@ class Supervisor:
                         f"motor angle changed {dm:+.3f} rad in {dt * 1e3:.1f} ms while the "
                         f"drive measured {w0:+.1f} … {w1:+.1f} rad/s"
                     )
-            # Frozen: no count while the drive drives the motor (commanded velocity, current).
+            # Frozen: no count while the drive drives the motor (commanded velocity, current)
+            # — unless the drive's velocity changed sign over the sample: a reversing motor may
+            # end the sample on the count it left (the reversals of a current-limited limit
+            # cycle). A frozen encoder freezes the drive's velocity too (0x606C comes from the
+            # same encoder: it reads 0), so it never shows such a sign change.
             if (
                 dm == 0.0
+                and not (w0 is not None and w1 is not None and w0 * w1 < 0.0)
                 and abs(s.prev_velocity_rad_s) * dt >= lim.frozen_min_expected_motor_travel_rad
                 and abs(fb.current_a) >= lim.frozen_min_current_a
             ):
