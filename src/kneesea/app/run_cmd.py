@@ -41,19 +41,19 @@ def _run(
     ] = "socketcan",
     channel: Annotated[str, typer.Option(help="python-can channel (canopen backend)")] = "can0",
     mode: Annotated[
-        str, typer.Option(help="zero-torque, torque, impedance, variable-impedance, position")
+        str, typer.Option(help="zero-torque, torque, impedance, variable-impedance, trajectory")
     ] = "zero-torque",
     stiffness: Annotated[
         float | None,
         typer.Option(
-            help="k_v (N m/rad): impedance [20], position [200]",
+            help="k_v (N m/rad): impedance [20], trajectory [200]",
             callback=K.STIFFNESS_NM_PER_RAD.callback,
         ),
     ] = None,
     damping: Annotated[
         float,
         typer.Option(
-            help="b_v (N m s/rad) [0; position: 2]", callback=K.DAMPING_NM_S_PER_RAD.callback
+            help="b_v (N m s/rad) [0; trajectory: 2]", callback=K.DAMPING_NM_S_PER_RAD.callback
         ),
     ] = 0.0,
     stance_stiffness: Annotated[
@@ -128,12 +128,14 @@ def _run(
     sim_process: Annotated[
         bool, typer.Option(help="run the simulated node in its own process (real time)")
     ] = True,
-    stall_cycles: Annotated[
-        int,
+    max_stall: Annotated[
+        float,
         typer.Option(
-            help="missed cycles that trip the host watchdog [3]", callback=K.STALL_CYCLES.callback
+            help="longest loop stall (s) before the host watchdog stops the drive, the same at "
+            "every rate [0.015]",
+            callback=K.MAX_STALL_S.callback,
         ),
-    ] = 3,
+    ] = 0.015,
     cycle_mode: Annotated[
         str,
         typer.Option(
@@ -200,7 +202,7 @@ def _run(
             cycle_s=cycle,
             human_stiffness_nm_per_rad=human_stiffness,
             sim_process=sim_process,
-            stall_cycles=stall_cycles,
+            max_stall_s=max_stall,
             cycle_mode=K.choose(CycleMode, "--cycle-mode", cycle_mode),
             config=config,
         )
