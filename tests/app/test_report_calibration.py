@@ -56,3 +56,65 @@ def test_without_results_the_shipped_runs_are_used_or_nothing(tmp_path: Path) ->
     assert rep.sections[0].title.startswith("The unpublished parameters")
     if shipped("sensitivity.json").is_file():
         assert any("shipped with kneesea" in " ".join(s.paragraphs) for s in rep.sections)
+
+
+def test_convergence_reach_and_sobol_sections_from_the_output_directory(tmp_path: Path) -> None:
+    from kneesea.experiments.calibration import calibrate_global
+    from kneesea.experiments.reach import Reach, ReachReport, Why, save_reach
+    from kneesea.experiments.sensitivity import SobolSettings, run_sobol
+    from kneesea.model.files import dumps_json
+
+    (tmp_path / "calibration").mkdir()
+    (tmp_path / "sensitivity").mkdir()
+    calibrate_global(
+        _model, V, parameters=("gear_efficiency",), delays=None, population=6, generations=20
+    ).save(tmp_path / "calibration" / "calibration.as_built.json")
+    box = Reach(
+        "stiffness_bandwidth.spring1.kv30.as_built",
+        1.5,
+        2.25,
+        1.95,
+        {"delay": 0.0},
+        ("delay",),
+        1.95,
+        2.9,
+        77,
+        ("delay", "gear_friction"),
+    )
+    save_reach(
+        [ReachReport(box, None, Why.UNREACHABLE, 2.25, {}, "the torque loop's lag")],
+        tmp_path / "calibration" / "reach.as_built.json",
+        {"variant": "as_built"},
+    )
+    ps = (unpublished("gear_efficiency"), unpublished("gear_friction"))
+    outs, run = run_sobol(
+        lambda v: {"torque_bandwidth.spring1.as_built": v["gear_efficiency"] + v["gear_friction"]},
+        SobolSettings(base_samples=8),
+        parameters=ps,
+    )
+    doc = {
+        "settings": SobolSettings(base_samples=8).to_dict(),
+        "experiments": [
+            {
+                "experiment": "torque_bandwidth",
+                "parameters": [p.name for p in ps],
+                "N": 8,
+                "runs": len(run.values),
+            }
+        ],
+        "outputs": [o.to_dict() for o in outs],
+        "elapsed_s": 1.0,
+        "provenance": {"workers": 1, "commit": "abc1234"},
+    }
+    (tmp_path / "sensitivity" / "sobol.json").write_text(dumps_json(doc))
+    rep = calibration_report(tmp_path)
+    cal = next(s for s in rep.sections if s.title.startswith("Joint calibration"))
+    assert any("criterion std(population costs)" in p and "met" in p for p in cal.paragraphs)
+    reach = next(s for s in rep.sections if s.title.startswith("Why each missed"))
+    assert reach.table[1][1] == box.id and reach.table[1][7] == "unreachable"
+    assert reach.table[1][4] == "1.95 (+30 %)" and reach.table[1][6] == "delay"
+    assert any("the torque loop's lag" in p for p in reach.paragraphs)
+    sob = next(s for s in rep.sections if s.title.startswith("Sobol"))
+    assert sob.table[1][0] == "torque_bandwidth.spring1.as_built" and "±" in sob.table[1][2]
+    assert "N = 8" in sob.paragraphs[0]
+    assert {f.key for f in rep.figures} >= {"calibration_trace", "sobol"}

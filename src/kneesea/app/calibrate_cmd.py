@@ -3,9 +3,10 @@
 ::
 
     kneesea calibrate --recordings DIR [--parameters a,b,...] [--json] [--out config.toml]
-    kneesea calibrate --paper [--variant as-built|as-designed] [--iterations N] [--search M]
-                      [--workers N | --scheduler ADDRESS] [--json] [--out config.toml]
-                      [--result FILE.json]
+    kneesea calibrate --paper [--variant as-built|as-designed] [--method de|local]
+                      [--generations G] [--population P] [--iterations N] [--search M]
+                      [--reach] [--workers N | --scheduler ADDRESS] [--json]
+                      [--out config.toml] [--result FILE.json]
 
 ``--recordings DIR``: a digital twin (:mod:`kneesea.experiments.twin`) — the device's
 unpublished drive parameters (current limits, I²t, gear efficiency and friction, velocity
@@ -15,7 +16,14 @@ and frequency response, with a Gauss–Newton standard deviation for each.
 
 ``--paper``: the joint calibration of :mod:`kneesea.experiments.calibration` on the training
 half of the paper's section-4–5 numbers (Figs. 14 and 16), reporting the held-out half (γ,
-Table 5, Figs. 18–19). It runs the experiments about a hundred times; ``--result`` (default
+Table 5, Figs. 18–19). ``--method de`` (the default) minimises the training cost by
+differential evolution (``--population P`` × variables per generation, at most
+``--generations G``, every generation run at once on the Dask workers) and records the cost
+trace and whether the population converged; ``--method local`` is the bounded least-squares
+fit from the best of ``--search`` Latin-hypercube points, ``--iterations`` Jacobians.
+``--reach`` then bounds every held-out number that misses the paper by more than 20 % over
+the admissible box and says why it misses (:mod:`kneesea.experiments.reach`; written beside
+the result as ``reach.VARIANT.json``). ``--result`` (default
 ``out/calibration/calibration.VARIANT.json``) is what ``kneesea reproduce`` puts in its report.
 
 ``--out config.toml`` writes the fitted values as a TOML file of overrides of the experiment
@@ -99,11 +107,15 @@ def _paper(
     json_out: bool,
     out: Path | None,
     result: Path | None,
+    method: str = "de",
+    generations: int = 10,
+    population: int = 2,
+    with_reach: bool = False,
 ) -> None:
     from kneesea.app.options import choose
     from kneesea.app.sensitivity_cmd import _provenance
     from kneesea.cluster import dask_client
-    from kneesea.experiments.calibration import Half, calibrate
+    from kneesea.experiments.calibration import Half, calibrate, calibrate_global
     from kneesea.experiments.registry import LoopVariant
     from kneesea.experiments.sensitivity import MorrisSettings, bound_model, section_45_tasks
     from kneesea.model.files import dumps_json
@@ -116,17 +128,32 @@ def _paper(
     path.parent.mkdir(parents=True, exist_ok=True)
     with dask_client(workers=workers, scheduler=scheduler) as client:
         n = len(client.scheduler_info().get("workers", {}))
-        res = calibrate(
-            train,
-            v,
-            client=client,
-            max_iterations=iterations,
-            search=search,
-            full_model=full,
-            settings={"quick": True, "tasks": [t.key for t in section_45_tasks((v,))]},
-            provenance=_provenance(n, scheduler) | {"command": "kneesea calibrate --paper"},
-        )
-    res.save(path)
+        common: dict[str, Any] = {
+            "client": client,
+            "full_model": full,
+            "settings": {"quick": True, "tasks": [t.key for t in section_45_tasks((v,))]},
+            "provenance": _provenance(n, scheduler) | {"command": "kneesea calibrate --paper"},
+        }
+        if method == "de":
+            res = calibrate_global(
+                train, v, generations=generations, population=population, **common
+            )
+        else:
+            res = calibrate(train, v, max_iterations=iterations, search=search, **common)
+        res.save(path)
+        if with_reach:
+            from kneesea.app.report_calibration import shipped
+            from kneesea.experiments.reach import held_out_reach, save_reach
+            from kneesea.experiments.sensitivity import load_result
+
+            reports = held_out_reach(res, load_result(shipped("sensitivity.json")), client=client)
+            save_reach(
+                reports,
+                path.parent / f"reach.{v.value}.json",
+                {"variant": v.value, "provenance": common["provenance"]},
+            )
+            for r in reports:
+                typer.echo(f"  held out {r.reach.id}: {r.why.value}")
     if out is not None:
         _write_preset(
             out,
@@ -186,12 +213,28 @@ def register(app: typer.Typer) -> None:
         variant: Annotated[
             str, typer.Option("--variant", help="Loop variant (--paper): as-built or as-designed.")
         ] = "as-built",
+        method: Annotated[
+            str,
+            typer.Option("--method", help="--paper: de (differential evolution) or local."),
+        ] = "de",
+        generations: Annotated[
+            int, typer.Option("--generations", help="Most generations (--paper --method de).")
+        ] = 10,
+        population: Annotated[
+            int,
+            typer.Option("--population", help="Population per variable (--paper --method de)."),
+        ] = 2,
+        with_reach: Annotated[
+            bool,
+            typer.Option("--reach", help="--paper: bound and explain each missed held-out number."),
+        ] = False,
         iterations: Annotated[
-            int, typer.Option("--iterations", help="Most fit iterations per delay (--paper).")
+            int,
+            typer.Option("--iterations", help="Most fit iterations per delay (--method local)."),
         ] = 8,
         search: Annotated[
             int,
-            typer.Option("--search", help="Latin-hypercube points searched first (--paper)."),
+            typer.Option("--search", help="Latin-hypercube points first (--method local)."),
         ] = 32,
         workers: Annotated[
             int | None,
@@ -231,4 +274,25 @@ def register(app: typer.Typer) -> None:
                 raise InputError("--iterations", iterations, "must be a whole number in [1, 200]")
             if search < 0 or search > 10_000:
                 raise InputError("--search", search, "must be a whole number in [0, 10000]")
-            _paper(variant, iterations, search, workers, scheduler, json_out, out, result)
+            if method not in ("de", "local"):
+                raise InputError("--method", method, "must be de or local")
+            if generations < 1 or generations > 1000:
+                raise InputError(
+                    "--generations", generations, "must be a whole number in [1, 1000]"
+                )
+            if population < 1 or population > 100:
+                raise InputError("--population", population, "must be a whole number in [1, 100]")
+            _paper(
+                variant,
+                iterations,
+                search,
+                workers,
+                scheduler,
+                json_out,
+                out,
+                result,
+                method,
+                generations,
+                population,
+                with_reach,
+            )

@@ -189,6 +189,7 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
             f"{res.elapsed_s / 60:.0f} min, commit {res.provenance.get('commit', '?')}; "
             f"source: {where}."
         )
+        paragraphs.append(_convergence_text(v, res.settings))
         for r in res.rows:
             rows.append(
                 (
@@ -206,6 +207,210 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
         "Joint calibration on the training half, checked on the held-out half",
         tuple(paragraphs),
         table=tuple(rows),
+    )
+
+
+def _convergence_text(variant: str, settings: dict[str, Any]) -> str:
+    trace = settings.get("trace") or []
+    if not trace:
+        return (
+            f"{variant}: a local fit (no convergence record): "
+            f"{settings.get('method', 'least squares from a Latin-hypercube start')}."
+        )
+    best = [t["best"] for t in trace]
+    tail = best[-min(4, len(best)) :]
+    plateau = (tail[0] - tail[-1]) / max(abs(tail[0]), 1e-300)
+    return (
+        f"{variant}: {settings.get('method')}, population {settings.get('population')}, "
+        f"{settings.get('generations_run')} of at most {settings.get('generations')} "
+        f"generations; criterion {settings.get('convergence_criterion')} with tol "
+        f"{settings.get('tol')}: {'met' if settings.get('converged') else 'not met'} "
+        f"(final spread {trace[-1]['spread']:.3g}). Best cost {best[0]:.4g} after the first "
+        f"generation → {best[-1]:.4g}; over the last {len(tail)} generations it fell by "
+        f"{100 * plateau:.1f} %. Started from: {settings.get('start_from', 'a Latin hypercube')}."
+    )
+
+
+def _trace_figure(results: Sequence[tuple[Any, str]]) -> ReportFigure | None:
+    from kneesea.app.figures import new_figure, png_base64
+
+    traced = [(res, w) for res, w in results if res.settings.get("trace")]
+    if not traced:
+        return None
+    fig = new_figure(7.0, 3.2)
+    ax = fig.add_subplot(1, 1, 1)
+    for res, _ in traced:
+        tr = res.settings["trace"]
+        g = [t["generation"] for t in tr]
+        ax.semilogy(g, [t["best"] for t in tr], "-o", ms=3, label=f"{res.variant.value}: best")
+        ax.semilogy(g, [t["mean"] for t in tr], "--", label=f"{res.variant.value}: mean")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("training cost ½Σr² (−)")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return ReportFigure(
+        "calibration_trace",
+        "Joint calibration: the training cost by generation of the differential evolution",
+        "Best and mean cost of the population per generation, for each loop variant; the "
+        "criterion is the population's spread of costs relative to its mean.",
+        png_base64(fig),
+    )
+
+
+def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
+    from kneesea.experiments.reach import TOLERANCE, Why
+
+    rows: list[tuple[str, ...]] = [
+        (
+            "variant",
+            "number",
+            "paper",
+            "calibrated",
+            "closest reachable (Δ)",
+            "sampled range",
+            "at a bound there",
+            "why",
+            "training numbers broken there",
+        )
+    ]
+    counts: dict[str, dict[str, int]] = {}
+    mechanisms: dict[str, str] = {}
+    sources: list[str] = []
+    for rep_list, variant, where in reports:
+        sources.append(f"{variant}: {where}")
+        c = counts.setdefault(variant, {})
+        for r in rep_list:
+            c[r.why.value] = c.get(r.why.value, 0) + 1
+            b = r.reach
+            rng = (
+                "n.d."
+                if b.sampled_low is None
+                else f"{_fmt(b.sampled_low)} – {_fmt(b.sampled_high)}"
+            )
+            why = r.why.value
+            if r.why is Why.UNSEEN and r.unseen is not None:
+                why += f" (by {', '.join(r.unseen.parameters)} alone: {_fmt(r.unseen.bound)})"
+            broken = ", ".join(f"{k} {_pct(x)}" for k, x in r.broken.items()) or "—"
+            rows.append(
+                (
+                    variant,
+                    b.id,
+                    f"{b.paper:g}",
+                    _fmt(r.calibrated),
+                    f"{_fmt(b.bound)} ({_pct(b.bound_relative)})",
+                    rng,
+                    ", ".join(b.at_bound) or "—",
+                    why,
+                    broken,
+                )
+            )
+            if r.mechanism:
+                mechanisms[b.id.split(".")[0]] = r.mechanism
+    paragraphs = [
+        f"Every held-out number more than {100 * TOLERANCE:.0f} % from the paper at the "
+        "calibrated set, with its reachable range: the value closest to the paper over the "
+        "admissible box of every parameter that enters its experiment (found by minimising "
+        "|ln(value/paper)| of that number alone — a bound, not a preset: nothing is tuned; "
+        "Latin hypercube then a bounded Powell search from the calibrated set), the range "
+        "over every run of that search, and the parameters on a bound of their range at the "
+        "closest point. 'unreachable': no admissible point found within the tolerance; "
+        "'trade-off': a point reaches it but breaks the training numbers listed, and the "
+        "parameters no training experiment sees do not reach it alone; 'unseen': reached "
+        "by parameters no training number depends on (the training fit untouched), which the "
+        "held-out check therefore cannot test.",
+    ]
+    for variant, c in counts.items():
+        paragraphs.append(
+            f"{variant}: " + ", ".join(f"{n} {k}" for k, n in sorted(c.items())) + "."
+        )
+    for exp, text in mechanisms.items():
+        paragraphs.append(f"Mechanism, {exp}: {text}.")
+    paragraphs.append("Source: " + "; ".join(sources) + " (`kneesea calibrate --paper --reach`).")
+    return ReportSection(
+        "Why each missed held-out number misses: its reach over the admissible box",
+        tuple(paragraphs),
+        table=tuple(rows),
+    )
+
+
+def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure | None]:
+    from kneesea.experiments.sensitivity import SobolOutput
+
+    outs = [SobolOutput.from_dict(o) for o in doc["outputs"]]
+    rows: list[tuple[str, ...]] = [
+        ("number", "N × (k + 2) runs", "largest total indices ST ± 95 %", "S1 of those", "range")
+    ]
+    for o in outs:
+        rng = "n.d." if o.low is None else f"{_fmt(o.low)} – {_fmt(o.high)}"
+        if not o.st:
+            why = (
+                f"not determined at {o.n_missing} of {o.n_runs} runs"
+                if o.n_missing
+                else "constant: no index"
+            )
+            rows.append((o.id, str(o.n_runs), why, "—", rng))
+            continue
+        idx = {n: i for i, n in enumerate(o.names)}
+        top = [n for n in o.ranked() if o.st[idx[n]] >= 0.05][:4] or list(o.ranked()[:1])
+        rows.append(
+            (
+                o.id,
+                str(o.n_runs),
+                ", ".join(f"{n} {o.st[idx[n]]:.2f} ± {o.st_conf[idx[n]]:.2f}" for n in top),
+                ", ".join(f"{o.s1[idx[n]]:.2f} ± {o.s1_conf[idx[n]]:.2f}" for n in top),
+                rng,
+            )
+        )
+    s = doc["settings"]
+    exps = "; ".join(
+        f"{e['experiment']}: N = {e['N']}, k = {len(e['parameters'])}, {e['runs']} runs"
+        for e in doc["experiments"]
+    )
+    prov = doc.get("provenance", {})
+    paragraphs = (
+        f"Sobol indices (SALib: Saltelli's sampling on a scrambled Sobol' sequence, first-order "
+        f"S1 and total ST with {s['resamples']}-resample bootstrap 95 % intervals) of the "
+        f"{', '.join(s['variants'])} section-4–5 numbers; one analysis per experiment over the "
+        "parameters that enter it according to the Morris screening (the others have index 0 "
+        f"by construction). {exps}. {doc['elapsed_s'] / 60:.0f} min on "
+        f"{prov.get('workers', '?')} Dask workers of a shared 2-core machine, commit "
+        f"{prov.get('commit', '?')}; source: {where}. With N this small the intervals are "
+        "wide: read the ranking, not the second digit. Numbers not determined at every run "
+        "get no index (their range only).",
+    )
+    return (
+        ReportSection(
+            "Sobol indices: how much of each number's variance each parameter explains",
+            paragraphs,
+            table=tuple(rows),
+        ),
+        _sobol_figure(outs),
+    )
+
+
+def _sobol_figure(outs: Sequence[Any]) -> ReportFigure | None:
+    from kneesea.app.figures import new_figure, png_base64
+
+    with_idx = [o for o in outs if o.st]
+    if not with_idx:
+        return None
+    names = sorted({n for o in with_idx for n in o.names})
+    m = np.full((len(with_idx), len(names)), np.nan)
+    for i, o in enumerate(with_idx):
+        for n, st in zip(o.names, o.st, strict=True):
+            m[i, names.index(n)] = st
+    fig = new_figure(8.0, max(3.5, 0.2 * len(with_idx) + 1.8))
+    ax = fig.add_subplot(1, 1, 1)
+    im = ax.imshow(np.clip(m, 0.0, 1.0), aspect="auto", cmap="magma_r", vmin=0.0, vmax=1.0)
+    ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=7)
+    ax.set_yticks(range(len(with_idx)), [o.id for o in with_idx], fontsize=6)
+    cb = fig.colorbar(im, ax=ax)
+    cb.set_label("total Sobol index ST (−)")
+    return ReportFigure(
+        "sobol",
+        "Total Sobol indices of the section-4–5 numbers (blank: the parameter does not enter)",
+        "Each cell: the share of the number's variance over the admissible box due to the "
+        "parameter, with all its interactions; intervals in the table.",
+        png_base64(fig),
     )
 
 
@@ -229,5 +434,28 @@ def calibration_report(out_dir: Path | None = None) -> CalibrationReport:
             cals.append((load_calibration(p), w))
     if cals:
         sections.append(_calibration(cals))
+        trace = _trace_figure(cals)
+        if trace is not None:
+            figures.append(trace)
+    reaches = []
+    for v in LoopVariant:
+        name = f"reach.{v.value}.json"
+        p, w = _pick(out_dir, f"calibration/{name}", name)
+        if p is not None:
+            from kneesea.experiments.reach import load_reach
+
+            reaches.append((load_reach(p)[0], v.value, w))
+    if reaches:
+        sections.append(_reach(reaches))
+    p, w = _pick(out_dir, "sensitivity/sobol.json", "sobol.json")
+    if p is not None:
+        import json
+
+        from kneesea.model.files import read_text
+
+        sec, fig = _sobol(json.loads(read_text(p, what="Sobol result (JSON)")), w)
+        sections.append(sec)
+        if fig is not None:
+            figures.append(fig)
     assert all(result_spec(r.id) for res, _ in cals for r in res.rows)
     return CalibrationReport(tuple(sections), tuple(figures))

@@ -4,6 +4,8 @@
 
     kneesea sensitivity [--samples R] [--levels P] [--seed S] [--full]
                         [--workers N | --scheduler ADDRESS] [--json] [--out DIR]
+    kneesea sensitivity --sobol N [--seed S] [--full] [--workers N | --scheduler ADDRESS]
+                        [--json] [--out DIR]
 
 runs :func:`kneesea.experiments.sensitivity.run_morris` on the compiled kernel over Dask
 (:func:`kneesea.cluster.dask_client`: local worker processes by default, a running
@@ -11,6 +13,11 @@ scheduler with ``--scheduler``) and writes ``DIR/sensitivity.json`` (default
 ``out/sensitivity``), which ``kneesea reproduce --out out`` puts in its report without
 rerunning. ``R`` trajectories of 17 points each (16 parameters); ``--full`` uses the full
 records of ``reproduce`` instead of ``--quick``'s (about 3 × slower).
+
+``--sobol N`` instead computes first-order and total Sobol indices of the as-built
+section-4–5 numbers (:func:`kneesea.experiments.sensitivity.sobol_by_experiment`: one
+Saltelli analysis per experiment, base sample N — a power of two — over the parameters the
+shipped Morris screening says enter it) and writes ``DIR/sobol.json``.
 """
 
 from __future__ import annotations
@@ -98,10 +105,18 @@ def register(app: typer.Typer) -> None:
             Path,
             typer.Option("--out", help="Output directory.", callback=K.OUTPUT_DIR.callback),
         ] = Path("out/sensitivity"),
+        sobol: Annotated[
+            int | None,
+            typer.Option("--sobol", help="Sobol indices with base sample N (a power of two)."),
+        ] = None,
     ) -> None:
         """Morris screening of every section-4-5 number against every unpublished parameter."""
         from kneesea.experiments.sensitivity import MorrisSettings
         from kneesea.model.files import dumps_json
+
+        if sobol is not None:
+            _sobol(sobol, seed, full, workers, scheduler, json_out, out)
+            return
 
         settings = MorrisSettings(trajectories=samples, levels=levels, seed=seed, quick=not full)
         result = run_sensitivity(settings, workers=workers, scheduler=scheduler)
@@ -112,6 +127,39 @@ def register(app: typer.Typer) -> None:
             return
         _print(result)
         typer.echo(f"wrote {path} ({result.n_points} points in {result.elapsed_s:.0f} s)")
+
+
+def _sobol(
+    n: int,
+    seed: int,
+    full: bool,
+    workers: int | None,
+    scheduler: str | None,
+    json_out: bool,
+    out: Path,
+) -> None:
+    from kneesea.app.report_calibration import shipped
+    from kneesea.cluster import dask_client
+    from kneesea.experiments.sensitivity import SobolSettings, load_result, sobol_by_experiment
+    from kneesea.model.files import dumps_json, write_text_atomic
+
+    settings = SobolSettings(base_samples=n, seed=seed, quick=not full)
+    screening = load_result(shipped("sensitivity.json"))
+    with dask_client(workers=workers, scheduler=scheduler) as client:
+        k = len(client.scheduler_info().get("workers", {}))
+        doc = sobol_by_experiment(screening, settings, client=client)
+    doc["provenance"] = _provenance(k, scheduler) | {"command": "kneesea sensitivity --sobol"}
+    doc["screening_commit"] = screening.provenance.get("commit")
+    out.mkdir(parents=True, exist_ok=True)
+    path = write_text_atomic(out / "sobol.json", dumps_json(doc, indent=1), what="Sobol result")
+    if json_out:
+        typer.echo(dumps_json(doc, indent=1))
+        return
+    for e in doc["experiments"]:
+        typer.echo(
+            f"{e['experiment']}: N = {e['N']}, {len(e['parameters'])} parameters, {e['runs']} runs"
+        )
+    typer.echo(f"wrote {path} ({doc['elapsed_s']:.0f} s)")
 
 
 def _print(result: Any) -> None:

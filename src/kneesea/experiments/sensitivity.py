@@ -676,7 +676,7 @@ class SobolSettings:
     def __post_init__(self) -> None:
         n = self.base_samples
         if isinstance(n, bool) or not 4 <= int(n) <= 2**16 or int(n) & (int(n) - 1):
-            raise InputError("--base-samples", n, "must be a power of two in [4, 65536]")
+            raise InputError("--sobol", n, "must be a power of two in [4, 65536]")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
