@@ -378,13 +378,13 @@ def test_estop_release_causes_no_motion_and_restart_needs_a_command():
 
 
 def test_silent_node_host_reports_it_and_the_node_stops_on_its_heartbeat_timeout():
-    """Bus unplugged: the host sees stale feedback within its tolerance (3 cycles); the node,
+    """Bus unplugged: the host sees stale feedback within its tolerance (15 ms); the node,
     no longer hearing the host's heartbeat, faults within its 3 × 50 ms consumer time-out."""
     out = walk_and_inject("bus-unplug", after_s=0.25, wait_s=0.02)
     df, k0 = out["df"], out["row"]
     k = first_stop(df)
     assert df.reasons[k] in ("feedback-stale", "link-lost")
-    assert k - k0 <= LIM.max_stale_cycles + 2
+    assert k - k0 <= round(LIM.max_stale_s / PERIOD) + 2
     hb = [t for t, code in out["emcy"] if code == 0x8130]
     assert hb and hb[0] - out["t"] <= 3 * 0.05 + 2 * PERIOD
 
@@ -440,9 +440,10 @@ def test_host_kill_real_time_node_stops_on_its_heartbeat_consumer():
 
 
 def test_late_frames_beyond_the_tolerance_stop_on_stale_feedback():
-    """The node's frames leave 20 ms (4 cycles) late: more than the 3 stale cycles allowed."""
+    """The node's frames leave 20 ms (4 cycles) late: more than the 15 ms of stale feedback
+    allowed."""
     out = walk_and_inject("late-frames", after_s=0.1, wait_s=0.02)
     df, k0 = out["df"], out["row"]
     k = first_stop(df)
     assert df.reasons[k] == "feedback-stale"
-    assert k - k0 <= LIM.max_stale_cycles + 2
+    assert k - k0 <= round(LIM.max_stale_s / PERIOD) + 2

@@ -1,4 +1,5 @@
-"""The loop-stall rule is a time (``SafetyLimits.max_stall_s``), the same at every rate.
+"""The loop-stall and stale-feedback rules are times (``SafetyLimits.max_stall_s``,
+``max_stale_s``, 15 ms both), the same at every rate.
 
 At 200 Hz, 500 Hz and 1 kHz, on the simulated clock: a cycle that begins at most 15 ms after
 the previous one (one late cycle, its skipped deadlines included) runs on; one that begins
@@ -54,10 +55,12 @@ def test_the_default_is_15_ms_and_a_stale_top_speed_command_stays_inside_the_mar
     assert LIM.for_command_gain(0.5).stall_travel_rad() == pytest.approx(LIM.stall_travel_rad())
 
 
-def _fb(t: float, period: float, missed: int = 0) -> SafetyFeedback:
+def _fb(
+    t: float, period: float, missed: int = 0, sample_time_s: float | None = None
+) -> SafetyFeedback:
     return SafetyFeedback(
         time_s=t,
-        sample_time_s=t,
+        sample_time_s=t if sample_time_s is None else sample_time_s,
         period_s=period,
         drive_state=DriveState.ENABLED,
         motor_angle_rad=0.0,
@@ -89,6 +92,25 @@ def test_the_supervisor_counts_a_stall_in_time(rate_hz):
     assert _stops_after(rate_hz, 1) is Verdict.OK
     assert _stops_after(rate_hz, most_ok) is Verdict.OK  # one late cycle within 15 ms
     assert _stops_after(rate_hz, fewest_stop) is Verdict.SAFE_STOP
+
+
+@pytest.mark.parametrize("rate_hz", RATES_HZ)
+def test_stale_feedback_is_tolerated_for_15_ms_at_every_rate(rate_hz):
+    """The drive's answers stop coming (the sample stays the one of cycle 4) while the loop
+    runs on time: the 15 ms after the last fresh cycle run on, the next cycle stops."""
+    period = 1.0 / rate_hz
+    # The most stale cycles within 15 ms: 3 × 5 ms, 7 × 2 ms (8 would be 16 ms), 15 × 1 ms.
+    most_stale = {200.0: 3, 500.0: 7, 1000.0: 15}[rate_hz]
+    torque0 = Command(CommandKind.TORQUE, 0.0)
+    state = initial_state()
+    verdicts = []
+    for k in range(40):
+        sample = min(k, 4) * period
+        d, state = check(_fb(k * period, period, sample_time_s=sample), torque0, state, LIM)
+        verdicts.append(d.verdict)
+    first = verdicts.index(Verdict.SAFE_STOP)
+    assert first == 4 + most_stale + 1
+    assert set(verdicts[:first]) == {Verdict.OK}
 
 
 @pytest.mark.parametrize("rate_hz", RATES_HZ)

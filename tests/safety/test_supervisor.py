@@ -203,11 +203,12 @@ def test_link_lost_stops_in_the_same_cycle():
     assert ds[1].verdict is Verdict.SAFE_STOP and ds[1].reason is Reason.LINK_LOST
 
 
-def test_stale_feedback_tolerated_for_max_stale_cycles_then_stops():
+def test_stale_feedback_tolerated_for_15_ms_then_stops():
     fbs = [fb(0)] + [fb(k, sample_time_s=0.0) for k in range(1, 6)]
     ds, _ = run(fbs, [TORQUE0] * 6)
-    assert first_stop(ds) == LIM.max_stale_cycles + 1
-    assert ds[LIM.max_stale_cycles + 1].reason is Reason.FEEDBACK_STALE
+    assert LIM.max_stale_s == 0.015  # 3 cycles of 5 ms
+    assert first_stop(ds) == 4
+    assert ds[4].reason is Reason.FEEDBACK_STALE
 
 
 def test_an_old_output_sample_is_not_a_frozen_encoder_but_too_many_are_stale():

@@ -152,8 +152,8 @@ def drive_config(
     """The driver's settings for the runtime.
 
     A lost answer to the output-encoder SDO is abandoned after two loop periods (the driver's
-    default is 50 ms): the supervisor tolerates three cycles of stale samples, so a single
-    lost frame must not keep the knee angle stale for ten. ``feedback_wait_periods``: how
+    default is 50 ms): the supervisor tolerates 15 ms of stale samples (three cycles at
+    200 Hz), so a single lost frame must not keep the knee angle stale for 50 ms. ``feedback_wait_periods``: how
     long to wait for the SYNC's answers, in periods (driver default: half a period);
     ``cycle_mode``: where the SYNC is sent (the sample-to-actuation delay is one period in
     both modes, as ``loop.delay_samples = 1`` says).

@@ -36,6 +36,8 @@ from kneesea.units import rpm_to_rad_s
 __all__ = ["SafetyLimits"]
 
 _ANGLE = Range(-math.pi, math.pi)
+_SLACK_S = 1e-9
+"""Slack (s) of the time limits: a float sum of whole periods at the limit is not beyond it."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -57,8 +59,10 @@ class SafetyLimits(Validated):
     knee_speed_window_s
         The knee speed is the finite difference of the output angle over at least this
         window (s) [0.01: two cycles at 200 Hz, so one count is 0.31 rad/s of speed].
-    max_stale_cycles
-        Consecutive cycles without fresh feedback that are tolerated [3].
+    max_stale_s
+        Longest time without a fresh sample (motor PDO data, or output encoder) that is
+        tolerated (s) [0.015: the loop then acts on data as old as a stall leaves it, the same
+        bound for the same reason (``max_stall_s``); 3 cycles at 200 Hz, 15 at 1 kHz].
     max_stall_s
         Longest time the loop may go without a cycle (s) [0.015]: the host watchdog trips once
         this long has passed since the last cycle began, and a cycle that begins more than this
@@ -146,8 +150,8 @@ class SafetyLimits(Validated):
     hard_max_knee_rad: float = si("hard range upper bound (rad)", _ANGLE, default=math.radians(120))
     max_knee_speed_rad_s: float = si("knee speed limit (rad/s)", default=rpm_to_rad_s(55.0))
     knee_speed_window_s: float = si("knee speed finite-difference window (s)", default=0.01)
-    max_stale_cycles: int = si(
-        "tolerated cycles without fresh feedback", IntRange(0, 1000), default=3
+    max_stale_s: float = si(
+        "tolerated time without fresh feedback (s)", Range(0.0, 1.0), default=0.015
     )
     max_stall_s: float = si("longest loop stall (s)", Range(0.0, 1.0, low_open=True), default=0.015)
     max_skipped_fraction: float = si(
@@ -237,7 +241,16 @@ class SafetyLimits(Validated):
         >>> lim.is_stall(3 * 0.005), lim.is_stall(4 * 0.005), lim.is_stall(16 * 0.001)
         (False, True, True)
         """
-        return interval_s > self.max_stall_s + 1e-9
+        return interval_s > self.max_stall_s + _SLACK_S
+
+    def is_stale(self, age_s: float) -> bool:
+        """Whether ``age_s`` (s) since the last cycle that had a fresh sample is too long:
+        beyond ``max_stale_s`` (with the same 1 ns of slack as :meth:`is_stall`).
+
+        >>> SafetyLimits().is_stale(3 * 0.005), SafetyLimits().is_stale(16 * 0.001)
+        (False, True)
+        """
+        return age_s > self.max_stale_s + _SLACK_S
 
     def stall_travel_rad(self) -> float:
         """How far (rad) the worm wheel turns during the longest tolerated stall when the

@@ -153,6 +153,7 @@ class SupervisorState:
         "fault_code",
         "follow_cycles",
         "follow_error_rad_s",
+        "fresh_time_s",
         "knee_change_time_s",
         "knee_history",
         "knee_speed_at_change_rad_s",
@@ -164,6 +165,7 @@ class SupervisorState:
         "latched",
         "latched_time_s",
         "motor_frozen_cycles",
+        "output_fresh_time_s",
         "output_frozen_cycles",
         "output_stale_cycles",
         "overrun_sum",
@@ -190,8 +192,10 @@ class SupervisorState:
         self.last_time_s: float | None = None
         self.last_sample_time_s: float | None = None
         self.stale_cycles = 0
+        self.fresh_time_s = math.nan
         self.last_output_time_s: float | None = None
         self.output_stale_cycles = 0
+        self.output_fresh_time_s = math.nan
         self.prev_motor_angle_rad: float | None = None
         self.prev_knee_angle_rad: float | None = None
         self.prev_motor_velocity_rad_s: float | None = None
@@ -598,14 +602,25 @@ class Supervisor:
         t_out = fb.sample_time_s if t_out_given is None else t_out_given
         last_out = s.last_output_time_s
         fresh_out = last_out is None or t_out > last_out
+        # How long the loop has gone on without: a time (SafetyLimits.max_stale_s), the same at
+        # every rate, from the last cycle that had a fresh sample.
         stale = 0 if fresh else s.stale_cycles + 1
         stale_out = 0 if fresh_out else s.output_stale_cycles + 1
         s.stale_cycles = stale
         s.output_stale_cycles = stale_out
-        if stale > lim.max_stale_cycles or stale_out > lim.max_stale_cycles:
+        if fresh or not _finite(s.fresh_time_s):
+            s.fresh_time_s = t
+        if fresh_out or not _finite(s.output_fresh_time_s):
+            s.output_fresh_time_s = t
+        age, age_out = t - s.fresh_time_s, t - s.output_fresh_time_s
+        if lim.is_stale(age) or lim.is_stale(age_out):
             reasons.append(Reason.FEEDBACK_STALE)
-            which = "feedback" if stale >= stale_out else "output-encoder samples"
-            details.append(f"{max(stale, stale_out)} cycles without fresh {which}")
+            which = "feedback" if age >= age_out else "output-encoder samples"
+            n = stale if age >= age_out else stale_out
+            details.append(
+                f"{max(age, age_out) * 1e3:.1f} ms ({n} cycles) without fresh {which}, "
+                f"beyond {lim.max_stale_s * 1e3:g} ms"
+            )
 
         if fresh:
             prev_motor = s.prev_motor_angle_rad
