@@ -3,6 +3,7 @@
 1. ``console.sink_append_us`` — wall time of the console's telemetry sink per cycle (pickle
    the console's columns, one non-blocking write to the feed pipe), against a drive-free row;
    the anchor is the 200 Hz period, so ``ratio`` is how many such appends fit in a period.
+   ``foxglove.sink_append_us``: the same for the Foxglove stream's sink (every column).
 2. ``console.lateness_p99_ms_3_browsers`` and ``console.skipped_fraction_3_browsers`` — the
    real-time loop (``execute_run``: the simulated EPOS in its own process over UDP-multicast
    CAN, 200 Hz, zero torque, 20 s) with the console serving **three connected headless
@@ -38,6 +39,7 @@ import numpy as np
 from run import median_time, record
 
 from kneesea.app.console.feed import FeedWriter
+from kneesea.app.console.foxglove import FoxgloveSink
 from kneesea.app.console.sink import ConsoleSink
 from kneesea.runtime import COLUMNS
 
@@ -79,9 +81,9 @@ with sync_playwright() as p:
 """
 
 
-def _sink_records() -> list[dict]:
+def _sink_record(name: str, make_sink) -> dict:
     r, w = os.pipe()
-    sink = ConsoleSink(FeedWriter(w))
+    sink = make_sink(FeedWriter(w))
     row = {c.name: (0.1 if c.type.id == 12 else 1) for c in COLUMNS}
     row.update(mode="variable-impedance", verdict="ok", phase="stance", events="")
 
@@ -98,9 +100,17 @@ def _sink_records() -> list[dict]:
     sink.feed.close()
     reader.join()
     os.close(r)
-    rec = record("console.sink_append_us", t * 1e6, "us", 5000.0)
+    rec = record(name, t * 1e6, "us", 5000.0)
     rec.update(row_bytes=pickled, dropped=dropped, appended=9 * n, load=os.getloadavg()[0])
-    return [rec]
+    return rec
+
+
+def _sink_records() -> list[dict]:
+    """The console's sink and the Foxglove stream's (``kneesea run --foxglove``) per cycle."""
+    return [
+        _sink_record("console.sink_append_us", ConsoleSink),
+        _sink_record("foxglove.sink_append_us", FoxgloveSink),
+    ]
 
 
 def _free_port() -> int:

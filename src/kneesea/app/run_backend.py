@@ -406,6 +406,7 @@ def execute_run(
     lock_step: bool = False,
     echo: Callable[[str], None] = print,
     console: Any = None,
+    foxglove: Any = None,
 ) -> RunReport:
     """Run the orthosis as ``opts`` says, end to end, and leave everything stopped and closed.
 
@@ -427,11 +428,15 @@ def execute_run(
     console
         :class:`kneesea.app.console.ConsoleOptions` to serve the operator console, or
         ``None``.
+    foxglove
+        :class:`kneesea.app.console.foxglove.FoxgloveOptions` to stream the run live to
+        Foxglove, or ``None``.
 
     Raises
     ------
     kneesea.app.console.ConsoleError
-        The console cannot listen where asked (before the drive is enabled).
+        The console or the Foxglove stream cannot listen where asked (before the drive is
+        enabled).
     """
     from kneesea.runtime import (
         HostWatchdog,
@@ -507,7 +512,12 @@ def execute_run(
     wd_thread: WatchdogThread | None = None
     host_killed = False
     served = None
+    streamed = None
     try:
+        if foxglove is not None:  # live to Foxglove (issue 12): before the drive is enabled
+            from kneesea.app.console.foxglove import start_foxglove
+
+            streamed = start_foxglove(foxglove, echo=echo)
         if console is not None:  # operator console (issue 12): before the drive is enabled
             from kneesea.app.console.process import start_console
 
@@ -530,7 +540,9 @@ def execute_run(
             cfg.period_ns, cfg.limits.stall_missed_cycles, on_trip=drive.quick_stop
         )
         foot = _SimFootSwitch(session) if session is not None else None
-        sink = writer if served is None else served.sink(writer)  # console (issue 12)
+        # The log first, then the Foxglove stream and the console (issue 12): neither waits.
+        sink: Any = writer if streamed is None else streamed.sink(writer)
+        sink = sink if served is None else served.sink(sink)
         runtime = Runtime(
             drive, clock, torque_loop, cfg, telemetry=sink, watchdog=watchdog, foot_switch=foot
         )
@@ -608,6 +620,8 @@ def execute_run(
             runtime.stop()  # first, whatever happened (idempotent; never raises)
         if served is not None:
             served.close({"stopped_by": "host failure"})
+        if streamed is not None:
+            streamed.close()
         if wd_thread is not None:
             wd_thread.stop()
         close_error = ""

@@ -152,6 +152,13 @@ def _run(
     allow_remote: Annotated[
         bool, typer.Option(help="let the console listen on a non-loopback --host (warns)")
     ] = False,
+    foxglove: Annotated[
+        bool,
+        typer.Option(help="stream the run live to Foxglove (WebSocket on 127.0.0.1, view only)"),
+    ] = False,
+    foxglove_port: Annotated[
+        int, typer.Option(help="Foxglove WebSocket port (0: any free port)")
+    ] = 8766,
 ) -> None:
     """Run the orthosis: calibrate, then the mode; on the sim backend the person walks.
 
@@ -214,6 +221,13 @@ def _run(
             served = ConsoleOptions(host=host, port=port, allow_remote=allow_remote)
         elif host != "127.0.0.1" or port != 8765 or allow_remote:
             raise ConsoleError("--host, --port and --allow-remote need --console")
+        streamed = None
+        if foxglove:
+            from kneesea.app.console.foxglove import FoxgloveOptions
+
+            streamed = FoxgloveOptions(port=foxglove_port)
+        elif foxglove_port != 8766:
+            raise ConsoleError("--foxglove-port needs --foxglove")
     except ConsoleError as exc:
         raise typer.BadParameter(str(exc)) from None
     from kneesea.app.errors import ExitCode
@@ -233,7 +247,7 @@ def _run(
     handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     previous = {s: signal.signal(s, on_signal) for s in handled}
     try:  # a ConsoleError (the console could not listen) is refused input: kneesea.app.errors
-        report = execute_run(opts, stop=stop, echo=typer.echo, console=served)
+        report = execute_run(opts, stop=stop, echo=typer.echo, console=served, foxglove=streamed)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -1,6 +1,7 @@
 """The telemetry feed from the control loop to the console's server process.
 
-One writer (the loop thread), one reader (the server), one operating-system pipe. The writer
+One writer (the loop thread), one reader (the server), one operating-system pipe (one feed
+per server: the console's and, with ``--foxglove``, the Foxglove stream's). The writer
 never waits: the pipe is non-blocking, and every message is one ``os.write`` of at most
 ``PIPE_BUF`` bytes, which POSIX makes atomic — it is written whole, or not at all when the
 pipe is full, and then it is dropped and counted. A reader that is slow, frozen or gone
@@ -14,6 +15,10 @@ A message is a 4-byte big-endian length and a pickled tuple ``(kind, payload)``:
     counts since the start (:class:`FeedTotals` as a tuple) and the restart pre-check.
 ``("ack", dict)``
     The loop has taken an operator command (:mod:`kneesea.app.console.bridge`).
+``("cycle", values)``
+    One logged cycle with every column of the log, in the order of
+    :data:`kneesea.app.channels.CYCLE_FIELDS` (the Foxglove stream,
+    :mod:`kneesea.app.console.foxglove`).
 ``("end", dict)``
     The run is over (how it ended).
 
@@ -181,10 +186,10 @@ class FeedWriter:
             return False
         body = pickle.dumps((kind, payload), protocol=pickle.HIGHEST_PROTOCOL)
         if len(body) + _HEADER.size > _LIMIT:
-            if kind != "row":
+            body = _shortened(kind, payload)
+            if len(body) + _HEADER.size > _LIMIT:  # not a row, or still too long
                 self.dropped += 1
                 return False
-            body = _shortened(payload)
         try:
             os.write(self.fd, _HEADER.pack(len(body)) + body)
         except BlockingIOError:
@@ -205,17 +210,23 @@ class FeedWriter:
             os.close(self.fd)
 
 
-def _shortened(payload: Any) -> bytes:
-    """A row whose text fields are cut so that the message fits in one atomic write."""
-    values, totals = payload
-    values = list(values)
-    n = len(NUMERIC_FIELDS)
-    keep = max(16, (_LIMIT - 1024) // max(1, len(TEXT_FIELDS)))
-    for i in range(n, len(values)):
-        text = str(values[i])
-        if len(text) > keep:
-            values[i] = text[: keep - 3] + "..."
-    return pickle.dumps(("row", (tuple(values), totals)), protocol=pickle.HIGHEST_PROTOCOL)
+def _cut(values: tuple[Any, ...]) -> tuple[Any, ...]:
+    """The values with their long texts cut, so that a row fits in one atomic write."""
+    texts = sum(isinstance(v, str) for v in values)
+    keep = max(16, (_LIMIT - 1024) // max(1, texts))
+    return tuple(
+        v[: keep - 3] + "..." if isinstance(v, str) and len(v) > keep else v for v in values
+    )
+
+
+def _shortened(kind: str, payload: Any) -> bytes:
+    """A row message (``row`` or ``cycle``) with its texts cut; any other message unchanged."""
+    if kind == "row":
+        values, totals = payload
+        payload = (_cut(tuple(values)), totals)
+    elif kind == "cycle":
+        payload = _cut(tuple(payload))
+    return pickle.dumps((kind, payload), protocol=pickle.HIGHEST_PROTOCOL)
 
 
 class FeedDecoder:

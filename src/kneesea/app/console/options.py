@@ -17,10 +17,14 @@ from dataclasses import dataclass
 from kneesea.app.console.security import is_loopback
 from kneesea.model.validation import InputError
 
-__all__ = ["DEFAULT_PORT", "ConsoleError", "ConsoleOptions"]
+__all__ = ["DEFAULT_PORT", "NICE", "ConsoleError", "ConsoleOptions"]
 
 DEFAULT_PORT = 8765
 """Port of the console unless ``--port`` says otherwise (0: any free port)."""
+
+NICE = 10
+"""Scheduling niceness a server process (the console's, Foxglove's) adds to its own (the
+loop's process keeps 0): where the CPU is short, the control loop comes first."""
 
 
 class ConsoleError(InputError):

@@ -32,7 +32,7 @@ from kneesea.app.console.security import LOOPBACK_NAMES, new_token
 from kneesea.app.console.sink import ConsoleSink
 from kneesea.runtime.config import TelemetrySink
 
-__all__ = ["ConsoleServer", "start_console"]
+__all__ = ["READY_TIMEOUT_S", "ConsoleServer", "end_child", "start_console", "wait_ready"]
 
 READY_TIMEOUT_S = 60.0
 """Longest wait for the server process to start (its imports, on a loaded machine)."""
@@ -117,15 +117,21 @@ class ConsoleServer:
             self.bridge.stop()
         else:
             self.commands.close()
+        end_child(self.proc)
+
+
+def end_child(proc: subprocess.Popen[bytes], grace_s: float = 5.0) -> None:
+    """Wait for a server child that was told to end (its feed closed); terminate, then kill
+    it if it does not within ``grace_s``."""
+    try:
+        proc.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        proc.terminate()
         try:
-            self.proc.wait(timeout=5.0)
+            proc.wait(timeout=2.0)
         except subprocess.TimeoutExpired:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=2.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+            proc.kill()
+            proc.wait()
 
 
 def start_console(
@@ -181,7 +187,7 @@ def start_console(
     feed = FeedWriter(feed_w)
     try:
         ours.sendall((json.dumps(config) + "\n").encode())
-        _wait_ready(ours, proc)
+        wait_ready(ours, proc)
     except (OSError, ConsoleError) as exc:
         proc.kill()
         proc.wait()
@@ -199,7 +205,15 @@ def start_console(
     return server
 
 
-def _wait_ready(sock: socket.socket, proc: subprocess.Popen[bytes]) -> None:
+def wait_ready(sock: socket.socket, proc: subprocess.Popen[bytes]) -> dict[str, Any]:
+    """The first line a server child writes on ``sock``: ``{"type": "ready", …}``.
+
+    Raises
+    ------
+    ConsoleError
+        The child exited, closed the channel, said ``{"type": "error", "error": why}``, or
+        did not answer within :data:`READY_TIMEOUT_S`.
+    """
     deadline = time.monotonic() + READY_TIMEOUT_S
     line = bytearray()
     sock.settimeout(0.2)
@@ -218,5 +232,9 @@ def _wait_ready(sock: socket.socket, proc: subprocess.Popen[bytes]) -> None:
             line += chunk
     finally:
         sock.settimeout(None)
-    if json.loads(line).get("type") != "ready":
+    message = json.loads(line)
+    if message.get("type") == "error":
+        raise ConsoleError(str(message.get("error")))
+    if message.get("type") != "ready":
         raise ConsoleError(f"unexpected first message {bytes(line)!r}")
+    return dict(message)

@@ -47,6 +47,7 @@ from kneesea.app.console.feed import (
     FeedDecoder,
     json_number,
 )
+from kneesea.app.console.options import NICE
 from kneesea.app.console.security import Security
 
 __all__ = ["PUSH_HZ", "STATIC_DIR", "Hub", "create_app", "main"]
@@ -69,8 +70,6 @@ MAX_IN_FLIGHT = 8
 MAX_BODY = 4096
 """Largest accepted command body (bytes)."""
 
-NICE = 10
-"""Scheduling niceness the server process adds to its own (the loop's process keeps 0)."""
 
 _TEXT_AT = {name: len(NUMERIC_FIELDS) + i for i, name in enumerate(TEXT_FIELDS)}
 
