@@ -22,7 +22,7 @@ import numpy as np
 from kneesea.app.report import ReportFigure, ReportSection
 from kneesea.experiments.registry import LoopVariant, result_spec
 
-__all__ = ["CalibrationReport", "calibration_report", "shipped"]
+__all__ = ["CalibrationReport", "calibration_report", "reach_markdown", "shipped"]
 
 
 def shipped(name: str) -> Path:
@@ -330,6 +330,30 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
         tuple(paragraphs),
         table=tuple(rows),
     )
+
+
+def reach_markdown(reports: Sequence[tuple[str, Sequence[Any]]]) -> str:
+    """The reach table of the held-out misses as Markdown (docs/calibration.md holds the one
+    made from the shipped runs; a test checks it is this text)."""
+    lines = [
+        "| variant | number | paper | calibrated | closest reachable (Δ) | at a bound there "
+        "| why |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for variant, reps in reports:
+        for r in reps:
+            b = r.reach
+            why = r.why.value
+            if r.broken:
+                why += f": breaks {len(r.broken)} training number(s)"
+            if r.unseen is not None and r.unseen.reachable:
+                why += f" (by {', '.join(r.unseen.parameters)} alone)"
+            lines.append(
+                f"| {variant} | `{b.id}` | {b.paper:g} | {_fmt(r.calibrated)} "
+                f"| {_fmt(b.bound)} ({_pct(b.bound_relative)}) | {', '.join(b.at_bound) or '—'} "
+                f"| {why} |"
+            )
+    return "\n".join(lines) + "\n"
 
 
 def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure | None]:

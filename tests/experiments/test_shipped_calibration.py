@@ -1,0 +1,95 @@
+"""The calibration, reach and Sobol runs shipped with kneesea are what their code says: the
+presets are the calibrations' values, every missed held-out number has a reason consistent
+with its numbers, the docs' table is the one made from the runs, the Sobol run has its N."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from kneesea.app.report_calibration import reach_markdown, shipped
+from kneesea.experiments.calibration import Half, load_calibration
+from kneesea.experiments.presets import preset_overrides
+from kneesea.experiments.reach import TOLERANCE, Why, load_reach
+from kneesea.experiments.registry import LoopVariant
+from kneesea.experiments.sensitivity import SobolOutput
+from kneesea.experiments.unpublished import overrides_of
+
+DOC = Path(__file__).resolve().parents[2] / "docs" / "calibration.md"
+VARIANTS = [v for v in LoopVariant if shipped(f"reach.{v.value}.json").is_file()]
+
+
+@pytest.mark.parametrize("v", list(LoopVariant), ids=lambda v: v.value)
+def test_each_preset_is_its_calibration_and_the_fit_records_its_convergence(
+    v: LoopVariant,
+) -> None:
+    cal = load_calibration(shipped(f"calibration.{v.value}.json"))
+    assert preset_overrides(f"calibrated-{v.value.replace('_', '-')}") == overrides_of(cal.values)
+    s = cal.settings
+    if "differential evolution" in s.get("method", ""):
+        trace = s["trace"]
+        assert len(trace) == s["generations_run"] >= 1
+        assert trace[-1]["best"] == pytest.approx(cal.cost)
+        assert s["converged"] == (trace[-1]["spread"] <= s["tol"])
+        assert cal.provenance["commit"] not in ("", "unknown")
+
+
+@pytest.mark.parametrize("v", VARIANTS, ids=lambda v: v.value)
+def test_every_missed_held_out_number_has_a_reason_consistent_with_its_numbers(
+    v: LoopVariant,
+) -> None:
+    cal = load_calibration(shipped(f"calibration.{v.value}.json"))
+    reports, _ = load_reach(shipped(f"reach.{v.value}.json"))
+    missed = {
+        r.id
+        for r in cal.half(Half.HELD_OUT)
+        if r.calibrated_relative is None or abs(r.calibrated_relative) > TOLERANCE
+    }
+    assert {r.reach.id for r in reports} == missed
+    for r in reports:
+        box, unseen = r.reach, r.unseen
+        # the search's first run, at the calibrated set, gives the calibration's number
+        if r.calibrated is not None and box.start_value is not None:
+            assert box.start_value == pytest.approx(r.calibrated, rel=1e-6)
+        if r.why is Why.UNREACHABLE:
+            assert not box.reachable and not (unseen is not None and unseen.reachable)
+            assert box.bound_relative is None or abs(box.bound_relative) > TOLERANCE
+        elif r.why is Why.TRADE_OFF:
+            assert box.reachable and r.broken
+            assert not (unseen is not None and unseen.reachable)
+            assert all(b is None or abs(b) > TOLERANCE for b in r.broken.values())
+        else:
+            assert r.why is Why.UNSEEN
+            assert (unseen is not None and unseen.reachable) or (box.reachable and not r.broken)
+        assert r.mechanism
+
+
+def test_the_docs_reach_table_is_the_one_made_from_the_shipped_runs() -> None:
+    if not VARIANTS:
+        pytest.skip("no reach run shipped")
+    table = reach_markdown(
+        [(v.value, load_reach(shipped(f"reach.{v.value}.json"))[0]) for v in VARIANTS]
+    )
+    assert table in DOC.read_text(encoding="utf-8")
+
+
+def test_the_sobol_run_records_its_sample_size_and_intervals() -> None:
+    import json
+
+    path = shipped("sobol.json")
+    if not path.is_file():
+        pytest.skip("no Sobol run shipped")
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    by_exp = {e["experiment"]: e for e in doc["experiments"]}
+    outs = [SobolOutput.from_dict(o) for o in doc["outputs"]]
+    assert outs
+    for o in outs:
+        k = len(o.names)
+        n = next(e["N"] for e in by_exp.values() if list(o.names) == e["parameters"])
+        assert o.n_runs == n * (k + 2)
+        if o.st:
+            assert len(o.st) == len(o.st_conf) == len(o.s1) == k
+            assert all(c >= 0 for c in o.st_conf)
+        else:
+            assert o.n_missing > 0 or o.low == o.high
