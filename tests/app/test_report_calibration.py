@@ -45,7 +45,8 @@ def test_sections_and_figure_from_the_output_directory(tmp_path: Path) -> None:
         "held-out: 0/13 within 20 % of the paper at the default, 0/13" in p for p in cal.paragraphs
     )
     assert any("training: " in p and "15/15 calibrated" in p for p in cal.paragraphs)
-    assert [f.key for f in rep.figures] == ["sensitivity"]
+    # (the other figures come from the shipped runs where the directory has none)
+    assert rep.figures[0].key == "sensitivity"
     assert "this output directory" in " ".join(rep.sections[1].paragraphs)
     html = render_report([], list(rep.figures), list(rep.sections))
     assert "Joint calibration" in html and "data:image/png;base64," in html

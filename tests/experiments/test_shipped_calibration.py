@@ -1,5 +1,5 @@
 """The calibration, reach and Sobol runs shipped with kneesea are what their code says: the
-presets are the calibrations' values, every missed held-out number has a reason consistent
+global fit records its convergence, every missed held-out number has a reason consistent
 with its numbers, the docs' table is the one made from the runs, the Sobol run has its N."""
 
 from __future__ import annotations
@@ -10,22 +10,18 @@ import pytest
 
 from kneesea.app.report_calibration import reach_markdown, shipped
 from kneesea.experiments.calibration import Half, load_calibration
-from kneesea.experiments.presets import preset_overrides
 from kneesea.experiments.reach import TOLERANCE, Why, load_reach
 from kneesea.experiments.registry import LoopVariant
 from kneesea.experiments.sensitivity import SobolOutput
-from kneesea.experiments.unpublished import overrides_of
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "calibration.md"
 VARIANTS = [v for v in LoopVariant if shipped(f"reach.{v.value}.json").is_file()]
 
 
 @pytest.mark.parametrize("v", list(LoopVariant), ids=lambda v: v.value)
-def test_each_preset_is_its_calibration_and_the_fit_records_its_convergence(
-    v: LoopVariant,
-) -> None:
+def test_the_shipped_global_fit_records_its_trace_and_criterion(v: LoopVariant) -> None:
+    # (that each preset is its calibration's values: test_shipped_results.py)
     cal = load_calibration(shipped(f"calibration.{v.value}.json"))
-    assert preset_overrides(f"calibrated-{v.value.replace('_', '-')}") == overrides_of(cal.values)
     s = cal.settings
     if "differential evolution" in s.get("method", ""):
         trace = s["trace"]
