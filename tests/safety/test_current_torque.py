@@ -141,14 +141,14 @@ def test_fast_accelerating_swing_at_the_current_limit_does_not_stop():
 
 
 def test_not_counted_before_the_calibration_nor_while_disabled():
-    feedbacks = [dataclasses.replace(f, referenced=False) for f in held_current([5.0] * 40)]
+    feedbacks = [f._replace(referenced=False) for f in held_current([5.0] * 40)]
     assert first_stop(feedbacks) is None
     # disabled: the drive state rule is not triggered by an IDLE-free torque command here, so
     # check the rule alone through the state it keeps
     state = initial_state()
     for f in held_current([5.0] * 40):
         _, state = check(
-            dataclasses.replace(f, drive_state=DriveState.DISABLED),
+            f._replace(drive_state=DriveState.DISABLED),
             Command(CommandKind.IDLE, 0.0),
             state,
             LIM,

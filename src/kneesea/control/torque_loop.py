@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -93,17 +93,15 @@ def error_form(k: DiscreteStateSpace) -> DiscreteStateSpace:
     )
 
 
-@dataclass(frozen=True)
-class TorqueLoopState:
+class TorqueLoopState(NamedTuple):
     """Internal state of a :class:`TorqueLoop`: controller and filter states."""
 
     controller: tuple[float, ...]
     torque_filter: tuple[float, ...]
 
 
-@dataclass(frozen=True)
-class TorqueLoopOutput:
-    """What one cycle of the torque loop computed.
+class TorqueLoopOutput(NamedTuple):
+    """What one cycle of the torque loop computed (an immutable named record).
 
     Attributes
     ----------

@@ -24,7 +24,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 __all__ = [
     "DelayedTrajectory",
@@ -56,8 +56,7 @@ def schwartz2008_knee_fourier_deg() -> tuple[tuple[float, float], ...]:
     return ((series.mean, 0.0), *((float(a), float(b)) for a, b in harmonics))
 
 
-@dataclass(frozen=True)
-class TrajectoryPoint:
+class TrajectoryPoint(NamedTuple):
     """Desired knee angle (rad) and velocity (rad/s) at one instant."""
 
     angle_rad: float

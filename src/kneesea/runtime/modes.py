@@ -35,7 +35,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from kneesea.control.gait_phase import FootSwitchPhaseDetector, GaitPhase, KneeAnglePhaseDetector
 from kneesea.control.impedance import ImpedanceLaw, impedance_torque
@@ -83,9 +83,8 @@ class ModeKind(enum.Enum):
         return self not in (ModeKind.IDLE, ModeKind.CALIBRATION)
 
 
-@dataclass(frozen=True)
-class ModeInput:
-    """What a mode sees each cycle.
+class ModeInput(NamedTuple):
+    """What a mode sees each cycle (an immutable named record, made every cycle).
 
     Attributes
     ----------
@@ -114,9 +113,9 @@ class ModeInput:
     motor_angle_rad: float = math.nan
 
 
-@dataclass(frozen=True)
-class ModeOutput:
-    """What a mode requests, with the quantities worth logging (NaN where not applicable).
+class ModeOutput(NamedTuple):
+    """What a mode requests, with the quantities worth logging (NaN where not applicable); an
+    immutable named record, made every cycle.
 
     Attributes
     ----------

@@ -155,10 +155,18 @@ class RequestQueue:
 
     def get_nowait(self) -> tuple[str, Any]:
         """The oldest request (the loop's drain); :class:`queue.Empty` ends a pass."""
+        item = self.take()
+        if item is None:
+            raise queue.Empty
+        return item
+
+    def take(self) -> tuple[str, Any] | None:
+        """The oldest request, or ``None``, which ends a pass (:meth:`get_nowait` without the
+        exception: the loop's drain, every cycle)."""
         with self._lock:
             if not self._items:
                 self._passes += 1
-                raise queue.Empty
+                return None
             kind, value, ticket = self._items.popleft()
             if not ((kind == "estop" and value is True) or kind == "inject"):
                 self._bounded -= 1

@@ -26,9 +26,7 @@ cycle.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import queue
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -51,7 +49,7 @@ from kneesea.runtime.modes import IdleMode, Mode, ModeInput, ModeKind, ModeOutpu
 from kneesea.runtime.requests import RequestQueue, Ticket
 from kneesea.runtime.sensors import EstimatorState, SensorEstimator, Zeros
 from kneesea.runtime.switching import Active, Running, active_kind, enter, step, switch
-from kneesea.runtime.timing import CycleTiming, TimingStats, next_deadline
+from kneesea.runtime.timing import TimingStats, next_deadline
 from kneesea.runtime.watchdog import HostWatchdog
 from kneesea.safety import (
     Command,
@@ -67,6 +65,10 @@ from kneesea.safety import (
 __all__ = ["FootSwitch", "RunResult", "Runtime", "RuntimeConfig", "StopCause", "TelemetrySink"]
 
 _IDLE = Command(CommandKind.IDLE)
+_TORQUE = CommandKind.TORQUE
+_SAFE_STOP = Verdict.SAFE_STOP
+_CALIBRATION_OVER = (CalibrationPhase.DONE, CalibrationPhase.FAILED)
+_DONE = CalibrationPhase.DONE.value
 
 _STOP_POLL_LIMIT_S = 0.25
 """Longest wait for the drive to come to rest in :meth:`Runtime.stop` (s): the quick-stop
@@ -161,7 +163,6 @@ class Runtime:
         self._tl_state: TorqueLoopState | None = None
         self._est_state: EstimatorState | None = None
         self._last_fb: DriveFeedback | None = None
-        self._last_verdict = Verdict.OK
         self._last_stamp: float | None = None
         self._sample_t = 0.0
         self._tau_f = 0.0
@@ -369,11 +370,10 @@ class Runtime:
                 row = self._cycle(deadline, start, skipped_before)
                 end = self.clock.now_ns()
                 nxt = next_deadline(deadline, end, period)
-                timing = CycleTiming(index, deadline, start, end, skipped_before)
-                self.stats.add(timing, nxt.skipped)
+                self.stats.record(deadline, start, end, nxt.skipped)
                 row["cycle"] = index
-                row["lateness_s"] = timing.lateness_s
-                row["compute_s"] = timing.compute_s
+                row["lateness_s"] = (start - deadline) * 1e-9  # as CycleTiming.lateness_s
+                row["compute_s"] = (end - start) * 1e-9  # as CycleTiming.compute_s
                 row["skipped_before"] = skipped_before
                 self._index = index + 1
                 if self.telemetry is not None:
@@ -386,7 +386,7 @@ class Runtime:
                 skipped_before = nxt.skipped
                 self._skipped_after_last = nxt.skipped
                 deadline = nxt.deadline_ns
-                if self._restart_pending():
+                if self._restart_request is not None:
                     # A restart blocks on the drive (fault reset, enable): a fresh schedule.
                     self._do_restart()
                     deadline = self.clock.now_ns()
@@ -543,18 +543,13 @@ class Runtime:
         self._pending_mode = then
         self._requests.put(("calibrate", None))
 
-    def _restart_pending(self) -> bool:
-        return self._restart_request is not None
-
     def _drain_requests(self, t: float, inp: ModeInput, events: list[str]) -> None:
         while self._scheduled and self._scheduled[0][0] <= t:
             _, _, action = self._scheduled.pop(0)
             action(self)
-        while True:
-            try:
-                kind, value = self._requests.get_nowait()
-            except queue.Empty:
-                break
+        take = self._requests.take
+        while (item := take()) is not None:
+            kind, value = item
             if kind == "mode":
                 if self._sstate.is_latched:
                     events.append(f"mode {value.kind.value} ignored: safe stop latched")
@@ -624,9 +619,12 @@ class Runtime:
             events.append(what)
 
     def _cycle(self, due_ns: int, start_ns: int, skipped_before: int) -> dict[str, Any]:
-        assert self._t0_ns is not None and self._est_state is not None
-        c = self.config
-        t = (due_ns - self._t0_ns) * 1e-9
+        # The hot path (bench/bench_runtime.py): per-cycle records are named tuples built
+        # positionally, enum values read as ``_value_``, no property or helper where a plain
+        # attribute does.
+        t0_ns = self._t0_ns
+        assert t0_ns is not None and self._est_state is not None
+        t = (due_ns - t0_ns) * 1e-9
         dt = self._period_s * (1 + skipped_before)
         if self.watchdog is not None:
             self.watchdog.kick(start_ns)
@@ -648,29 +646,25 @@ class Runtime:
             notes, self._notes = self._notes, []
             events[:0] = notes
 
-        row: dict[str, Any] = {"t_s": t}
         cal_phase = ""
         out = None
         weight = 1.0
         command = _IDLE
-        if not self._sstate.is_latched:
-            if self._cal_state is not None and self._cal_state.phase not in (
-                CalibrationPhase.DONE,
-                CalibrationPhase.FAILED,
-            ):
+        if not self._supervisor.state.latched:
+            if self._cal_state is not None and self._cal_state.phase not in _CALIBRATION_OVER:
                 command, cal_phase = self._calibration_step(t, fb, inp, events)
-                if self.calibrated and cal_phase == CalibrationPhase.DONE.value:
+                if self.calibrated and cal_phase == _DONE:
                     # New zeros: this cycle's measurement is re-expressed in them, so the
                     # supervisor (started afresh) sees no jump.
                     self._est_state, meas = self._estimator.step(self._est_state, fb)
             else:
                 self._running, out, weight = step(self._running, inp)
                 command = out.command
-            if command.kind is CommandKind.TORQUE and self._injections:
+            if self._injections and command.kind is _TORQUE:
                 if self._active(RuntimeFault.NAN_SETPOINT, t):
-                    command = Command(CommandKind.TORQUE, math.nan)
+                    command = Command(_TORQUE, math.nan)
                 elif self._active(RuntimeFault.TORQUE_SPIKE, t):
-                    command = Command(CommandKind.TORQUE, command.value + c.spike_injection_nm)
+                    command = Command(_TORQUE, command.value + self.config.spike_injection_nm)
         wd_tripped = self.watchdog is not None and self.watchdog.tripped
         # Date each fresh sample at its SYNC, counted back from this cycle's start by the
         # sample's age at the read: 0 when the SYNC is the first frame the cycle sends; about
@@ -679,33 +673,35 @@ class Runtime:
         # thread jitter instead.
         if self._last_stamp is None or fb.timestamp_s != self._last_stamp:
             self._last_stamp = fb.timestamp_s
-            self._sample_t = (start_ns - self._t0_ns) * 1e-9 - fb.sample_age_s
+            self._sample_t = (start_ns - t0_ns) * 1e-9 - fb.sample_age_s
         tau_meas = self._estimate.torque(meas.deflection_rad)
+        referenced = self._est_state.zeros.referenced
         sfb = SafetyFeedback(
-            time_s=t,
-            sample_time_s=self._sample_t,
-            period_s=self._period_s,
-            drive_state=fb.state,
-            motor_angle_rad=meas.motor_angle_rad,
-            knee_angle_rad=meas.knee_angle_rad,
-            deflection_rad=meas.deflection_rad,
-            current_a=fb.current_a,
-            drive_faults=fb.faults,
-            link_ok=link_ok,
-            referenced=self._est_state.zeros.referenced,
-            missed_cycles=skipped_before,
-            watchdog_tripped=wd_tripped,
-            estop_pressed=self._estop,
-            motor_velocity_rad_s=fb.motor_velocity_rad_s,
-            output_sample_time_s=self._sample_t - fb.output_position_age_s,
-            measured_torque_nm=tau_meas,
+            t,  # time_s
+            self._sample_t,  # sample_time_s
+            self._period_s,  # period_s
+            fb.state,  # drive_state
+            meas.motor_angle_rad,
+            meas.knee_angle_rad,
+            meas.deflection_rad,
+            fb.current_a,
+            fb.faults,  # drive_faults
+            link_ok,
+            referenced,
+            skipped_before,  # missed_cycles
+            wd_tripped,  # watchdog_tripped
+            self._estop,  # estop_pressed
+            fb.motor_velocity_rad_s,
+            self._sample_t - fb.output_position_age_s,  # output_sample_time_s
+            tau_meas,  # measured_torque_nm
         )
-        decision = self._supervisor.check(sfb, command)
+        supervisor = self._supervisor
+        decision = supervisor.check(sfb, command)
         velocity = math.nan
         tau_f = math.nan
-        if decision.verdict.allows_motion:
+        if decision.verdict is not _SAFE_STOP:
             adm = decision.command
-            if adm.kind is CommandKind.TORQUE:
+            if adm.kind is _TORQUE:
                 if self._tl_state is None:
                     self._tl_state = torque_loop_state_at(
                         self.torque_loop, meas.motor_angle_rad, meas.knee_angle_rad
@@ -719,19 +715,18 @@ class Runtime:
             else:
                 self._tl_state = None
                 v = adm.value if adm.kind is CommandKind.MOTOR_VELOCITY else 0.0
-            out_dec = self._supervisor.check_output(v, t)
-            if out_dec.verdict is Verdict.SAFE_STOP:
+            out_dec = supervisor.check_output(v, t)
+            if out_dec.verdict is _SAFE_STOP:
                 decision = out_dec
             else:
                 velocity = out_dec.command.value
                 if out_dec.verdict is Verdict.CLAMP:
-                    decision = dataclasses.replace(
-                        decision,
+                    decision = decision._replace(
                         verdict=Verdict.CLAMP,
                         reasons=tuple(r for r in decision.reasons if r is not Reason.OK)
                         + out_dec.reasons,
                     )
-        if decision.verdict is Verdict.SAFE_STOP:
+        if decision.verdict is _SAFE_STOP:
             self._tl_state = None
             if decision.newly_latched:
                 events.append(
@@ -747,6 +742,7 @@ class Runtime:
                 self._send_failed = True
                 events.append(f"send failed: {exc!r}")
         if self._injections:
+            c = self.config
             if self._active(RuntimeFault.LOOP_STALL, t):
                 self._injections = [
                     i for i in self._injections if i.fault is not RuntimeFault.LOOP_STALL
@@ -756,59 +752,55 @@ class Runtime:
                 self.clock.sleep_until_ns(start_ns + round(1.2 * c.period_ns))
             self._injections = [i for i in self._injections if t <= i.until_s]
         self.last_decision = decision
-        if decision.verdict is not self._last_verdict:
-            self._last_verdict = decision.verdict
         for e in events:
-            self._event(t, e)
+            self._events.append((t, e))
 
-        # The telemetry row. Hot path: enum values read as ``_value_`` (the attribute the
-        # ``value`` property returns), the reasons' text reused while the tuple is the same.
-        kind = self.mode_kind if not cal_phase else ModeKind.CALIBRATION
+        # The telemetry row; the reasons' text reused while the tuple is the same.
+        kind = active_kind(self._running) if not cal_phase else ModeKind.CALIBRATION
         reasons = decision.reasons
         if reasons is not self._reasons_seen:
             self._reasons_seen = reasons
             self._reasons_text = "|".join(r._value_ for r in reasons)
         torque_cmd = decision.command
-        row.update(
-            mode=kind._value_,
-            blend_weight=weight,
-            phase="" if out is None or out.phase is None else out.phase._value_,
-            calibrated=self._est_state.zeros.referenced,
-            calibration_phase=cal_phase,
-            torque_request_nm=command.value if command.kind is CommandKind.TORQUE else math.nan,
-            torque_setpoint_nm=(
-                torque_cmd.value if torque_cmd.kind is CommandKind.TORQUE else math.nan
-            ),
-            torque_measured_nm=tau_meas,
-            torque_filtered_nm=tau_f,
-            motor_velocity_cmd_rad_s=velocity,
-            desired_angle_rad=math.nan if out is None else out.desired_angle_rad,
-            desired_velocity_rad_s=math.nan if out is None else out.desired_velocity_rad_s,
-            stiffness_nm_per_rad=math.nan if out is None else out.stiffness_nm_per_rad,
-            damping_nm_s_per_rad=math.nan if out is None else out.damping_nm_s_per_rad,
-            motor_counts=fb.motor_position_counts,
-            output_counts=fb.output_position_counts,
-            motor_velocity_rad_s=fb.motor_velocity_rad_s,
-            current_a=fb.current_a,
-            statusword=fb.statusword,
-            drive_state=fb.state._value_,
-            sample_time_s=fb.timestamp_s,
-            link_ok=link_ok,
-            motor_angle_rad=meas.motor_angle_rad,
-            knee_angle_rad=meas.knee_angle_rad,
-            knee_velocity_rad_s=meas.knee_velocity_rad_s,
-            knee_speed_rad_s=self._sstate.knee_speed_rad_s,
-            deflection_rad=meas.deflection_rad,
-            torque_lower_nm=decision.torque_lower_nm,
-            torque_upper_nm=decision.torque_upper_nm,
-            verdict=decision.verdict._value_,
-            reasons=self._reasons_text,
-            fault_code=decision.fault_code,
-            faults="|".join(f"{f.name}(0x{f.code:04X})" for f in fb.faults) if fb.faults else "",
-            events="|".join(events) if events else "",
-            estop=self._estop,
-        )
-        return row
+        nan = math.nan
+        return {
+            "t_s": t,
+            "mode": kind._value_,
+            "blend_weight": weight,
+            "phase": "" if out is None or out.phase is None else out.phase._value_,
+            "calibrated": referenced,
+            "calibration_phase": cal_phase,
+            "torque_request_nm": command.value if command.kind is _TORQUE else nan,
+            "torque_setpoint_nm": torque_cmd.value if torque_cmd.kind is _TORQUE else nan,
+            "torque_measured_nm": tau_meas,
+            "torque_filtered_nm": tau_f,
+            "motor_velocity_cmd_rad_s": velocity,
+            "desired_angle_rad": nan if out is None else out.desired_angle_rad,
+            "desired_velocity_rad_s": nan if out is None else out.desired_velocity_rad_s,
+            "stiffness_nm_per_rad": nan if out is None else out.stiffness_nm_per_rad,
+            "damping_nm_s_per_rad": nan if out is None else out.damping_nm_s_per_rad,
+            "motor_counts": fb.motor_position_counts,
+            "output_counts": fb.output_position_counts,
+            "motor_velocity_rad_s": fb.motor_velocity_rad_s,
+            "current_a": fb.current_a,
+            "statusword": fb.statusword,
+            "drive_state": fb.state._value_,
+            "sample_time_s": fb.timestamp_s,
+            "link_ok": link_ok,
+            "motor_angle_rad": meas.motor_angle_rad,
+            "knee_angle_rad": meas.knee_angle_rad,
+            "knee_velocity_rad_s": meas.knee_velocity_rad_s,
+            "knee_speed_rad_s": supervisor.state.knee_speed_rad_s,
+            "deflection_rad": meas.deflection_rad,
+            "torque_lower_nm": decision.torque_lower_nm,
+            "torque_upper_nm": decision.torque_upper_nm,
+            "verdict": decision.verdict._value_,
+            "reasons": self._reasons_text,
+            "fault_code": decision.fault_code,
+            "faults": "|".join(f"{f.name}(0x{f.code:04X})" for f in fb.faults) if fb.faults else "",
+            "events": "|".join(events) if events else "",
+            "estop": self._estop,
+        }
 
     def _calibration_step(
         self, t: float, fb: DriveFeedback, inp: ModeInput, events: list[str]

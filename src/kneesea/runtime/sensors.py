@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from kneesea.control.filters import velocity_filter
 from kneesea.control.lti import DiscreteStateSpace, rest_state_gain, step_flat
@@ -84,9 +85,8 @@ class Zeros(Validated):
     referenced: bool = False
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """One cycle's sensor values in SI units.
+class Measurement(NamedTuple):
+    """One cycle's sensor values in SI units (an immutable named record, made every cycle).
 
     Attributes
     ----------
@@ -106,8 +106,7 @@ class Measurement:
     deflection_rad: float
 
 
-@dataclass(frozen=True)
-class EstimatorState:
+class EstimatorState(NamedTuple):
     """Zeros and the differentiator state."""
 
     zeros: Zeros

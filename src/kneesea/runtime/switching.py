@@ -29,8 +29,8 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 from kneesea.control.bumpless import blend, blend_weight
 from kneesea.runtime.modes import Mode, ModeInput, ModeKind, ModeOutput
@@ -39,8 +39,7 @@ from kneesea.safety import Command, CommandKind
 __all__ = ["Active", "Blending", "Running", "active_kind", "enter", "step", "switch"]
 
 
-@dataclass(frozen=True)
-class Active:
+class Active(NamedTuple):
     """One mode and its state."""
 
     mode: Mode
@@ -94,7 +93,7 @@ def step(running: Running, inp: ModeInput) -> tuple[Running, ModeOutput, float]:
     if new_out.command.kind is not CommandKind.TORQUE:
         return new, new_out, 1.0
     tau = blend(_torque_of(old_out), new_out.command.value, w)
-    out = replace(new_out, command=Command(CommandKind.TORQUE, tau))
+    out = new_out._replace(command=Command(CommandKind.TORQUE, tau))
     if w >= 1.0:
         return new, out, 1.0
     return Blending(old, new, running.started_s, running.duration_s), out, w

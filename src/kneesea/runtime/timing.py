@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -37,8 +38,7 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class NextDeadline:
+class NextDeadline(NamedTuple):
     """Where the schedule goes after a cycle.
 
     Attributes
@@ -178,9 +178,13 @@ class TimingStats:
 
     def add(self, timing: CycleTiming, skipped_after: int) -> None:
         """Record one cycle and the deadlines skipped after it."""
-        self.lateness_ns.append(timing.start_ns - timing.scheduled_ns)
-        self.compute_ns.append(timing.end_ns - timing.start_ns)
-        self.start_ns.append(timing.start_ns)
+        self.record(timing.scheduled_ns, timing.start_ns, timing.end_ns, skipped_after)
+
+    def record(self, scheduled_ns: int, start_ns: int, end_ns: int, skipped_after: int) -> None:
+        """:meth:`add` from the times themselves (ns; the loop's call, no record built)."""
+        self.lateness_ns.append(start_ns - scheduled_ns)
+        self.compute_ns.append(end_ns - start_ns)
+        self.start_ns.append(start_ns)
         self.skipped += skipped_after
         self.overruns += skipped_after > 0
 

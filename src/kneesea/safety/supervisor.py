@@ -29,11 +29,11 @@ A torque request above the limit is clamped in the same cycle:
 (the slew limit allows 500 N m/s × 5 ms = 2.5 N m from the previous zero). A knee leaving the
 hard range (120°) is stopped in that very cycle, and the stop stays latched:
 
->>> import dataclasses, math
+>>> import math
 >>> st = initial_state()
 >>> for k, deg in enumerate([119.6, 119.8, 120.0, 120.2]):
-...     fb_k = dataclasses.replace(fb, time_s=k * 0.005, sample_time_s=k * 0.005,
-...                                knee_angle_rad=math.radians(deg))
+...     fb_k = fb._replace(time_s=k * 0.005, sample_time_s=k * 0.005,
+...                        knee_angle_rad=math.radians(deg))
 ...     d, st = check(fb_k, Command(CommandKind.TORQUE, 0.0), st, lim)
 ...     print(deg, d.verdict.value, d.reason.value)
 119.6 ok ok
@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from kneesea.hal import DriveFault, DriveState, FaultSeverity
 from kneesea.safety.limits import SafetyLimits
@@ -70,9 +71,11 @@ _WARNING = FaultSeverity.WARNING
 _NUMBER = (float, int)
 
 
-@dataclass(frozen=True, slots=True)
-class SafetyFeedback:
+class SafetyFeedback(NamedTuple):
     """What the supervisor sees each cycle, in SI units (the runtime converts the counts).
+
+    An immutable named record, made every cycle (so a :class:`~typing.NamedTuple`, cheap to
+    build; ``fb._replace(...)`` gives a changed copy).
 
     Attributes
     ----------

@@ -14,7 +14,7 @@ Examples
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 __all__ = ["Command", "CommandKind", "Decision", "Reason", "Verdict"]
 
@@ -106,9 +106,11 @@ class CommandKind(enum.Enum):
     """A direct motor-velocity request (rad/s at the motor): the calibration procedure only."""
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(NamedTuple):
     """A request to the supervisor, or the admissible version it returns.
+
+    An immutable named record (made every cycle, so a :class:`~typing.NamedTuple`: cheap to
+    build, compared by value).
 
     Attributes
     ----------
@@ -123,9 +125,8 @@ class Command:
     value: float = 0.0
 
 
-@dataclass(frozen=True)
-class Decision:
-    """The supervisor's answer for one cycle.
+class Decision(NamedTuple):
+    """The supervisor's answer for one cycle (an immutable named record, like :class:`Command`).
 
     Attributes
     ----------
@@ -152,7 +153,7 @@ class Decision:
     torque_upper_nm: float = 0.0
     newly_latched: bool = False
     fault_code: int = 0
-    detail: str = field(default="")
+    detail: str = ""
 
     @property
     def reason(self) -> Reason:
