@@ -41,19 +41,19 @@ def _run(
     ] = "socketcan",
     channel: Annotated[str, typer.Option(help="python-can channel (canopen backend)")] = "can0",
     mode: Annotated[
-        str, typer.Option(help="zero-torque, torque, impedance, variable-impedance, position")
+        str, typer.Option(help="zero-torque, torque, impedance, variable-impedance, trajectory")
     ] = "zero-torque",
     stiffness: Annotated[
         float | None,
         typer.Option(
-            help="k_v (N m/rad): impedance [20], position [200]",
+            help="k_v (N m/rad): impedance [20], trajectory [200]",
             callback=K.STIFFNESS_NM_PER_RAD.callback,
         ),
     ] = None,
     damping: Annotated[
         float,
         typer.Option(
-            help="b_v (N m s/rad) [0; position: 2]", callback=K.DAMPING_NM_S_PER_RAD.callback
+            help="b_v (N m s/rad) [0; trajectory: 2]", callback=K.DAMPING_NM_S_PER_RAD.callback
         ),
     ] = 0.0,
     stance_stiffness: Annotated[
@@ -128,12 +128,14 @@ def _run(
     sim_process: Annotated[
         bool, typer.Option(help="run the simulated node in its own process (real time)")
     ] = True,
-    stall_cycles: Annotated[
-        int,
+    max_stall: Annotated[
+        float,
         typer.Option(
-            help="missed cycles that trip the host watchdog [3]", callback=K.STALL_CYCLES.callback
+            help="longest loop stall (s) before the host watchdog stops the drive, the same at "
+            "every rate [0.015]",
+            callback=K.MAX_STALL_S.callback,
         ),
-    ] = 3,
+    ] = 0.015,
     cycle_mode: Annotated[
         str,
         typer.Option(
@@ -152,6 +154,13 @@ def _run(
     allow_remote: Annotated[
         bool, typer.Option(help="let the console listen on a non-loopback --host (warns)")
     ] = False,
+    foxglove: Annotated[
+        bool,
+        typer.Option(help="stream the run live to Foxglove (WebSocket on 127.0.0.1, view only)"),
+    ] = False,
+    foxglove_port: Annotated[
+        int, typer.Option(help="Foxglove WebSocket port (0: any free port)")
+    ] = 8766,
 ) -> None:
     """Run the orthosis: calibrate, then the mode; on the sim backend the person walks.
 
@@ -200,7 +209,7 @@ def _run(
             cycle_s=cycle,
             human_stiffness_nm_per_rad=human_stiffness,
             sim_process=sim_process,
-            stall_cycles=stall_cycles,
+            max_stall_s=max_stall,
             cycle_mode=K.choose(CycleMode, "--cycle-mode", cycle_mode),
             config=config,
         )
@@ -214,6 +223,13 @@ def _run(
             served = ConsoleOptions(host=host, port=port, allow_remote=allow_remote)
         elif host != "127.0.0.1" or port != 8765 or allow_remote:
             raise ConsoleError("--host, --port and --allow-remote need --console")
+        streamed = None
+        if foxglove:
+            from kneesea.app.console.foxglove import FoxgloveOptions
+
+            streamed = FoxgloveOptions(port=foxglove_port)
+        elif foxglove_port != 8766:
+            raise ConsoleError("--foxglove-port needs --foxglove")
     except ConsoleError as exc:
         raise typer.BadParameter(str(exc)) from None
     from kneesea.app.errors import ExitCode
@@ -233,7 +249,7 @@ def _run(
     handled = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
     previous = {s: signal.signal(s, on_signal) for s in handled}
     try:  # a ConsoleError (the console could not listen) is refused input: kneesea.app.errors
-        report = execute_run(opts, stop=stop, echo=typer.echo, console=served)
+        report = execute_run(opts, stop=stop, echo=typer.echo, console=served, foxglove=streamed)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)

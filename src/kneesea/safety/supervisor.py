@@ -156,6 +156,7 @@ class SupervisorState:
         "fault_code",
         "follow_cycles",
         "follow_error_rad_s",
+        "fresh_time_s",
         "knee_change_time_s",
         "knee_history",
         "knee_speed_at_change_rad_s",
@@ -167,6 +168,7 @@ class SupervisorState:
         "latched",
         "latched_time_s",
         "motor_frozen_cycles",
+        "output_fresh_time_s",
         "output_frozen_cycles",
         "output_stale_cycles",
         "overrun_sum",
@@ -193,8 +195,10 @@ class SupervisorState:
         self.last_time_s: float | None = None
         self.last_sample_time_s: float | None = None
         self.stale_cycles = 0
+        self.fresh_time_s = math.nan
         self.last_output_time_s: float | None = None
         self.output_stale_cycles = 0
+        self.output_fresh_time_s = math.nan
         self.prev_motor_angle_rad: float | None = None
         self.prev_knee_angle_rad: float | None = None
         self.prev_motor_velocity_rad_s: float | None = None
@@ -521,12 +525,19 @@ class Supervisor:
             reasons.append(Reason.LINK_LOST)
             details.append("no feedback from the drive")
         missed = fb.missed_cycles
+        period = fb.period_s
+        # A stall is a time (SafetyLimits.max_stall_s), the same at every rate: this cycle
+        # began (missed + 1) periods after the previous one.
+        gap = (missed + 1) * period if missed > 0 and _finite(period) else 0.0
         if fb.watchdog_tripped:
             reasons.append(Reason.LOOP_STALL)
             details.append("host watchdog tripped")
-        elif missed >= lim.stall_missed_cycles:
+        elif lim.is_stall(gap):
             reasons.append(Reason.LOOP_STALL)
-            details.append(f"{missed} cycles missed in one stall")
+            details.append(
+                f"{missed} cycles missed in one stall: {gap * 1e3:.1f} ms since the previous "
+                f"cycle, beyond {lim.max_stall_s * 1e3:g} ms"
+            )
         overruns = s.overruns
         if missed > 0:
             overruns.append((t, missed))
@@ -534,7 +545,6 @@ class Supervisor:
         window = lim.overrun_window_s
         while overruns and t - overruns[0][0] >= window:
             s.overrun_sum -= overruns.popleft()[1]
-        period = fb.period_s
         run = s.consecutive_overruns + 1 if missed > 0 else 0
         s.consecutive_overruns = run
         if s.overrun_sum:
@@ -595,14 +605,25 @@ class Supervisor:
         t_out = fb.sample_time_s if t_out_given is None else t_out_given
         last_out = s.last_output_time_s
         fresh_out = last_out is None or t_out > last_out
+        # How long the loop has gone on without: a time (SafetyLimits.max_stale_s), the same at
+        # every rate, from the last cycle that had a fresh sample.
         stale = 0 if fresh else s.stale_cycles + 1
         stale_out = 0 if fresh_out else s.output_stale_cycles + 1
         s.stale_cycles = stale
         s.output_stale_cycles = stale_out
-        if stale > lim.max_stale_cycles or stale_out > lim.max_stale_cycles:
+        if fresh or not _finite(s.fresh_time_s):
+            s.fresh_time_s = t
+        if fresh_out or not _finite(s.output_fresh_time_s):
+            s.output_fresh_time_s = t
+        age, age_out = t - s.fresh_time_s, t - s.output_fresh_time_s
+        if lim.is_stale(age) or lim.is_stale(age_out):
             reasons.append(Reason.FEEDBACK_STALE)
-            which = "feedback" if stale >= stale_out else "output-encoder samples"
-            details.append(f"{max(stale, stale_out)} cycles without fresh {which}")
+            which = "feedback" if age >= age_out else "output-encoder samples"
+            n = stale if age >= age_out else stale_out
+            details.append(
+                f"{max(age, age_out) * 1e3:.1f} ms ({n} cycles) without fresh {which}, "
+                f"beyond {lim.max_stale_s * 1e3:g} ms"
+            )
 
         if fresh:
             prev_motor = s.prev_motor_angle_rad
@@ -655,9 +676,14 @@ class Supervisor:
                         f"motor angle changed {dm:+.3f} rad in {dt * 1e3:.1f} ms while the "
                         f"drive measured {w0:+.1f} … {w1:+.1f} rad/s"
                     )
-            # Frozen: no count while the drive drives the motor (commanded velocity, current).
+            # Frozen: no count while the drive drives the motor (commanded velocity, current)
+            # — unless the drive's velocity changed sign over the sample: a reversing motor may
+            # end the sample on the count it left (the reversals of a current-limited limit
+            # cycle). A frozen encoder freezes the drive's velocity too (0x606C comes from the
+            # same encoder: it reads 0), so it never shows such a sign change.
             if (
                 dm == 0.0
+                and not (w0 is not None and w1 is not None and w0 * w1 < 0.0)
                 and abs(s.prev_velocity_rad_s) * dt >= lim.frozen_min_expected_motor_travel_rad
                 and abs(fb.current_a) >= lim.frozen_min_current_a
             ):
