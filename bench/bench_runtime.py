@@ -101,14 +101,14 @@ class _Timed:
 
 
 class _TimedLoop:
-    """A torque loop whose ``step`` is timed (everything else is the loop's)."""
+    """The runtime's torque-loop runner with its ``step`` timed (everything else is its own)."""
 
-    def __init__(self, loop, sink: list[float]) -> None:
-        self._loop = loop
-        self.step = _Timed(loop.step, sink)
+    def __init__(self, runner, sink: list[float]) -> None:
+        self._runner = runner
+        self.step = _Timed(runner.step, sink)
 
     def __getattr__(self, name):
-        return getattr(self._loop, name)
+        return getattr(self._runner, name)
 
 
 class _TimedSupervisor:
@@ -187,7 +187,7 @@ def _cycle_parts(cycles: int = 2000) -> dict[str, float]:
     timed_drive.send_velocity = _Timed(drive.send_velocity, times["drive"])
     rt.drive = timed_drive
     rt._estimator.step = _Timed(rt._estimator.step, times["sensors"])
-    rt.torque_loop = _TimedLoop(rt.torque_loop, times["torque_loop"])
+    rt._loop_runner = _TimedLoop(rt._loop_runner, times["torque_loop"])
     sink = type("TimedSink", (), {})()
     sink.append = _Timed(writer.append, times["telemetry"])
     rt.telemetry = sink

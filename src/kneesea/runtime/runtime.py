@@ -32,7 +32,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from kneesea.control.bumpless import torque_loop_state_at
-from kneesea.control.torque_loop import TorqueLoop, TorqueLoopState
+from kneesea.control.compiled import TorqueLoopRunner
+from kneesea.control.torque_loop import TorqueLoop
 from kneesea.hal import Drive, DriveFeedback, DriveState, DriveUnavailableError, FaultSeverity
 from kneesea.model.validation import InputError, one_line
 from kneesea.runtime.calibration import (
@@ -160,7 +161,10 @@ class Runtime:
         self._restart_request: tuple[Mode | None] | None = None
         self._pending_mode: Mode | None = None
         self._cal_state: CalibrationState | None = None
-        self._tl_state: TorqueLoopState | None = None
+        # the torque loop, stepped in place by its compiled cycle; off until a torque cycle
+        # starts it (bumplessly, at the measured torque)
+        self._loop_runner = TorqueLoopRunner(torque_loop)
+        self._loop_on = False
         self._est_state: EstimatorState | None = None
         self._last_fb: DriveFeedback | None = None
         self._last_stamp: float | None = None
@@ -702,18 +706,20 @@ class Runtime:
         if decision.verdict is not _SAFE_STOP:
             adm = decision.command
             if adm.kind is _TORQUE:
-                if self._tl_state is None:
-                    self._tl_state = torque_loop_state_at(
-                        self.torque_loop, meas.motor_angle_rad, meas.knee_angle_rad
+                runner = self._loop_runner
+                if not self._loop_on:
+                    runner.reset(
+                        torque_loop_state_at(
+                            self.torque_loop, meas.motor_angle_rad, meas.knee_angle_rad
+                        )
                     )
-                self._tl_state, tlo = self.torque_loop.step(
-                    self._tl_state, adm.value, meas.motor_angle_rad, meas.knee_angle_rad
+                    self._loop_on = True
+                v, _, _, tau_f, _ = runner.step(
+                    adm.value, meas.motor_angle_rad, meas.knee_angle_rad
                 )
-                v = tlo.motor_velocity_command_rad_s
-                tau_f = tlo.torque_filtered_nm
                 self._tau_f = tau_f
             else:
-                self._tl_state = None
+                self._loop_on = False
                 v = adm.value if adm.kind is CommandKind.MOTOR_VELOCITY else 0.0
             out_dec = supervisor.check_output(v, t)
             if out_dec.verdict is _SAFE_STOP:
@@ -727,7 +733,7 @@ class Runtime:
                         + out_dec.reasons,
                     )
         if decision.verdict is _SAFE_STOP:
-            self._tl_state = None
+            self._loop_on = False
             if decision.newly_latched:
                 events.append(
                     "safe stop: "
@@ -898,7 +904,7 @@ class Runtime:
         if self.watchdog is not None:
             self.watchdog.reset()
         self._est_state = self._estimator.initial_state(fb, self._est_state.zeros)
-        self._tl_state = None
+        self._loop_on = False
         self._injections = []
         inp = ModeInput(t, 0.0, meas.knee_angle_rad, 0.0)
         nxt = mode or ZeroTorqueMode()

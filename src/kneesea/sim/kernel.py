@@ -19,16 +19,12 @@ spring region, is redone in ``transition_substeps`` sub-steps.
 from __future__ import annotations
 
 import math
-import os
-import sys
-from types import ModuleType
-from typing import Any
 
 import numpy as np
 from numba import njit
-from numba.extending import register_jitable
 from numpy.typing import NDArray
 
+from kneesea.control.compiled import CONTROL_SOURCES, depend_on_sources
 from kneesea.control.lti import step_flat
 from kneesea.control.torque_estimation import piecewise_linear
 from kneesea.control.torque_loop import torque_loop_cycle
@@ -566,13 +562,10 @@ def plant_advance(
 
 # ---- PC side --------------------------------------------------------------------------------
 # The controller section runs the control objects' own code: the functions below are those of
-# kneesea.control, compiled here (numba.extending.register_jitable), on the numbers the
-# objects export (TorqueLoop.kernel_tables, the estimators' table(), the velocity filter's
-# flat form). There is no second implementation of the estimator, the filters, the
+# kneesea.control, compiled here (registered with numba by kneesea.control.compiled), on the
+# numbers the objects export (TorqueLoop.kernel_tables, the estimators' table(), the velocity
+# filter's flat form). There is no second implementation of the estimator, the filters, the
 # controller or the clamp in this file.
-register_jitable(piecewise_linear)
-register_jitable(step_flat)
-register_jitable(torque_loop_cycle)
 
 PROG_VELOCITY, PROG_TORQUE, PROG_IMPEDANCE, PROG_POSITION, PROG_POWER_OFF = range(5)
 # controller scalars cf
@@ -840,26 +833,4 @@ def run_closed_loop(
     return 0, n_samples, -1
 
 
-def _depend_on_sources(dispatcher: Any, *modules: ModuleType) -> None:
-    """Make ``dispatcher``'s on-disk cache stale when a module it compiles in changes.
-
-    numba stamps a cached function with its own file only; :func:`run_closed_loop` also
-    compiles the functions of :mod:`kneesea.control` it calls, so their files join the stamp
-    (else an edit there would run the old machine code).
-    """
-    cache_file = getattr(getattr(dispatcher, "_cache", None), "_cache_file", None)
-    if cache_file is None or not hasattr(cache_file, "_source_stamp"):
-        return
-    stamps = []
-    for m in modules:
-        st = os.stat(str(m.__file__))
-        stamps.append((st.st_mtime, st.st_size))
-    cache_file._source_stamp = (cache_file._source_stamp, tuple(stamps))
-
-
-_depend_on_sources(
-    run_closed_loop,
-    sys.modules[step_flat.__module__],
-    sys.modules[piecewise_linear.__module__],
-    sys.modules[torque_loop_cycle.__module__],
-)
+depend_on_sources(run_closed_loop, *CONTROL_SOURCES)
