@@ -348,7 +348,7 @@ def test_output_encoder_frozen_while_the_knee_moves_stops_within_two_cycles():
     assert ds[stop].reason is Reason.OUTPUT_ENCODER_FROZEN
 
 
-def _frozen_stop_after(speed: float, offset_counts: float) -> int | None:
+def _frozen_stop_after(speed: float, offset_counts: float, limits=LIM) -> int | None:
     """Samples from the first still sample to the stop, a knee at constant ``speed`` whose
     output encoder (2000 counts, starting ``offset_counts`` into a count) freezes at k0."""
     res = 2 * math.pi / 2000
@@ -356,7 +356,9 @@ def _frozen_stop_after(speed: float, offset_counts: float) -> int | None:
     true = [a + offset_counts * res for a in _knee_profile([speed] * 40)]
     angles = [math.floor(a / res) * res for a in true]
     frozen = angles[:k0] + [angles[k0 - 1]] * 20
-    ds, _ = run([fb(k, knee_angle_rad=a) for k, a in enumerate(frozen)], [TORQUE0] * 40)
+    ds, _ = run(
+        [fb(k, knee_angle_rad=a) for k, a in enumerate(frozen)], [TORQUE0] * 40, limits=limits
+    )
     stop = first_stop(ds)
     if stop is None:
         return None
@@ -383,6 +385,49 @@ def test_below_the_detection_speed_two_cycles_are_not_claimed():
     at_169 = {_frozen_stop_after(1.69, i / 20) for i in range(20)}
     assert at_169 - {LIM.frozen_cycles}, at_169
     assert {_frozen_stop_after(1.2, i / 20) for i in range(20)} == {None}
+
+
+# The reproduction's false stop (damping control, spring 1, b_v = 15, as built, 5.600–5.695 s):
+# the operator's 0.02 kg m² handle swings in the loop's current-limited oscillation and turns
+# round after +9 counts (2000 per rev), within 20 ms, as recorded.
+_HANDLE_COUNTS = [0, -1, -4, -6, -9, -11, -13, -14, -15, -14, -12, -10, -7, -3, 0, 4, 7, 9, 9, 9]
+OPERATOR = LIM.for_deceleration(250.0, 2000)
+"""The operator experiments' limits (``impedance_control.operator_supervisor``)."""
+
+
+def _handle_feedback() -> list:
+    """The record as feedback, dated as the runtime dates it (whole ns from 5.600 s: which
+    samples are 10 ms apart in floating point decides the speed window, as in the record)."""
+    res = 2 * math.pi / 2000
+    out = []
+    for k, c in enumerate(_HANDLE_COUNTS):
+        t = (1120 + k) * 5_000_000 * 1e-9
+        out.append(fb(k, time_s=t, sample_time_s=t, knee_angle_rad=c * res))
+    return out
+
+
+def test_a_light_handle_turning_round_is_a_frozen_encoder_only_under_a_legs_limits():
+    """The recorded turn-round: a leg's 100 rad/s² make it a frozen encoder (the false stop);
+    under the handle's own bound, 250 rad/s², the still samples are explained."""
+    n = len(_HANDLE_COUNTS)
+    ds, _ = run(_handle_feedback(), [TORQUE0] * n)
+    assert first_stop(ds) == n - 1 and ds[-1].reason is Reason.OUTPUT_ENCODER_FROZEN
+    ds, _ = run(_handle_feedback(), [TORQUE0] * n, limits=OPERATOR)
+    assert first_stop(ds) is None
+
+
+def test_the_operators_limits_keep_the_claim_above_their_own_detection_speed():
+    """The price of the handle's bound: the two-cycle claim starts at 4.51 rad/s (2.61 for a
+    leg); above it a freeze is caught at the frozen_cycles-th still sample, whatever the
+    encoder's phase; at the leg's detection speed no longer always."""
+    v = OPERATOR.frozen_output_detection_speed_rad_s(DT)
+    assert v == pytest.approx(4.51, abs=0.005)
+    for margin in (0.0, 0.5):
+        for i in range(20):
+            assert _frozen_stop_after(v + margin, i / 20, OPERATOR) == OPERATOR.frozen_cycles
+    leg = LIM.frozen_output_detection_speed_rad_s(DT)
+    at_leg = {_frozen_stop_after(leg, i / 20, OPERATOR) for i in range(20)}
+    assert at_leg - {OPERATOR.frozen_cycles}, at_leg
 
 
 def test_knee_that_decelerates_to_rest_is_not_frozen():

@@ -29,6 +29,7 @@ from kneesea.identification import (
 )
 from kneesea.identification.uncertainty import interval_quantile
 from kneesea.model.params import ControlLoopParams
+from kneesea.safety import SafetyLimits
 
 if TYPE_CHECKING:
     from kneesea.runtime.modes import Mode
@@ -57,14 +58,19 @@ def loop_params(config: ExperimentConfig, variant: LoopVariant) -> ControlLoopPa
 
 
 def run_configured(
-    config: ExperimentConfig, sc: Scenario, *, mode: Mode | None = None
+    config: ExperimentConfig,
+    sc: Scenario,
+    *,
+    mode: Mode | None = None,
+    supervisor: SafetyLimits | None = None,
 ) -> EngineRun:
-    """Run ``sc`` on ``config.engine`` with the configuration's supervisor limits (for the
-    scenario's loop variant) and impedance velocity filter."""
+    """Run ``sc`` on ``config.engine`` with the configuration's supervisor limits (or
+    ``supervisor``, an experiment's own), for the scenario's loop variant, and impedance
+    velocity filter."""
     return run_scenario(
         sc,
         config.engine,
-        limits=supervisor_limits(config.supervisor, sc.loop),
+        limits=supervisor_limits(config.supervisor if supervisor is None else supervisor, sc.loop),
         velocity_cutoff_hz=config.impedance_velocity_filter_hz,
         mode=mode,
     )

@@ -151,6 +151,15 @@ class OperatorConfig(Validated):
         Stiffness and damping of the operator's grip and arm about the shaft.
     handle_inertia_kg_m2
         Inertia of the handle and hand on the output (kg m²).
+    max_deceleration_rad_s2
+        Largest deceleration of the handle (rad/s²) [250]: the supervisor's knee-deceleration
+        bound in these experiments (``impedance_control.operator_supervisor``; the default,
+        100 rad/s², is a leg's in walking). In the damping runs the loop with the operator
+        falls into a current-limited oscillation at ≈ 10 Hz; the light handle, pushed by the
+        spring and pulled back by the stiff arm (√(60/0.02) = 55 rad/s), turns round within
+        20–30 ms: its true deceleration (over each 5 ms sample, kernel engine, no supervisor)
+        peaks at 158–180 rad/s² over those records. 250 leaves a factor 1.4
+        (``tests/experiments/test_operator_supervisor.py`` asks every damping record for ≥ 1.25).
     angle_rms_rad
         rms of the intended angle (rad).
     corner_frequency_hz, min_frequency_hz
@@ -170,6 +179,9 @@ class OperatorConfig(Validated):
         default_factory=lambda: HumanParams(stiffness_nm_per_rad=60.0, damping_nm_s_per_rad=1.0)
     )
     handle_inertia_kg_m2: float = si("handle and hand inertia (kg m^2)", default=0.02)
+    max_deceleration_rad_s2: float = si(
+        "largest deceleration of the handle by the operator (rad/s^2)", default=250.0
+    )
     angle_rms_rad: float = si("rms of the intended angle (rad)", default=0.05)
     corner_frequency_hz: float = si("corner of the intended angle's spectrum (Hz)", default=1.5)
     min_frequency_hz: float = si(

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import enum
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,6 +41,7 @@ from kneesea.control.filters import velocity_filter
 from kneesea.control.torque_estimation import LinearSpring
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.control.trajectory import TrajectoryPoint
+from kneesea.hal import Drive
 from kneesea.model.params import ControlLoopParams
 from kneesea.runtime import Runtime, RuntimeConfig, SimulatedClock, Zeros
 from kneesea.runtime.modes import (
@@ -339,6 +341,7 @@ def run_on_runtime(
     limits: SafetyLimits | None = None,
     velocity_cutoff_hz: float = IMPEDANCE_VELOCITY_FILTER_HZ,
     mode: Mode | None = None,
+    drive_wrapper: Callable[[PlantDrive], Drive] | None = None,
 ) -> EngineRun:
     """Run ``sc`` through :class:`kneesea.runtime.Runtime` on a :class:`PlantDrive`.
 
@@ -355,6 +358,9 @@ def run_on_runtime(
     mode
         The mode to run instead of the program's own (its torque loop still comes from the
         program).
+    drive_wrapper
+        What the runtime drives instead of the plant's drive, made from it (a fault injected
+        between the two, e.g. a frozen encoder); the record keeps the plant's true state.
 
     Raises
     ------
@@ -384,7 +390,8 @@ def run_on_runtime(
     )
     rec = _Recorder(drive)
     zeros = _start_zeros()
-    rt = Runtime(drive, clock, torque_loop, cfg, telemetry=rec, zeros=zeros)
+    driven = drive if drive_wrapper is None else drive_wrapper(drive)
+    rt = Runtime(driven, clock, torque_loop, cfg, telemetry=rec, zeros=zeros)
     result = rt.run(n / rate, mode=mode)
     drive.sync()
     m = len(rec.rows)  # the run's cycles; the stop sequence's rows follow in the telemetry

@@ -71,12 +71,19 @@ from kneesea.identification import (
 )
 from kneesea.model.params import LegParams
 from kneesea.model.validation import ParameterError
+from kneesea.safety import SafetyLimits
 from kneesea.sim import HumanLeg
 from kneesea.sim.programs import ImpedanceControl
 from kneesea.sim.scenario import Scenario, SimulationResult
 from kneesea.sim.signals import SampledSignal
 
-__all__ = ["SATURATED_FRACTION", "operator_run", "run_damping_control", "run_stiffness_control"]
+__all__ = [
+    "SATURATED_FRACTION",
+    "operator_run",
+    "operator_supervisor",
+    "run_damping_control",
+    "run_stiffness_control",
+]
 
 SATURATED_FRACTION = 0.03
 """A run whose current is at the drive's limit in more than this fraction of the samples is
@@ -100,8 +107,13 @@ def operator_run(
     design: LoopDesign,
     law: ImpedanceLaw,
     run_index: int,
+    *,
+    duration_s: float | None = None,
+    supervisor: SafetyLimits | None = None,
 ) -> EngineRun:
-    """One operator record with impedance law ``law``, on ``config.engine``."""
+    """One operator record with impedance law ``law``, on ``config.engine`` (only its first
+    ``duration_s``, if given: the operator's motion is the whole record's up to there), under
+    ``supervisor`` (default :func:`operator_supervisor`)."""
     loop = loop_params(config, design.variant)
     angle = config.operator.angle(run_index).samples(loop.rate_hz)
     load = HumanLeg(
@@ -118,11 +130,22 @@ def operator_run(
             law=law,
             velocity_filter=velocity_filter(config.impedance_velocity_filter_hz, loop.rate_hz),
         ),
-        duration_s=config.operator.duration_s,
+        duration_s=config.operator.duration_s if duration_s is None else duration_s,
         options=config.sim,
         name=f"operator, spring {spring}, {design.variant.value}, {law}",
     )
-    return run_configured(config, sc)
+    limits = operator_supervisor(config) if supervisor is None else supervisor
+    return run_configured(config, sc, supervisor=limits)
+
+
+def operator_supervisor(config: ExperimentConfig) -> SafetyLimits:
+    """The supervisor's limits for the operator's handle: the configuration's, with the
+    knee-deceleration bound of the handle (``OperatorConfig.max_deceleration_rad_s2``), not
+    of a leg in walking (:meth:`~kneesea.safety.SafetyLimits.for_deceleration`; only the
+    frozen-output rule uses it)."""
+    return config.supervisor.for_deceleration(
+        config.operator.max_deceleration_rad_s2, config.sea.output_encoder.counts_per_rev
+    )
 
 
 def _identify(

@@ -100,7 +100,8 @@ class SafetyLimits(Validated):
         Largest deceleration the knee can have (rad/s²) [100; walking at 1.1 s per cycle
         peaks at 77 rad/s² on the normal gait]. Also taken as the bound of its acceleration
         (the windowed speed may under-read the true one by ``knee_speed_uncertainty_rad_s``).
-        :meth:`frozen_output_detection_speed_rad_s` is the detection limit these imply.
+        :meth:`frozen_output_detection_speed_rad_s` is the detection limit these imply; an
+        output that moves another load states its own (:meth:`for_deceleration`).
     max_plausible_torque_request_nm
         A torque request beyond this (N m) is a defect of the mode, not a request to clamp:
         stop [10 000: no working mode asks more than k_v ≤ 1000 N m/rad × the 2.27 rad of the
@@ -219,6 +220,37 @@ class SafetyLimits(Validated):
             velocity_command_gain=gain,
             max_motor_velocity_rad_s=self.max_motor_velocity_rad_s / gain,
             frozen_min_expected_motor_travel_rad=self.frozen_min_expected_motor_travel_rad / gain,
+        )
+
+    def for_deceleration(
+        self, deceleration_rad_s2: float, output_counts_per_rev: int
+    ) -> SafetyLimits:
+        """These limits for an output whose load decelerates at up to ``deceleration_rad_s2``
+        (rad/s²) — another load than a walking leg — with the windowed knee speed's
+        uncertainty that goes with it for an output encoder of ``output_counts_per_rev``
+        counts: one count over the window plus the window's lag at that deceleration,
+        q/w + a w/2 (0.81 rad/s for the defaults' 100 rad/s² and 2000 counts, the 0.8 of
+        ``knee_speed_uncertainty_rad_s``). Only the frozen-output rule uses the two.
+
+        >>> lim = SafetyLimits().for_deceleration(250.0, 2000)
+        >>> lim.max_knee_deceleration_rad_s2, round(lim.knee_speed_uncertainty_rad_s, 2)
+        (250.0, 1.56)
+        >>> round(lim.frozen_output_detection_speed_rad_s(0.005), 2)
+        4.51
+        """
+        owner = type(self).__name__
+        for name, value in (
+            ("deceleration_rad_s2", deceleration_rad_s2),
+            ("output_counts_per_rev", output_counts_per_rev),
+        ):
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(owner, name, value, "must be > 0")
+        w = self.knee_speed_window_s
+        return dataclasses.replace(
+            self,
+            max_knee_deceleration_rad_s2=deceleration_rad_s2,
+            knee_speed_uncertainty_rad_s=2 * math.pi / output_counts_per_rev / w
+            + 0.5 * deceleration_rad_s2 * w,
         )
 
     def frozen_output_detection_speed_rad_s(self, period_s: float) -> float:
