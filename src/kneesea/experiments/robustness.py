@@ -193,39 +193,37 @@ def draw_samples(ranges: UncertaintyRanges, n: int, *, seed: int = 0) -> list[Un
     ]
 
 
+def _scaled(obj: Any, **factors: float) -> Any:
+    """``obj`` (a frozen dataclass) with each named field multiplied by its factor."""
+    return dataclasses.replace(obj, **{f: getattr(obj, f) * k for f, k in factors.items()})
+
+
+_SPRING_STIFFNESSES = (
+    "model_stiffness_nm_per_rad",
+    "stiffness_extension_nm_per_rad",
+    "stiffness_compression_nm_per_rad",
+)
+
+
 def perturbed_sea(sea: SEAParams, s: UncertainSample) -> SEAParams:
     """The actuator of sample ``s``."""
-    r = dataclasses.replace
-    return r(
+    return dataclasses.replace(
         sea,
-        motor=r(
-            sea.motor,
-            rotor_inertia_kg_m2=sea.motor.rotor_inertia_kg_m2 * s.inertia_factor,
-            coulomb_friction_nm=sea.motor.coulomb_friction_nm * s.friction_factor,
+        motor=_scaled(
+            sea.motor, rotor_inertia_kg_m2=s.inertia_factor, coulomb_friction_nm=s.friction_factor
         ),
-        gear=r(
+        gear=_scaled(
             sea.gear,
-            worm_inertia_kg_m2=sea.gear.worm_inertia_kg_m2 * s.inertia_factor,
-            coulomb_friction_nm=sea.gear.coulomb_friction_nm * s.friction_factor,
-            backlash_rad=sea.gear.backlash_rad * s.backlash_factor,
+            worm_inertia_kg_m2=s.inertia_factor,
+            coulomb_friction_nm=s.friction_factor,
+            backlash_rad=s.backlash_factor,
         ),
-        spring=r(
-            sea.spring,
-            model_stiffness_nm_per_rad=sea.spring.model_stiffness_nm_per_rad * s.stiffness_factor,
-            stiffness_extension_nm_per_rad=sea.spring.stiffness_extension_nm_per_rad
-            * s.stiffness_factor,
-            stiffness_compression_nm_per_rad=sea.spring.stiffness_compression_nm_per_rad
-            * s.stiffness_factor,
+        spring=_scaled(sea.spring, **dict.fromkeys(_SPRING_STIFFNESSES, s.stiffness_factor)),
+        velocity_loop=_scaled(
+            sea.velocity_loop, kp_a_s_per_rad=s.kp_factor, ki_a_per_rad=s.ki_factor
         ),
-        velocity_loop=r(
-            sea.velocity_loop,
-            kp_a_s_per_rad=sea.velocity_loop.kp_a_s_per_rad * s.kp_factor,
-            ki_a_per_rad=sea.velocity_loop.ki_a_per_rad * s.ki_factor,
-        ),
-        drive=r(
-            sea.drive,
-            peak_current_a=sea.drive.peak_current_a * s.current_factor,
-            continuous_current_a=sea.drive.continuous_current_a * s.current_factor,
+        drive=_scaled(
+            sea.drive, peak_current_a=s.current_factor, continuous_current_a=s.current_factor
         ),
     )
 
@@ -233,12 +231,12 @@ def perturbed_sea(sea: SEAParams, s: UncertainSample) -> SEAParams:
 def perturbed_linear(p: SEALinearParams, sea: SEAParams, s: UncertainSample) -> SEALinearParams:
     """Eq. (14)'s parameters of sample ``s``: the nominal ones with the sample's factors."""
     j_nominal, j = sea.equivalent_inertia_kg_m2, perturbed_sea(sea, s).equivalent_inertia_kg_m2
-    return dataclasses.replace(
+    return _scaled(
         p,
-        spring_stiffness_nm_per_rad=p.spring_stiffness_nm_per_rad * s.stiffness_factor,
-        equivalent_inertia_kg_m2=p.equivalent_inertia_kg_m2 * j / j_nominal,
-        kp_a_s_per_rad=p.kp_a_s_per_rad * s.kp_factor,
-        ki_a_per_rad=p.ki_a_per_rad * s.ki_factor,
+        spring_stiffness_nm_per_rad=s.stiffness_factor,
+        equivalent_inertia_kg_m2=j / j_nominal,
+        kp_a_s_per_rad=s.kp_factor,
+        ki_a_per_rad=s.ki_factor,
     )
 
 

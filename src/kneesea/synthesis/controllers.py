@@ -266,6 +266,60 @@ def _label(what: str, spring: int | None, loop: ControlLoopParams) -> str:
     return f"{what}, {plant}, {loop.rate_hz:g} Hz"
 
 
+@dataclass(frozen=True)
+class _Tuning:
+    """What a tuning rule starts from: the plant, the loop, the targets (defaults filled in)."""
+
+    kind: ControllerKind
+    spring: int | None
+    plant: SEALinearParams
+    loop: ControlLoopParams
+    targets: MarginTargets
+    name: str
+
+    @classmethod
+    def of(
+        cls,
+        kind: ControllerKind,
+        what: str,
+        spring: int | None,
+        loop: ControlLoopParams | None,
+        params: SEALinearParams | None,
+        targets: MarginTargets | None,
+    ) -> _Tuning:
+        """The plant of ``spring`` (or ``params``), the paper's loop and the default targets
+        where not given."""
+        lp = loop if loop is not None else paper_control_loop()
+        return cls(
+            kind,
+            spring,
+            plant_parameters(spring, params),
+            lp,
+            targets if targets is not None else MarginTargets(),
+            _label(what, spring, lp),
+        )
+
+    def meets(self, k: DiscreteStateSpace) -> bool:
+        """``k`` meets the targets in the sampled loop."""
+        return _meets(self.targets, k, self.plant, self.loop)
+
+    def controller(
+        self, k: DiscreteStateSpace, rule: str, gains: Mapping[str, float]
+    ) -> TorqueController:
+        """``k`` as the :class:`TorqueController` of this tuning, with its sampled analysis."""
+        return TorqueController(
+            name=self.name,
+            kind=self.kind,
+            controller=k,
+            plant_params=self.plant,
+            loop=self.loop,
+            rule=rule,
+            gains=gains,
+            analysis=analyse_general(k, self.plant, self.loop, name=self.name),
+            spring=self.spring,
+        )
+
+
 def tune_dob(
     spring: int | None = 3,
     *,
@@ -281,43 +335,36 @@ def tune_dob(
     SynthesisError
         If no Q cut-off of the rule admits a k_p meeting the targets.
     """
-    p = plant_parameters(spring, params)
-    lp = loop if loop is not None else paper_control_loop()
-    tg = targets if targets is not None else MarginTargets()
-    name = _label("DOB", spring, lp)
+    tu = _Tuning.of(ControllerKind.DOB, "DOB", spring, loop, params, targets)
+    p, lp = tu.plant, tu.loop
     kp_nominal = p.gear_ratio / (lp.velocity_unit.loop_gain * p.spring_stiffness_nm_per_rad)
+    rule = (
+        f"f_Q = rate/{DOB_Q_RATIO:g}/2^j, j < {DOB_Q_STEPS}; per f_Q the largest k_p "
+        "meeting the sampled margins; the pair with the largest sampled bandwidth"
+    )
     best: TorqueController | None = None
     for k_q in range(DOB_Q_STEPS):
         fq = lp.rate_hz / DOB_Q_RATIO / 2.0**k_q
 
         def meets(kp: float, fq: float = fq) -> bool:
-            k = dob_controller(p, lp, kp_rad_s_per_nm=kp, q_cutoff_hz=fq)
-            return _meets(tg, k, p, lp)
+            return tu.meets(dob_controller(p, lp, kp_rad_s_per_nm=kp, q_cutoff_hz=fq))
 
         kp = _largest(meets, kp_nominal * 1e-2, kp_nominal * 1e3, iterations)
         if kp is None:
             continue
-        k = dob_controller(p, lp, kp_rad_s_per_nm=kp, q_cutoff_hz=fq)
-        cand = TorqueController(
-            name=name,
-            kind=ControllerKind.DOB,
-            controller=k,
-            plant_params=p,
-            loop=lp,
-            rule=(
-                f"f_Q = rate/{DOB_Q_RATIO:g}/2^j, j < {DOB_Q_STEPS}; per f_Q the largest k_p "
-                "meeting the sampled margins; the pair with the largest sampled bandwidth"
-            ),
-            gains={"kp_rad_s_per_nm": kp, "q_cutoff_hz": fq},
-            analysis=analyse_general(k, p, lp, name=name),
-            spring=spring,
+        cand = tu.controller(
+            dob_controller(p, lp, kp_rad_s_per_nm=kp, q_cutoff_hz=fq),
+            rule,
+            {"kp_rad_s_per_nm": kp, "q_cutoff_hz": fq},
         )
         if best is None or (cand.analysis.bandwidth_hz or 0.0) > (
             best.analysis.bandwidth_hz or 0.0
         ):
             best = cand
     if best is None:
-        raise SynthesisError(f"DOB: no Q cut-off admits a k_p meeting {tg} at {lp.rate_hz:g} Hz")
+        raise SynthesisError(
+            f"DOB: no Q cut-off admits a k_p meeting {tu.targets} at {lp.rate_hz:g} Hz"
+        )
     return best
 
 
@@ -336,10 +383,8 @@ def tune_cascade(
     SynthesisError
         If even K_δ = 0.1 rad/s misses the targets.
     """
-    p = plant_parameters(spring, params)
-    lp = loop if loop is not None else paper_control_loop()
-    tg = targets if targets is not None else MarginTargets()
-    name = _label("cascade", spring, lp)
+    tu = _Tuning.of(ControllerKind.CASCADE, "cascade", spring, loop, params, targets)
+    p, lp = tu.plant, tu.loop
     fv = lp.rate_hz / VELOCITY_FILTER_RATIO
 
     def make(kd: float) -> DiscreteStateSpace:
@@ -351,30 +396,20 @@ def tune_cascade(
             velocity_cutoff_hz=fv,
         )
 
-    def meets(kd: float) -> bool:
-        return _meets(tg, make(kd), p, lp)
-
-    kd = _largest(meets, 0.1, 2.0 * math.pi * lp.rate_hz, iterations)
+    kd = _largest(lambda kd: tu.meets(make(kd)), 0.1, 2.0 * math.pi * lp.rate_hz, iterations)
     if kd is None:
-        raise SynthesisError(f"cascade: even K_delta = 0.1 rad/s misses {tg} at {lp.rate_hz:g} Hz")
-    k = make(kd)
-    return TorqueController(
-        name=name,
-        kind=ControllerKind.CASCADE,
-        controller=k,
-        plant_params=p,
-        loop=lp,
-        rule=(
-            f"k_i = K_delta/{CASCADE_INTEGRAL_RATIO:g}; load-velocity filter f_v = "
-            f"rate/{VELOCITY_FILTER_RATIO:g}; largest K_delta meeting the sampled margins"
-        ),
-        gains={
+        raise SynthesisError(
+            f"cascade: even K_delta = 0.1 rad/s misses {tu.targets} at {lp.rate_hz:g} Hz"
+        )
+    return tu.controller(
+        make(kd),
+        f"k_i = K_delta/{CASCADE_INTEGRAL_RATIO:g}; load-velocity filter f_v = "
+        f"rate/{VELOCITY_FILTER_RATIO:g}; largest K_delta meeting the sampled margins",
+        {
             "deflection_gain_rad_s_per_rad": kd,
             "integral_gain_rad_s": kd / CASCADE_INTEGRAL_RATIO,
             "velocity_cutoff_hz": fv,
         },
-        analysis=analyse_general(k, p, lp, name=name),
-        spring=spring,
     )
 
 
