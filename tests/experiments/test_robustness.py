@@ -9,6 +9,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -17,19 +18,32 @@ from kneesea.cluster import dask_client
 from kneesea.experiments.config import ExperimentConfig
 from kneesea.experiments.controller_comparison import controller_set
 from kneesea.experiments.robustness import (
+    ReplayableScenario,
     UncertainSample,
     UncertaintyRanges,
     _spec,
     draw_samples,
     perturbed_linear,
     perturbed_sea,
+    read_scenario,
     replay,
     run_robustness,
     run_sample,
+    scenario_to_dict,
 )
+from kneesea.model.files import dumps_json
 from kneesea.model.params import paper_control_loop
-from kneesea.synthesis.controllers import ControllerKind, from_design
-from kneesea.synthesis.design import synthesize
+from kneesea.model.validation import InputError
+from kneesea.synthesis import read_design_file
+from kneesea.synthesis.controllers import (
+    ControllerKind,
+    TorqueController,
+    dob_controller,
+    from_design,
+)
+from kneesea.synthesis.design import plant_parameters, synthesize
+from kneesea.synthesis.general_loop import analyse_general
+from kneesea.synthesis.io import CONTROLLER_FORMAT_VERSION, DESIGN_FORMAT_VERSION
 
 CONFIG = ExperimentConfig()
 NOMINAL = UncertainSample(0, 1.0, 1.0, 1.0, 1.0, 1, 1.0, 1.0, 1.0, 250.0, 5.0, 7)
@@ -88,12 +102,90 @@ def test_worst_cases_replay_to_the_same_outcome(pi, tmp_path):
     with dask_client(workers=1, processes=False) as client:
         res = run_robustness(client, [pi], samples=4, chunk=2, worst=2, out_dir=tmp_path)
     (c,) = res.controllers
-    assert c.samples == 4 and len(c.worst) == 2
+    assert c.samples == 4 and len(c.worst) == 2 and res.warmup_s >= 0.0
     for w in c.worst:
         again, scenario = replay(Path(w.path))
         assert again.stable == w.outcome.stable
         assert again.bandwidth_hz == pytest.approx(w.outcome.bandwidth_hz, nan_ok=True)
         assert scenario.seed == w.sample.seed
+        saved = read_scenario(Path(w.path))
+        assert saved.sample == w.sample and saved.outcome.index == w.outcome.index
+        assert saved.controller.loop == pi.loop
+        np.testing.assert_array_equal(saved.controller.controller.b, pi.controller.b)
+
+
+def _cheap_dob() -> TorqueController:
+    """A DOB at gains near its rule's (the rule's tuning takes seconds)."""
+    p, lp = plant_parameters(3, None), paper_control_loop()
+    gains = {"kp_rad_s_per_nm": 90.0, "q_cutoff_hz": 2.5}
+    k = dob_controller(p, lp, **gains)
+    a = analyse_general(k, p, lp, name="DOB (test)")
+    return TorqueController(
+        name="DOB (test)", kind=ControllerKind.DOB, controller=k, plant_params=p, loop=lp,
+        rule="fixed gains (test)", gains=gains, analysis=a, spring=3,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("four_input", [False, True])
+def test_the_scenario_holds_the_controller_as_its_design_file(pi, four_input, tmp_path):
+    """One layout, one reader: the file's ``design`` is a design file (v1 error form, v2 four
+    input) that ``read_design_file`` reads; the scenario reader rebuilds the same matrices."""
+    tc = _cheap_dob() if four_input else pi
+    rep = ReplayableScenario(
+        tc.name,
+        tc.kind,
+        3,
+        NOMINAL,
+        run_sample(CONFIG, 3, _spec(tc, CONFIG, 3), NOMINAL, linear=False),
+    )
+    doc = scenario_to_dict(rep, tc)
+    assert doc["design"]["version"] == (
+        CONTROLLER_FORMAT_VERSION if four_input else DESIGN_FORMAT_VERSION
+    )
+    alone = tmp_path / "design.json"
+    alone.write_text(json.dumps(doc["design"]))
+    read = read_design_file(alone)
+    assert isinstance(read, TorqueController) == four_input
+    path = tmp_path / "worst.json"
+    path.write_text(dumps_json(doc))
+    saved = read_scenario(path)
+    assert saved.controller.kind is tc.kind and saved.controller.loop == tc.loop
+    for m in ("a", "b", "c", "d"):
+        np.testing.assert_array_equal(
+            getattr(saved.controller.controller, m), getattr(tc.controller, m)
+        )
+    np.testing.assert_equal(dataclasses.astuple(saved.outcome), dataclasses.astuple(rep.outcome))
+    again, _ = replay(path)  # the same sample, the same kernel: the same numbers (NaN = NaN)
+    np.testing.assert_equal(dataclasses.astuple(again), dataclasses.astuple(rep.outcome))
+
+
+@pytest.mark.parametrize(
+    ("mutate", "where"),
+    [
+        (lambda d: d.update(format="other"), "format"),
+        (lambda d: d.update(version=1), "version"),
+        (lambda d: d.pop("sample"), "sample"),
+        (lambda d: d.update(kind="dob"), "kind = 'dob'"),
+        (lambda d: d["loop"].update(rate_hz=-1.0), "rate_hz"),
+        (lambda d: d["design"]["controller"].update(dt=0.5), "design"),
+        (lambda d: d.update(spring=7), "spring"),
+    ],
+)
+def test_a_hostile_scenario_file_is_refused_in_one_line(pi, tmp_path, mutate, where):
+    rep = ReplayableScenario(
+        pi.name,
+        pi.kind,
+        3,
+        NOMINAL,
+        run_sample(CONFIG, 3, _spec(pi, CONFIG, 3), NOMINAL, linear=False),
+    )
+    doc = json.loads(dumps_json(scenario_to_dict(rep, pi)))
+    mutate(doc)
+    path = tmp_path / "worst.json"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(InputError) as err:
+        read_scenario(path)
+    assert str(path) in str(err.value) and where in str(err.value) and "\n" not in str(err.value)
 
 
 def test_robustness_runs_on_a_scheduler_in_a_separate_process(pi, remote_client):

@@ -61,7 +61,7 @@ from kneesea.control.lti import DiscreteStateSpace
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.experiments.config import ExperimentConfig
 from kneesea.model.params import ControlLoopParams, SEALinearParams, SEAParams
-from kneesea.model.validation import InputError
+from kneesea.model.validation import NO_VALUE, InputError, ParameterError, one_line
 from kneesea.sim.baseline import bandwidth_from_response
 from kneesea.sim.errors import SimulationDivergedError
 from kneesea.sim.frf import sine_fit_response
@@ -74,20 +74,26 @@ from kneesea.synthesis.general_loop import port_impedance, z_width
 
 __all__ = [
     "MULTISINE_HZ",
+    "SCENARIO_FORMAT",
+    "SCENARIO_VERSION",
     "ControllerRobustness",
     "Distribution",
     "LinearMargins",
     "ReplayableScenario",
     "RobustnessResult",
     "SampleOutcome",
+    "SavedScenario",
+    "ScenarioFileError",
     "UncertainSample",
     "UncertaintyRanges",
     "draw_samples",
     "linear_margins",
+    "read_scenario",
     "replay",
     "run_chunk",
     "run_robustness",
     "run_sample",
+    "scenario_to_dict",
     "warm_up",
 ]
 
@@ -484,15 +490,17 @@ class Distribution:
 
 @dataclass(frozen=True)
 class ReplayableScenario:
-    """A worst case: enough to rebuild and simulate it again (:func:`replay`)."""
+    """A worst case: the sample and what it gave; ``path`` the file :func:`replay` reads.
+
+    The file (:func:`scenario_to_dict`) holds, besides, the controller as its design file
+    (:mod:`kneesea.synthesis.io`) and the loop it ran in.
+    """
 
     controller: str
     kind: ControllerKind
     spring: int
     sample: UncertainSample
     outcome: SampleOutcome
-    matrices: dict[str, Any]
-    loop: dict[str, Any]
     path: str = ""
 
 
@@ -539,8 +547,6 @@ class RobustnessResult:
 
 def _plain(x: Any) -> Any:
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        if isinstance(x, DiscreteStateSpace):
-            return _matrices(x)
         return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, dict):
         return {str(k): _plain(v) for k, v in x.items()}
@@ -551,10 +557,6 @@ def _plain(x: Any) -> Any:
     if hasattr(x, "value") and not isinstance(x, float | int | str | bool):
         return x.value
     return x
-
-
-def _matrices(k: DiscreteStateSpace) -> dict[str, Any]:
-    return {"a": k.a.tolist(), "b": k.b.tolist(), "c": k.c.tolist(), "d": k.d.tolist(), "dt": k.dt}
 
 
 def _spec(tc: TorqueController, config: ExperimentConfig, spring: int) -> ControllerSpec:
@@ -651,11 +653,9 @@ def run_robustness(
                 spring=spring,
                 sample=by_index[o.index],
                 outcome=o,
-                matrices=_matrices(tc.controller),
-                loop=_plain(tc.loop),
             )
             if out_dir is not None:
-                path = _save(rep, out_dir)
+                path = _save(rep, tc, out_dir)
                 rep = dataclasses.replace(rep, path=str(path))
             kept.append(rep)
         out.append(
@@ -682,55 +682,134 @@ def run_robustness(
     return RobustnessResult(tuple(out), rg, seed, elapsed, workers, t0 - t_warm)
 
 
-def _save(rep: ReplayableScenario, out_dir: Path) -> Path:
+SCENARIO_FORMAT = "kneesea.robustness.scenario"
+"""The ``format`` of a worst-case file."""
+SCENARIO_VERSION = 2
+"""Its ``version``: 2 holds the controller as a design file (1 held bare matrices)."""
+
+
+class ScenarioFileError(InputError):
+    """A worst-case file is unreadable, foreign or inconsistent (one line: file, key, why)."""
+
+    def __init__(self, source: str, where: str, why: str, value: object = NO_VALUE) -> None:
+        super().__init__(where, value, why, source=source)
+
+
+def scenario_to_dict(rep: ReplayableScenario, tc: TorqueController) -> dict[str, Any]:
+    """The worst-case file of ``rep`` (``tc`` its controller): JSON-ready.
+
+    Keys: ``format``, ``version``, ``controller`` (name), ``kind``, ``spring``, ``loop`` (the
+    loop it ran in, before the sample's delay), ``design`` (the controller's design file, the
+    one layout of :mod:`kneesea.synthesis.io`: version 1 for an error-form design, version 2
+    for a four-input controller), ``sample`` and ``outcome``.
+    """
+    from kneesea.synthesis.io import controller_to_dict, design_to_dict, loop_to_dict
+
+    return {
+        "format": SCENARIO_FORMAT,
+        "version": SCENARIO_VERSION,
+        "controller": rep.controller,
+        "kind": rep.kind.value,
+        "spring": rep.spring,
+        "loop": loop_to_dict(tc.loop),
+        "design": design_to_dict(tc.design) if tc.design is not None else controller_to_dict(tc),
+        "sample": _plain(rep.sample),
+        "outcome": _plain(rep.outcome),
+    }
+
+
+@dataclass(frozen=True)
+class SavedScenario:
+    """A worst-case file read back (:func:`read_scenario`)."""
+
+    controller: TorqueController
+    spring: int
+    sample: UncertainSample
+    outcome: SampleOutcome
+
+
+def read_scenario(path: Path) -> SavedScenario:
+    """Read a worst-case file written by ``run_robustness(out_dir=…)``.
+
+    The controller is read by the design-file reader
+    (:func:`kneesea.synthesis.io.design_file_from_dict`: every check of a design file holds,
+    a four-input controller's sampled loop is recomputed); an error-form design is made a
+    :class:`TorqueController` at the file's loop (:func:`~kneesea.synthesis.controllers.
+    from_design`), exactly as the Monte Carlo ran it.
+
+    Raises
+    ------
+    ScenarioFileError, DesignFileError
+        One line naming the file, the key and what is wrong.
+    """
+    from kneesea.model.files import read_text
+    from kneesea.synthesis.controllers import from_design
+    from kneesea.synthesis.io import design_file_from_dict
+
+    src = str(path)
+    text = read_text(path, what="robustness worst-case scenario (JSON)")
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        raise ScenarioFileError(src, "", "not valid JSON") from None
+    if not isinstance(data, dict) or data.get("format") != SCENARIO_FORMAT:
+        raise ScenarioFileError(src, "format", f"must be {SCENARIO_FORMAT!r}", _get(data, "format"))
+    if data.get("version") != SCENARIO_VERSION:
+        raise ScenarioFileError(src, "version", f"must be {SCENARIO_VERSION}", data.get("version"))
+    try:
+        kind = ControllerKind(data["kind"])
+        loop = ControlLoopParams(**data["loop"])
+        design = design_file_from_dict(data["design"], f"{src} (design)")
+        if isinstance(design, TorqueController):
+            tc = design
+            if tc.kind is not kind or tc.loop != loop:
+                raise ScenarioFileError(src, "design", "its kind and loop must be the file's")
+        else:
+            if design.kind.value != kind.value:
+                raise ScenarioFileError(
+                    src, "kind", f"must be its design's {design.kind.value!r}", kind.value
+                )
+            tc = from_design(design, kind, loop)
+        spring = data["spring"]
+        if spring not in (1, 2, 3) or isinstance(spring, bool):
+            raise ScenarioFileError(src, "spring", "must be 1, 2 or 3", spring)
+        sample = UncertainSample(**data["sample"])
+        # a NaN is written as null (kneesea.model.files.dumps_json)
+        nulls: dict[str, Any] = {
+            k: math.nan if v is None else v for k, v in data["outcome"].items()
+        }
+        outcome = SampleOutcome(**nulls)
+    except ParameterError as exc:  # of the loop: name the file
+        raise ScenarioFileError(src, f"loop ({exc.where})", exc.allowed, exc.value) from None
+    except InputError:
+        raise
+    except KeyError as exc:
+        raise ScenarioFileError(src, str(exc.args[0]), "is missing") from None
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise ScenarioFileError(src, "", f"inconsistent content ({one_line(str(exc))})") from None
+    return SavedScenario(tc, int(spring), sample, outcome)
+
+
+def _get(data: Any, key: str) -> Any:
+    return data.get(key) if isinstance(data, dict) else data
+
+
+def _save(rep: ReplayableScenario, tc: TorqueController, out_dir: Path) -> Path:
     from kneesea.model.files import dumps_json, output_dir, write_text_atomic
 
     d = output_dir(out_dir)
     path = d / f"worst-{rep.kind.value}-{rep.sample.index}.json"
-    write_text_atomic(path, dumps_json(_plain(rep), indent=1) + "\n")
+    write_text_atomic(path, dumps_json(scenario_to_dict(rep, tc), indent=1) + "\n")
     return path
 
 
 def replay(path: Path, config: ExperimentConfig | None = None) -> tuple[SampleOutcome, Scenario]:
-    """Rebuild a saved worst case and simulate it again: its outcome and its scenario."""
-    from kneesea.control.filters import butterworth_lowpass
-    from kneesea.experiments.config import CommandClamp
-    from kneesea.experiments.controller_comparison import _estimator
-    from kneesea.model.files import read_text
-    from kneesea.units import VelocityUnitReading
-
+    """Rebuild a saved worst case (:func:`read_scenario`) and simulate it again: its outcome
+    and its scenario."""
     cfg = config if config is not None else ExperimentConfig()
-    data = json.loads(read_text(path, what="replayable scenario (JSON)"))
-    m = data["matrices"]
-    n = len(m["b"])
-    k = DiscreteStateSpace(
-        np.array(m["a"], dtype=float).reshape(n, n),
-        np.array(m["b"], dtype=float).reshape(n, 4),
-        np.array(m["c"], dtype=float).reshape(1, n),
-        np.array(m["d"], dtype=float).reshape(1, 4),
-        float(m["dt"]),
-    )
-    lp = dict(data["loop"])
-    lp["velocity_unit"] = VelocityUnitReading(lp["velocity_unit"])
-    loop = ControlLoopParams(**lp)
-    spring = int(data["spring"])
-    sea = cfg.sea_with(spring)
-    clamp = sea.motor.max_speed_rad_s
-    if cfg.command_clamp is CommandClamp.PHYSICAL_SPEED:
-        clamp /= loop.velocity_unit.loop_gain
-    tl = TorqueLoop(
-        controller=k,
-        estimator=_estimator(sea),
-        gear_ratio=sea.gear.ratio,
-        max_motor_velocity_rad_s=clamp,
-        torque_filter=butterworth_lowpass(
-            loop.torque_filter_cutoff_hz, loop.rate_hz, loop.torque_filter_order
-        ),
-    )
-    spec = ControllerSpec(
-        ControllerKind(data["kind"]), data["controller"], k, loop, sea.linear(), tl
-    )
-    sample = UncertainSample(**data["sample"])
-    return run_sample(cfg, spring, spec, sample, linear=False), sample_scenario(
-        cfg, spring, spec, sample
+    saved = read_scenario(path)
+    spec = _spec(saved.controller, cfg, saved.spring)
+    return (
+        run_sample(cfg, saved.spring, spec, saved.sample, linear=False),
+        sample_scenario(cfg, saved.spring, spec, saved.sample),
     )

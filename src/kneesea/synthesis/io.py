@@ -76,6 +76,7 @@ __all__ = [
     "design_from_dict",
     "design_to_dict",
     "load_design",
+    "loop_to_dict",
     "read_design_file",
     "save_design",
 ]
@@ -145,10 +146,7 @@ def design_to_dict(design: ControllerDesign) -> dict[str, Any]:
             "w_plane_sample_time_s": ms.w_plane_sample_time_s,
             "bisections": ms.bisections,
         }
-    loop_d = None
-    if design.loop is not None:
-        loop_d = dataclasses.asdict(design.loop)
-        loop_d["velocity_unit"] = design.loop.velocity_unit.value
+    loop_d = None if design.loop is None else loop_to_dict(design.loop)
     red = design.reduction
     return {
         "format": DESIGN_FORMAT,
@@ -172,7 +170,8 @@ def design_to_dict(design: ControllerDesign) -> dict[str, Any]:
     }
 
 
-def _loop_to_dict(loop: ControlLoopParams) -> dict[str, Any]:
+def loop_to_dict(loop: ControlLoopParams) -> dict[str, Any]:
+    """The JSON-ready loop of a design file (``ControlLoopParams(**d)`` reads it back)."""
     d = dataclasses.asdict(loop)
     d["velocity_unit"] = loop.velocity_unit.value
     return d
@@ -218,7 +217,7 @@ def controller_to_dict(tc: TorqueController) -> dict[str, Any]:
         "rule": tc.rule,
         "gains": {str(n): float(v) for n, v in tc.gains.items()},
         "plant_params": dataclasses.asdict(tc.plant_params),
-        "loop": _loop_to_dict(tc.loop),
+        "loop": loop_to_dict(tc.loop),
         "controller": {
             "inputs": list(CONTROLLER_INPUT_NAMES),
             "a": k.a.tolist(),
