@@ -47,6 +47,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -60,7 +61,7 @@ from kneesea.control.lti import DiscreteStateSpace
 from kneesea.control.torque_loop import TorqueLoop
 from kneesea.experiments.config import ExperimentConfig
 from kneesea.model.params import ControlLoopParams, SEALinearParams, SEAParams
-from kneesea.model.validation import InputError
+from kneesea.model.validation import NO_VALUE, InputError, ParameterError, one_line
 from kneesea.sim.baseline import bandwidth_from_response
 from kneesea.sim.errors import SimulationDivergedError
 from kneesea.sim.frf import sine_fit_response
@@ -73,20 +74,27 @@ from kneesea.synthesis.general_loop import port_impedance, z_width
 
 __all__ = [
     "MULTISINE_HZ",
+    "SCENARIO_FORMAT",
+    "SCENARIO_VERSION",
     "ControllerRobustness",
     "Distribution",
     "LinearMargins",
     "ReplayableScenario",
     "RobustnessResult",
     "SampleOutcome",
+    "SavedScenario",
+    "ScenarioFileError",
     "UncertainSample",
     "UncertaintyRanges",
     "draw_samples",
     "linear_margins",
+    "read_scenario",
     "replay",
     "run_chunk",
     "run_robustness",
     "run_sample",
+    "scenario_to_dict",
+    "warm_up",
 ]
 
 STEP_S = 1.0
@@ -103,6 +111,9 @@ OSCILLATION_NM = 0.5
 """Largest standard deviation of the torque (N m) over the end of the step of a stable loop."""
 Z_POINTS = 200
 """Frequencies of the per-sample port impedance."""
+MAX_CHUNK = 100
+"""Most samples in one Dask task (≈ 0.6 s of one core): short enough that the last task's
+tail is small, long enough that the scheduler's ≈ 1 ms per task does not count."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -188,39 +199,37 @@ def draw_samples(ranges: UncertaintyRanges, n: int, *, seed: int = 0) -> list[Un
     ]
 
 
+def _scaled(obj: Any, **factors: float) -> Any:
+    """``obj`` (a frozen dataclass) with each named field multiplied by its factor."""
+    return dataclasses.replace(obj, **{f: getattr(obj, f) * k for f, k in factors.items()})
+
+
+_SPRING_STIFFNESSES = (
+    "model_stiffness_nm_per_rad",
+    "stiffness_extension_nm_per_rad",
+    "stiffness_compression_nm_per_rad",
+)
+
+
 def perturbed_sea(sea: SEAParams, s: UncertainSample) -> SEAParams:
     """The actuator of sample ``s``."""
-    r = dataclasses.replace
-    return r(
+    return dataclasses.replace(
         sea,
-        motor=r(
-            sea.motor,
-            rotor_inertia_kg_m2=sea.motor.rotor_inertia_kg_m2 * s.inertia_factor,
-            coulomb_friction_nm=sea.motor.coulomb_friction_nm * s.friction_factor,
+        motor=_scaled(
+            sea.motor, rotor_inertia_kg_m2=s.inertia_factor, coulomb_friction_nm=s.friction_factor
         ),
-        gear=r(
+        gear=_scaled(
             sea.gear,
-            worm_inertia_kg_m2=sea.gear.worm_inertia_kg_m2 * s.inertia_factor,
-            coulomb_friction_nm=sea.gear.coulomb_friction_nm * s.friction_factor,
-            backlash_rad=sea.gear.backlash_rad * s.backlash_factor,
+            worm_inertia_kg_m2=s.inertia_factor,
+            coulomb_friction_nm=s.friction_factor,
+            backlash_rad=s.backlash_factor,
         ),
-        spring=r(
-            sea.spring,
-            model_stiffness_nm_per_rad=sea.spring.model_stiffness_nm_per_rad * s.stiffness_factor,
-            stiffness_extension_nm_per_rad=sea.spring.stiffness_extension_nm_per_rad
-            * s.stiffness_factor,
-            stiffness_compression_nm_per_rad=sea.spring.stiffness_compression_nm_per_rad
-            * s.stiffness_factor,
+        spring=_scaled(sea.spring, **dict.fromkeys(_SPRING_STIFFNESSES, s.stiffness_factor)),
+        velocity_loop=_scaled(
+            sea.velocity_loop, kp_a_s_per_rad=s.kp_factor, ki_a_per_rad=s.ki_factor
         ),
-        velocity_loop=r(
-            sea.velocity_loop,
-            kp_a_s_per_rad=sea.velocity_loop.kp_a_s_per_rad * s.kp_factor,
-            ki_a_per_rad=sea.velocity_loop.ki_a_per_rad * s.ki_factor,
-        ),
-        drive=r(
-            sea.drive,
-            peak_current_a=sea.drive.peak_current_a * s.current_factor,
-            continuous_current_a=sea.drive.continuous_current_a * s.current_factor,
+        drive=_scaled(
+            sea.drive, peak_current_a=s.current_factor, continuous_current_a=s.current_factor
         ),
     )
 
@@ -228,12 +237,12 @@ def perturbed_sea(sea: SEAParams, s: UncertainSample) -> SEAParams:
 def perturbed_linear(p: SEALinearParams, sea: SEAParams, s: UncertainSample) -> SEALinearParams:
     """Eq. (14)'s parameters of sample ``s``: the nominal ones with the sample's factors."""
     j_nominal, j = sea.equivalent_inertia_kg_m2, perturbed_sea(sea, s).equivalent_inertia_kg_m2
-    return dataclasses.replace(
+    return _scaled(
         p,
-        spring_stiffness_nm_per_rad=p.spring_stiffness_nm_per_rad * s.stiffness_factor,
-        equivalent_inertia_kg_m2=p.equivalent_inertia_kg_m2 * j / j_nominal,
-        kp_a_s_per_rad=p.kp_a_s_per_rad * s.kp_factor,
-        ki_a_per_rad=p.ki_a_per_rad * s.ki_factor,
+        spring_stiffness_nm_per_rad=s.stiffness_factor,
+        equivalent_inertia_kg_m2=j / j_nominal,
+        kp_a_s_per_rad=s.kp_factor,
+        ki_a_per_rad=s.ki_factor,
     )
 
 
@@ -269,7 +278,9 @@ class SampleOutcome:
     peak_current_fraction: float
 
 
+@functools.lru_cache(maxsize=8)
 def _reference(rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Time (s) and τ_d (N m) of every sample at ``rate_hz`` (computed once, read-only)."""
     n = round((STEP_S + MULTISINE_S) * rate_hz)
     t = np.arange(n) / rate_hz
     ref = np.full(n, STEP_NM)
@@ -278,6 +289,7 @@ def _reference(rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     for k, f in enumerate(freqs):
         phase = -math.pi * k * (k + 1) / len(freqs)  # Schroeder: a low crest factor
         ref[ms] += MULTISINE_NM * np.sin(2 * math.pi * f * (t[ms] - STEP_S) + phase)
+    t.flags.writeable = ref.flags.writeable = False
     return t, ref
 
 
@@ -354,6 +366,16 @@ def run_sample(
         return SampleOutcome(s.index, False, True, False, lin_stable, math.nan, zw, math.nan, 1.0)
     stable, chatter, bw, std, frac = _measure(r, sc.loop.rate_hz, sc.sea.drive.peak_current_a)
     return SampleOutcome(s.index, stable, False, chatter, lin_stable, bw, zw, std, frac)
+
+
+def warm_up(config: ExperimentConfig, spring: int, spec: ControllerSpec) -> None:
+    """Make a worker ready to simulate: its imports, the compiled kernel's cache, the FFT plans.
+
+    One short nominal-ish sample (linear part included), its outcome discarded. Run on every
+    worker (``client.run``) before the timed Monte Carlo, so that no task pays the start-up.
+    """
+    s = UncertainSample(0, 1.0, 1.0, 1.0, 1.0, spec.loop.delay_samples, 1.0, 1.0, 1.0, 50, 1, 0)
+    run_sample(config, spring, spec, s)
 
 
 def run_chunk(
@@ -468,15 +490,17 @@ class Distribution:
 
 @dataclass(frozen=True)
 class ReplayableScenario:
-    """A worst case: enough to rebuild and simulate it again (:func:`replay`)."""
+    """A worst case: the sample and what it gave; ``path`` the file :func:`replay` reads.
+
+    The file (:func:`scenario_to_dict`) holds, besides, the controller as its design file
+    (:mod:`kneesea.synthesis.io`) and the loop it ran in.
+    """
 
     controller: str
     kind: ControllerKind
     spring: int
     sample: UncertainSample
     outcome: SampleOutcome
-    matrices: dict[str, Any]
-    loop: dict[str, Any]
     path: str = ""
 
 
@@ -511,7 +535,10 @@ class RobustnessResult:
     ranges: UncertaintyRanges
     seed: int
     elapsed_s: float
+    """Wall time of the Monte Carlo (s): first task sent to last outcome back."""
     workers: int
+    warmup_s: float = 0.0
+    """Wall time (s) of sending the inputs to every worker and warming it (:func:`warm_up`)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -520,8 +547,6 @@ class RobustnessResult:
 
 def _plain(x: Any) -> Any:
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        if isinstance(x, DiscreteStateSpace):
-            return _matrices(x)
         return {f.name: _plain(getattr(x, f.name)) for f in dataclasses.fields(x)}
     if isinstance(x, dict):
         return {str(k): _plain(v) for k, v in x.items()}
@@ -532,10 +557,6 @@ def _plain(x: Any) -> Any:
     if hasattr(x, "value") and not isinstance(x, float | int | str | bool):
         return x.value
     return x
-
-
-def _matrices(k: DiscreteStateSpace) -> dict[str, Any]:
-    return {"a": k.a.tolist(), "b": k.b.tolist(), "c": k.c.tolist(), "d": k.d.tolist(), "dt": k.dt}
 
 
 def _spec(tc: TorqueController, config: ExperimentConfig, spring: int) -> ControllerSpec:
@@ -568,7 +589,7 @@ def run_robustness(
     samples: int = 200,
     ranges: UncertaintyRanges | None = None,
     seed: int = 0,
-    chunk: int = 50,
+    chunk: int | None = None,
     worst: int = 3,
     out_dir: Path | None = None,
     linear: bool = True,
@@ -578,22 +599,36 @@ def run_robustness(
 
     Every controller sees the same samples. Worst cases are written to ``out_dir`` (if given)
     as ``worst-<kind>-<index>.json``.
+
+    How it is distributed (what makes 2 workers twice as fast as one): the configuration and
+    each controller are sent to every worker once (``scatter``); every worker is warmed first
+    (:func:`warm_up`: imports and the compiled kernel's cache, timed apart as ``warmup_s``);
+    the samples go in :func:`~kneesea.cluster.balanced_chunks` — at least
+    :data:`~kneesea.cluster.CHUNKS_PER_WORKER` per worker and controller, at most ``chunk``
+    (default :data:`MAX_CHUNK`) samples each — so the idle tail is short; a task returns its
+    outcomes only (a few hundred bytes per sample). ``elapsed_s`` is the wall time from the
+    first task sent to the last outcome back.
     """
     import time
 
-    from kneesea.cluster import as_completed
+    from kneesea.cluster import as_completed, balanced_chunks
 
     cfg = config if config is not None else ExperimentConfig()
     rg = ranges if ranges is not None else UncertaintyRanges()
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise InputError("--samples", samples, "must be a whole number >= 1")
     draws = draw_samples(rg, samples, seed=seed)
-    chunks = [draws[i : i + chunk] for i in range(0, len(draws), chunk)]
-    t0 = time.perf_counter()
+    workers = len(client.scheduler_info().get("workers", {}))
+    chunks = balanced_chunks(draws, workers, max_size=chunk or MAX_CHUNK)
+    specs = [_spec(tc, cfg, spring) for tc in controllers]
+    t_warm = time.perf_counter()
     cfg_f = client.scatter(cfg, broadcast=True)
+    spec_fs = [client.scatter(sp, broadcast=True) for sp in specs]
+    if specs:
+        client.run(warm_up, cfg, spring, specs[0])
+    t0 = time.perf_counter()
     futures = {}
-    for tc in controllers:
-        spec_f = client.scatter(_spec(tc, cfg, spring), broadcast=True)
+    for tc, spec_f in zip(controllers, spec_fs, strict=True):
         for c in chunks:
             fut = client.submit(run_chunk, cfg_f, spring, spec_f, c, linear, pure=False)
             futures[fut] = tc.kind
@@ -618,11 +653,9 @@ def run_robustness(
                 spring=spring,
                 sample=by_index[o.index],
                 outcome=o,
-                matrices=_matrices(tc.controller),
-                loop=_plain(tc.loop),
             )
             if out_dir is not None:
-                path = _save(rep, out_dir)
+                path = _save(rep, tc, out_dir)
                 rep = dataclasses.replace(rep, path=str(path))
             kept.append(rep)
         out.append(
@@ -646,59 +679,137 @@ def run_robustness(
                 worst=tuple(kept),
             )
         )
-    workers = len(client.scheduler_info().get("workers", {}))
-    return RobustnessResult(tuple(out), rg, seed, elapsed, workers)
+    return RobustnessResult(tuple(out), rg, seed, elapsed, workers, t0 - t_warm)
 
 
-def _save(rep: ReplayableScenario, out_dir: Path) -> Path:
+SCENARIO_FORMAT = "kneesea.robustness.scenario"
+"""The ``format`` of a worst-case file."""
+SCENARIO_VERSION = 2
+"""Its ``version``: 2 holds the controller as a design file (1 held bare matrices)."""
+
+
+class ScenarioFileError(InputError):
+    """A worst-case file is unreadable, foreign or inconsistent (one line: file, key, why)."""
+
+    def __init__(self, source: str, where: str, why: str, value: object = NO_VALUE) -> None:
+        super().__init__(where, value, why, source=source)
+
+
+def scenario_to_dict(rep: ReplayableScenario, tc: TorqueController) -> dict[str, Any]:
+    """The worst-case file of ``rep`` (``tc`` its controller): JSON-ready.
+
+    Keys: ``format``, ``version``, ``controller`` (name), ``kind``, ``spring``, ``loop`` (the
+    loop it ran in, before the sample's delay), ``design`` (the controller's design file, the
+    one layout of :mod:`kneesea.synthesis.io`: version 1 for an error-form design, version 2
+    for a four-input controller), ``sample`` and ``outcome``.
+    """
+    from kneesea.synthesis.io import controller_to_dict, design_to_dict, loop_to_dict
+
+    return {
+        "format": SCENARIO_FORMAT,
+        "version": SCENARIO_VERSION,
+        "controller": rep.controller,
+        "kind": rep.kind.value,
+        "spring": rep.spring,
+        "loop": loop_to_dict(tc.loop),
+        "design": design_to_dict(tc.design) if tc.design is not None else controller_to_dict(tc),
+        "sample": _plain(rep.sample),
+        "outcome": _plain(rep.outcome),
+    }
+
+
+@dataclass(frozen=True)
+class SavedScenario:
+    """A worst-case file read back (:func:`read_scenario`)."""
+
+    controller: TorqueController
+    spring: int
+    sample: UncertainSample
+    outcome: SampleOutcome
+
+
+def read_scenario(path: Path) -> SavedScenario:
+    """Read a worst-case file written by ``run_robustness(out_dir=…)``.
+
+    The controller is read by the design-file reader
+    (:func:`kneesea.synthesis.io.design_file_from_dict`: every check of a design file holds,
+    a four-input controller's sampled loop is recomputed); an error-form design is made a
+    :class:`TorqueController` at the file's loop (:func:`~kneesea.synthesis.controllers.
+    from_design`), exactly as the Monte Carlo ran it.
+
+    Raises
+    ------
+    ScenarioFileError, DesignFileError
+        One line naming the file, the key and what is wrong.
+    """
+    from kneesea.model.files import read_text
+    from kneesea.synthesis.controllers import from_design
+    from kneesea.synthesis.io import design_file_from_dict
+
+    src = str(path)
+    text = read_text(path, what="robustness worst-case scenario (JSON)")
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        raise ScenarioFileError(src, "", "not valid JSON") from None
+    if not isinstance(data, dict) or data.get("format") != SCENARIO_FORMAT:
+        raise ScenarioFileError(src, "format", f"must be {SCENARIO_FORMAT!r}", _get(data, "format"))
+    if data.get("version") != SCENARIO_VERSION:
+        raise ScenarioFileError(src, "version", f"must be {SCENARIO_VERSION}", data.get("version"))
+    try:
+        kind = ControllerKind(data["kind"])
+        loop = ControlLoopParams(**data["loop"])
+        design = design_file_from_dict(data["design"], f"{src} (design)")
+        if isinstance(design, TorqueController):
+            tc = design
+            if tc.kind is not kind or tc.loop != loop:
+                raise ScenarioFileError(src, "design", "its kind and loop must be the file's")
+        else:
+            if design.kind.value != kind.value:
+                raise ScenarioFileError(
+                    src, "kind", f"must be its design's {design.kind.value!r}", kind.value
+                )
+            tc = from_design(design, kind, loop)
+        spring = data["spring"]
+        if spring not in (1, 2, 3) or isinstance(spring, bool):
+            raise ScenarioFileError(src, "spring", "must be 1, 2 or 3", spring)
+        sample = UncertainSample(**data["sample"])
+        # a NaN is written as null (kneesea.model.files.dumps_json)
+        nulls: dict[str, Any] = {
+            k: math.nan if v is None else v for k, v in data["outcome"].items()
+        }
+        outcome = SampleOutcome(**nulls)
+    except ParameterError as exc:  # of the loop: name the file
+        raise ScenarioFileError(src, f"loop ({exc.where})", exc.allowed, exc.value) from None
+    except InputError:
+        raise
+    except KeyError as exc:
+        raise ScenarioFileError(src, str(exc.args[0]), "is missing") from None
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise ScenarioFileError(src, "", f"inconsistent content ({one_line(str(exc))})") from None
+    return SavedScenario(tc, int(spring), sample, outcome)
+
+
+def _get(data: Any, key: str) -> Any:
+    return data.get(key) if isinstance(data, dict) else data
+
+
+def _save(rep: ReplayableScenario, tc: TorqueController, out_dir: Path) -> Path:
     from kneesea.model.files import dumps_json, output_dir, write_text_atomic
 
     d = output_dir(out_dir)
     path = d / f"worst-{rep.kind.value}-{rep.sample.index}.json"
-    write_text_atomic(path, dumps_json(_plain(rep), indent=1) + "\n")
+    write_text_atomic(path, dumps_json(scenario_to_dict(rep, tc), indent=1) + "\n")
     return path
 
 
 def replay(path: Path, config: ExperimentConfig | None = None) -> tuple[SampleOutcome, Scenario]:
-    """Rebuild a saved worst case and simulate it again: its outcome and its scenario."""
-    from kneesea.control.filters import butterworth_lowpass
-    from kneesea.experiments.config import CommandClamp
-    from kneesea.experiments.controller_comparison import _estimator
-    from kneesea.model.files import read_text
-    from kneesea.units import VelocityUnitReading
-
+    """Rebuild a saved worst case (:func:`read_scenario`) and simulate it again: its outcome
+    and its scenario."""
     cfg = config if config is not None else ExperimentConfig()
-    data = json.loads(read_text(path, what="replayable scenario (JSON)"))
-    m = data["matrices"]
-    n = len(m["b"])
-    k = DiscreteStateSpace(
-        np.array(m["a"], dtype=float).reshape(n, n),
-        np.array(m["b"], dtype=float).reshape(n, 4),
-        np.array(m["c"], dtype=float).reshape(1, n),
-        np.array(m["d"], dtype=float).reshape(1, 4),
-        float(m["dt"]),
-    )
-    lp = dict(data["loop"])
-    lp["velocity_unit"] = VelocityUnitReading(lp["velocity_unit"])
-    loop = ControlLoopParams(**lp)
-    spring = int(data["spring"])
-    sea = cfg.sea_with(spring)
-    clamp = sea.motor.max_speed_rad_s
-    if cfg.command_clamp is CommandClamp.PHYSICAL_SPEED:
-        clamp /= loop.velocity_unit.loop_gain
-    tl = TorqueLoop(
-        controller=k,
-        estimator=_estimator(sea),
-        gear_ratio=sea.gear.ratio,
-        max_motor_velocity_rad_s=clamp,
-        torque_filter=butterworth_lowpass(
-            loop.torque_filter_cutoff_hz, loop.rate_hz, loop.torque_filter_order
-        ),
-    )
-    spec = ControllerSpec(
-        ControllerKind(data["kind"]), data["controller"], k, loop, sea.linear(), tl
-    )
-    sample = UncertainSample(**data["sample"])
-    return run_sample(cfg, spring, spec, sample, linear=False), sample_scenario(
-        cfg, spring, spec, sample
+    saved = read_scenario(path)
+    spec = _spec(saved.controller, cfg, saved.spring)
+    return (
+        run_sample(cfg, saved.spring, spec, saved.sample, linear=False),
+        sample_scenario(cfg, saved.spring, spec, saved.sample),
     )

@@ -29,11 +29,11 @@ A torque request above the limit is clamped in the same cycle:
 (the slew limit allows 500 N m/s × 5 ms = 2.5 N m from the previous zero). A knee leaving the
 hard range (120°) is stopped in that very cycle, and the stop stays latched:
 
->>> import dataclasses, math
+>>> import math
 >>> st = initial_state()
 >>> for k, deg in enumerate([119.6, 119.8, 120.0, 120.2]):
-...     fb_k = dataclasses.replace(fb, time_s=k * 0.005, sample_time_s=k * 0.005,
-...                                knee_angle_rad=math.radians(deg))
+...     fb_k = fb._replace(time_s=k * 0.005, sample_time_s=k * 0.005,
+...                        knee_angle_rad=math.radians(deg))
 ...     d, st = check(fb_k, Command(CommandKind.TORQUE, 0.0), st, lim)
 ...     print(deg, d.verdict.value, d.reason.value)
 119.6 ok ok
@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from kneesea.hal import DriveFault, DriveState, FaultSeverity
 from kneesea.safety.limits import SafetyLimits
@@ -70,9 +71,11 @@ _WARNING = FaultSeverity.WARNING
 _NUMBER = (float, int)
 
 
-@dataclass(frozen=True, slots=True)
-class SafetyFeedback:
+class SafetyFeedback(NamedTuple):
     """What the supervisor sees each cycle, in SI units (the runtime converts the counts).
+
+    An immutable named record, made every cycle (so a :class:`~typing.NamedTuple`, cheap to
+    build; ``fb._replace(...)`` gives a changed copy).
 
     Attributes
     ----------
@@ -153,6 +156,7 @@ class SupervisorState:
         "fault_code",
         "follow_cycles",
         "follow_error_rad_s",
+        "fresh_time_s",
         "knee_change_time_s",
         "knee_history",
         "knee_speed_at_change_rad_s",
@@ -164,6 +168,7 @@ class SupervisorState:
         "latched",
         "latched_time_s",
         "motor_frozen_cycles",
+        "output_fresh_time_s",
         "output_frozen_cycles",
         "output_stale_cycles",
         "overrun_sum",
@@ -190,8 +195,10 @@ class SupervisorState:
         self.last_time_s: float | None = None
         self.last_sample_time_s: float | None = None
         self.stale_cycles = 0
+        self.fresh_time_s = math.nan
         self.last_output_time_s: float | None = None
         self.output_stale_cycles = 0
+        self.output_fresh_time_s = math.nan
         self.prev_motor_angle_rad: float | None = None
         self.prev_knee_angle_rad: float | None = None
         self.prev_motor_velocity_rad_s: float | None = None
@@ -518,12 +525,19 @@ class Supervisor:
             reasons.append(Reason.LINK_LOST)
             details.append("no feedback from the drive")
         missed = fb.missed_cycles
+        period = fb.period_s
+        # A stall is a time (SafetyLimits.max_stall_s), the same at every rate: this cycle
+        # began (missed + 1) periods after the previous one.
+        gap = (missed + 1) * period if missed > 0 and _finite(period) else 0.0
         if fb.watchdog_tripped:
             reasons.append(Reason.LOOP_STALL)
             details.append("host watchdog tripped")
-        elif missed >= lim.stall_missed_cycles:
+        elif lim.is_stall(gap):
             reasons.append(Reason.LOOP_STALL)
-            details.append(f"{missed} cycles missed in one stall")
+            details.append(
+                f"{missed} cycles missed in one stall: {gap * 1e3:.1f} ms since the previous "
+                f"cycle, beyond {lim.max_stall_s * 1e3:g} ms"
+            )
         overruns = s.overruns
         if missed > 0:
             overruns.append((t, missed))
@@ -531,7 +545,6 @@ class Supervisor:
         window = lim.overrun_window_s
         while overruns and t - overruns[0][0] >= window:
             s.overrun_sum -= overruns.popleft()[1]
-        period = fb.period_s
         run = s.consecutive_overruns + 1 if missed > 0 else 0
         s.consecutive_overruns = run
         if s.overrun_sum:
@@ -592,14 +605,25 @@ class Supervisor:
         t_out = fb.sample_time_s if t_out_given is None else t_out_given
         last_out = s.last_output_time_s
         fresh_out = last_out is None or t_out > last_out
+        # How long the loop has gone on without: a time (SafetyLimits.max_stale_s), the same at
+        # every rate, from the last cycle that had a fresh sample.
         stale = 0 if fresh else s.stale_cycles + 1
         stale_out = 0 if fresh_out else s.output_stale_cycles + 1
         s.stale_cycles = stale
         s.output_stale_cycles = stale_out
-        if stale > lim.max_stale_cycles or stale_out > lim.max_stale_cycles:
+        if fresh or not _finite(s.fresh_time_s):
+            s.fresh_time_s = t
+        if fresh_out or not _finite(s.output_fresh_time_s):
+            s.output_fresh_time_s = t
+        age, age_out = t - s.fresh_time_s, t - s.output_fresh_time_s
+        if lim.is_stale(age) or lim.is_stale(age_out):
             reasons.append(Reason.FEEDBACK_STALE)
-            which = "feedback" if stale >= stale_out else "output-encoder samples"
-            details.append(f"{max(stale, stale_out)} cycles without fresh {which}")
+            which = "feedback" if age >= age_out else "output-encoder samples"
+            n = stale if age >= age_out else stale_out
+            details.append(
+                f"{max(age, age_out) * 1e3:.1f} ms ({n} cycles) without fresh {which}, "
+                f"beyond {lim.max_stale_s * 1e3:g} ms"
+            )
 
         if fresh:
             prev_motor = s.prev_motor_angle_rad
