@@ -1,6 +1,7 @@
 """The issue's check, through ``execute_run`` (what ``kneesea run --console`` calls): the page is
 served on localhost, commands without the token are refused, and an e-stop posted with the
-token ends the run in a safe stop whose reason names it. The sim backend runs in lock-step
+token ends the run in a safe stop whose reason names it; the same run also streams to
+Foxglove (``--foxglove``), whose client sees the stop. The sim backend runs in lock-step
 on simulated time; and the command line refuses a console it must not open."""
 
 from __future__ import annotations
@@ -12,10 +13,13 @@ from pathlib import Path
 import httpx
 import pytest
 from console_rig import wait_for
+from foxglove_client import FoxgloveClient
 from typer.testing import CliRunner
 
+from kneesea.app.channels import CYCLE_TOPIC, LOG_TOPIC
 from kneesea.app.cli import build_app
 from kneesea.app.console import ConsoleOptions
+from kneesea.app.console.foxglove import FoxgloveOptions
 from kneesea.app.errors import ExitCode
 from kneesea.app.run_backend import ModeChoice, RunOptions, StopToken, execute_run
 from kneesea.runtime import read_log
@@ -36,12 +40,22 @@ def test_a_run_with_the_console_ends_in_the_safe_stop_its_estop_asked_for(tmp_pa
     run = threading.Thread(
         target=lambda: report.update(
             r=execute_run(
-                opts, stop=stop, lock_step=True, echo=lines.append, console=ConsoleOptions(port=0)
+                opts,
+                stop=stop,
+                lock_step=True,
+                echo=lines.append,
+                console=ConsoleOptions(port=0),
+                foxglove=FoxgloveOptions(port=0),
             )
         )
     )
     run.start()
+    fox = None
     try:
+        fox_line = wait_for(
+            lambda: next((x for x in lines if x.startswith("foxglove: ")), None), "Foxglove", 120
+        )
+        fox = FoxgloveClient(fox_line.split()[1])
         url_line = wait_for(
             lambda: next((x for x in lines if x.startswith("console: ")), None), "the console", 120
         )
@@ -62,9 +76,16 @@ def test_a_run_with_the_console_ends_in_the_safe_stop_its_estop_asked_for(tmp_pa
             assert r.status_code == 200, r.text
             ack = r.json()
         assert ack["on_time"] and ack["row"]["reasons"] == "estop"
+        # Foxglove's client sees the cycles up to the one that latched the stop.
+        wait_for(
+            lambda: any(m.body["cycle"] > ack["cycle"] for m in fox.topic(CYCLE_TOPIC)),
+            "the stop on Foxglove",
+        )
     finally:
         stop.request()
         run.join(timeout=120)
+        if fox is not None:
+            fox.close()
     result = report["r"].result
     assert result.latched == (Reason.ESTOP,) and result.stopped_by == "operator"
     # Contract 2: a latched safe stop is exit code 3, and the last line names the e-stop.
@@ -77,6 +98,11 @@ def test_a_run_with_the_console_ends_in_the_safe_stop_its_estop_asked_for(tmp_pa
     assert not refused["estop"].any() and (refused["verdict"] != "safe-stop").all()
     took = df[df["cycle"] == ack["cycle"]].iloc[0]
     assert took["verdict"] == "safe-stop" and took["reasons"] == "estop"
+    live = {m.body["cycle"]: m.body for m in fox.topic(CYCLE_TOPIC)}
+    assert len(live) > 10 and live.keys() <= set(df["cycle"])
+    if ack["cycle"] in live:  # unless the feed was full just then (dropped and counted)
+        assert live[ack["cycle"]]["verdict"] == "safe-stop"
+        assert "safe stop: estop" in [m.body["message"] for m in fox.topic(LOG_TOPIC)]
 
 
 @pytest.mark.parametrize(

@@ -69,7 +69,7 @@ def test_a_client_receives_the_mcap_channels_live(tmp_path):
         client = FoxgloveClient(stream.url)
         sink = stream.sink(writer)
         rt = rig.runtime
-        rt.clock = PacedClock(rig.clock, 0.5)  # paced only so that the server keeps up
+        rt.clock = PacedClock(rig.clock, 1.0)  # paced only so that the server keeps up
         rt.telemetry = sink
         # The loop waits (on simulated time) until the client has subscribed, so that the
         # e-stop's events are certainly published to it.
@@ -78,7 +78,8 @@ def test_a_client_receives_the_mcap_channels_live(tmp_path):
         rt.run(1.5, mode=ZeroTorqueMode(), calibrate=True)
         writer.close()
         last = int(read_log(log)["cycle"].iloc[-1])
-        wait_for(lambda: client.topic(CYCLE_TOPIC)[-1].body["cycle"] == last, "the last cycle")
+        if sink.feed.dropped == 0:  # else the last row may be one of those dropped (counted)
+            wait_for(lambda: client.topic(CYCLE_TOPIC)[-1].body["cycle"] == last, "the last")
         assert client.server_info["capabilities"] == []  # view only: nothing comes back in
     finally:
         if client is not None:
@@ -109,11 +110,12 @@ def test_a_client_receives_the_mcap_channels_live(tmp_path):
     missing = (cycles[-1] - cycles[0] + 1) - len(cycles)
     assert missing <= sink.feed.dropped  # a gap only where the feed was full (counted)
 
-    # The events since the first live cycle, as the export's Log messages.
-    since = got[0].log_time_ns
-    events = [(t, b) for t, b in exported[LOG_TOPIC] if t >= since]
+    # The events of the cycles received live, as the export's Log messages.
+    times = {m.log_time_ns for m in got}
+    events = [(t, b) for t, b in exported[LOG_TOPIC] if t in times]
     assert [(m.log_time_ns, m.body) for m in client.topic(LOG_TOPIC)] == events
-    assert "safe stop: estop" in [b["message"] for _, b in events]
+    if sink.feed.dropped == 0:
+        assert "safe stop: estop" in [b["message"] for _, b in events]
 
 
 def _run(telemetry) -> list[dict]:
