@@ -17,6 +17,10 @@
    cost. The browsers
    run in a helper process (Playwright), the server in its own: only the sink and the
    sleeping command thread are in the control process.
+3. ``foxglove.lateness_p99_ms_2_clients`` and ``foxglove.skipped_fraction_2_clients`` — the
+   same run with ``--foxglove`` (no console) and two Foxglove-protocol clients in a helper
+   process, one reading everything, one subscribed and never reading again; anchor and
+   ratio as in 2.
 
 Timing figures depend on the machine's load, which each record carries (``load``).
 """
@@ -119,21 +123,62 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _one_run(design: Path, log: Path, console: bool, browsers: int) -> dict:
+_FOXGLOVE_CLIENTS = r"""
+import json, sys, threading, time
+from websockets.sync.client import connect
+url = sys.argv[1]
+
+def client(reads):
+    while True:  # launched before the run; waits for the server to appear
+        try:
+            ws = connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=5).__enter__()
+            break
+        except Exception:
+            time.sleep(0.2)
+    subs = []
+    while not subs:
+        msg = json.loads(ws.recv())
+        if msg["op"] == "advertise":
+            subs = [{"id": i + 1, "channelId": c["id"]} for i, c in enumerate(msg["channels"])]
+    ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+    first = ws.recv()
+    if reads:
+        print("connected", json.loads(bytes(first[13:])).get("t_s"), flush=True)
+        while True:
+            ws.recv()
+    while True:  # subscribed, and never reads again
+        time.sleep(0.5)
+
+threading.Thread(target=client, args=(False,), daemon=True).start()
+client(True)
+"""
+"""A Foxglove client that reads everything, and one that subscribes and never reads again."""
+
+
+def _one_run(design: Path, log: Path, console: bool, browsers: int, foxglove: bool = False) -> dict:
     from kneesea.app.console import ConsoleOptions
+    from kneesea.app.console.foxglove import FoxgloveOptions
     from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
     from kneesea.runtime import read_log
 
     port = _free_port()
     connected_at: list[float] = []
     helper = None
-    if console and os.path.exists(CHROMIUM):
+    if foxglove:
+        helper = subprocess.Popen(
+            [sys.executable, "-c", _FOXGLOVE_CLIENTS, f"ws://127.0.0.1:{port}"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+        )
+    elif console and os.path.exists(CHROMIUM):
         url = f"http://127.0.0.1:{port}/"
         helper = subprocess.Popen(
             [sys.executable, "-c", _BROWSERS, url, str(browsers), CHROMIUM, str(port)],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
         )
+
+    if helper is not None:
 
         def wait() -> None:
             assert helper is not None and helper.stdout is not None
@@ -142,11 +187,14 @@ def _one_run(design: Path, log: Path, console: bool, browsers: int) -> dict:
                 connected_at.append(float(line[1]))
 
         threading.Thread(target=wait, daemon=True).start()
-        time.sleep(5.0)  # let the browsers start before the run does
+        time.sleep(5.0)  # let the clients start before the run does
     opts = RunOptions(mode=ModeChoice.ZERO_TORQUE, duration_s=RUN_S, log=log, design=design)
     try:
         report = execute_run(
-            opts, echo=lambda line: None, console=ConsoleOptions(port=port) if console else None
+            opts,
+            echo=lambda line: None,
+            console=ConsoleOptions(port=port) if console else None,
+            foxglove=FoxgloveOptions(port=port) if foxglove else None,
         )
     finally:
         if helper is not None:
@@ -169,16 +217,21 @@ def _run_records() -> list[dict]:
     tmp = Path(tempfile.mkdtemp(prefix="kneesea-bench-console-"))
     try:
         design = save_design(synthesize_sampled(3), tmp / "k3.json")
-        variants = {"without": (False, 0), "frozen": (True, 0), "with": (True, 3)}
+        variants = {
+            "without": (False, 0, False),
+            "frozen": (True, 0, False),
+            "with": (True, 3, False),
+            "foxglove": (False, 0, True),
+        }
         runs: dict[str, list[dict]] = {v: [] for v in variants}
         failed: list[str] = []
         loads = []
         for k, name in enumerate(2 * list(variants)):
-            console, browsers = variants[name]
+            console, browsers, foxglove = variants[name]
             for attempt in range(3):  # a loaded machine can fault the node before the loop
                 try:
                     log = tmp / f"log{k}-{attempt}"
-                    runs[name].append(_one_run(design, log, console, browsers))
+                    runs[name].append(_one_run(design, log, console, browsers, foxglove))
                     break
                 except Exception as exc:
                     failed.append(f"{name}: {exc}")
@@ -191,10 +244,14 @@ def _run_records() -> list[dict]:
         return float(np.median([r[key] for r in runs[name]])) if runs[name] else math.nan
 
     recs = []
-    for name, label in (("with", "3_browsers"), ("frozen", "frozen_client_only")):
+    for name, label in (
+        ("with", "console.{}_3_browsers"),
+        ("frozen", "console.{}_frozen_client_only"),
+        ("foxglove", "foxglove.{}_2_clients"),
+    ):
         recs.append(
             record(
-                f"console.lateness_p99_ms_{label}",
+                label.format("lateness_p99_ms"),
                 med(name, "p99_ms"),
                 "ms",
                 med("without", "p99_ms"),
@@ -202,7 +259,7 @@ def _run_records() -> list[dict]:
         )
         recs.append(
             record(
-                f"console.skipped_fraction_{label}",
+                label.format("skipped_fraction"),
                 med(name, "skipped"),
                 "",
                 med("without", "skipped"),

@@ -9,6 +9,7 @@ import select
 
 import pytest
 
+from kneesea.app.channels import CYCLE_FIELDS
 from kneesea.app.console.feed import FEED_FIELDS, NUMERIC_FIELDS, FeedDecoder, FeedWriter
 from kneesea.app.console.sink import ConsoleSink, PendingCommand
 from kneesea.runtime.requests import RequestQueue
@@ -58,6 +59,22 @@ def test_a_long_event_text_is_cut_to_one_atomic_write():
     assert len(data) <= select.PIPE_BUF
     ((kind, (got, _)),) = FeedDecoder().feed(data)
     assert kind == "row" and got[-1].endswith("...")
+    os.close(r)
+    feed.close()
+
+
+def test_a_cycle_with_every_column_is_cut_too_and_other_long_messages_are_dropped():
+    r, w = os.pipe()
+    feed = FeedWriter(w)
+    values = tuple("e" * 10_000 if name == "events" else 0.0 for name in CYCLE_FIELDS)
+    assert feed.send("cycle", values)
+    assert not feed.send("end", {"why": "x" * 10_000}) and feed.dropped == 1
+    data = _read_all(r)
+    assert len(data) <= select.PIPE_BUF
+    ((kind, got),) = FeedDecoder().feed(data)
+    assert kind == "cycle" and len(got) == len(CYCLE_FIELDS)
+    i = CYCLE_FIELDS.index("events")
+    assert got[i].endswith("...") and got[:i] == values[:i]
     os.close(r)
     feed.close()
 
