@@ -36,7 +36,7 @@ import math
 import os
 import queue
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -187,21 +187,21 @@ class TelemetryWriter:
         self.config = dict(config)
         self.config_hash = config_hash(self.config)
         self.flush_interval_s = float(flush_interval_s)
-        self._columns: dict[str, list[Any]] = {}
-        self._plan: list[tuple[Callable[[Any], None], str, Any]] = []
-        self._new_columns()
+        self._buffer: list[Mapping[str, Any]] = []
         self._first_t: float | None = None
         self._parts = 0
         self._rows = 0
-        self._queue: queue.Queue[dict[str, list[Any]] | None] = queue.Queue()
+        self._queue: queue.Queue[list[Mapping[str, Any]] | None] = queue.Queue()
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._lock_fd: int | None = None
 
-    def _new_columns(self) -> None:
-        """Empty column buffers, and the (append, name, default) of each for :meth:`append`."""
-        self._columns = {c.name: [] for c in COLUMNS}
-        self._plan = [(self._columns[n].append, n, d) for n, d in _DEFAULTS.items()]
+    def _columns_of(self, rows: list[Mapping[str, Any]]) -> dict[str, list[Any]]:
+        """The rows as columns (missing values filled, the run's hash and version added)."""
+        columns = {n: [row.get(n, d) for row in rows] for n, d in _DEFAULTS.items()}
+        columns["config_hash"] = [self.config_hash] * len(rows)
+        columns["version"] = [__version__] * len(rows)
+        return columns
 
     @property
     def rows_written(self) -> int:
@@ -256,17 +256,16 @@ class TelemetryWriter:
         self._thread.start()
 
     def append(self, row: Mapping[str, Any]) -> None:
-        """Add one cycle's row (missing columns get NaN/0/False/empty)."""
+        """Add one cycle's row (missing columns get NaN/0/False/empty).
+
+        The row itself is kept until its part is written (turned into columns by the writer
+        thread, off the control loop): do not change it afterwards.
+        """
         if self._thread is None:
             raise RuntimeError("TelemetryWriter.append before open()")
         if self._error is not None:
             raise RuntimeError(f"telemetry writer failed: {self._error!r}")
-        get = row.get
-        for add, name, default in self._plan:
-            add(get(name, default))
-        cols = self._columns
-        cols["config_hash"][-1] = self.config_hash
-        cols["version"][-1] = __version__
+        self._buffer.append(row)
         t = float(row.get("t_s", 0.0))
         if self._first_t is None:
             self._first_t = t
@@ -275,14 +274,13 @@ class TelemetryWriter:
 
     def flush(self) -> None:
         """Hand the buffered rows to the writer thread as one part."""
-        n = len(self._columns["t_s"])
-        if n == 0:
+        rows = self._buffer  # columns and Arrow's conversion: in the writer thread, not here
+        if not rows:
             return
-        columns = self._columns  # Arrow's conversion runs in the writer thread, not here
-        self._new_columns()
+        self._buffer = []
         self._first_t = None
-        self._rows += n
-        self._queue.put(columns)
+        self._rows += len(rows)
+        self._queue.put(rows)
 
     def close(self) -> None:
         """Flush the rest and wait for the writer thread."""
@@ -321,11 +319,11 @@ class TelemetryWriter:
 
     def _writer(self) -> None:
         while True:
-            columns = self._queue.get()
-            if columns is None:
+            rows = self._queue.get()
+            if rows is None:
                 return
             try:
-                table = pa.Table.from_pydict(columns, schema=_SCHEMA)
+                table = pa.Table.from_pydict(self._columns_of(rows), schema=_SCHEMA)
                 name = f"part-{self._parts:06d}.parquet"
                 tmp = self.path / f".{name}.tmp"
                 pq.write_table(table, tmp)
