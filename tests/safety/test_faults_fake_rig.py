@@ -162,7 +162,8 @@ def test_repeated_overruns_are_a_fault():
     k = first_stop_row(df)
     assert k is not None and "overruns" in df.reasons[k]
     assert df.t_s[k] - T_INJ < 1.0  # within the 1 s episode
-    assert (df.skipped_before[row_at(df, T_INJ) : k + 1] >= 1).sum() >= LIM.max_consecutive_overruns
+    # Five overrunning cycles in a row, one deadline each: 50 ms (max_overrun_span_s).
+    assert (df.skipped_before[row_at(df, T_INJ) : k + 1] >= 1).sum() >= 5
 
 
 def test_dropped_frames_are_tolerated_and_a_silent_node_stops():

@@ -161,3 +161,23 @@ def test_a_stall_beyond_15_ms_stops_the_drive_at_every_rate(rate_hz):
     assert Reason.LOOP_STALL in result.latched
     stops = df.index[df.verdict == "safe-stop"]
     assert len(stops) and df.reasons[stops[0]].split("|")[0] == "loop-stall"
+
+
+@pytest.mark.parametrize("rate_hz", RATES_HZ)
+def test_overruns_in_a_row_are_a_fault_after_50_ms_at_every_rate(rate_hz):
+    """Cycles each one deadline late (two periods apart): 5, 12.5 and 25 of them span 50 ms at
+    200 Hz, 500 Hz and 1 kHz; the fault comes at the cycle that completes 50 ms."""
+    period = 1.0 / rate_hz
+    first_fault = {200.0: 5, 500.0: 13, 1000.0: 25}[rate_hz]  # overrunning cycles
+    torque0 = Command(CommandKind.TORQUE, 0.0)
+    state = initial_state()
+    d, state = check(_fb(0.0, period), torque0, state, LIM)
+    verdicts = []
+    for k in range(1, 40):
+        d, state = check(_fb(2 * k * period, period, missed=1), torque0, state, LIM)
+        verdicts.append(d.verdict)
+        if d.verdict is Verdict.SAFE_STOP:
+            assert d.reason is Reason.OVERRUNS
+            break
+    assert len(verdicts) == first_fault
+    assert set(verdicts[:-1]) == {Verdict.OK}

@@ -237,10 +237,12 @@ def test_watchdog_trip_is_a_loop_stall():
 
 
 def test_repeated_overruns_fault_but_sparse_ones_do_not():
-    # Five overrunning cycles in a row: the loop cannot keep its rate.
-    dense = [fb(2 * k, missed_cycles=1) for k in range(LIM.max_consecutive_overruns)]
+    # Five overrunning cycles in a row, each one deadline late (50 ms): the loop cannot keep
+    # its rate.
+    assert LIM.max_overrun_span_s == 0.05
+    dense = [fb(2 * k, missed_cycles=1) for k in range(5)]
     ds, _ = run(dense, [TORQUE0] * len(dense))
-    assert first_stop(ds) == LIM.max_consecutive_overruns - 1
+    assert first_stop(ds) == 4
     assert ds[-1].reason is Reason.OVERRUNS
     # More than a quarter of the deadlines of one second skipped: an on-time cycle, then one
     # after two skipped deadlines (no stall), and so on (never two overruns in a row).

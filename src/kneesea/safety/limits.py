@@ -33,10 +33,10 @@ from kneesea.model.validation import (
 from kneesea.safety.drivetrain import DrivetrainBounds, paper_drivetrain
 from kneesea.units import rpm_to_rad_s
 
-__all__ = ["SafetyLimits"]
+__all__ = ["TIME_SLACK_S", "SafetyLimits"]
 
 _ANGLE = Range(-math.pi, math.pi)
-_SLACK_S = 1e-9
+TIME_SLACK_S = 1e-9
 """Slack (s) of the time limits: a float sum of whole periods at the limit is not beyond it."""
 
 
@@ -76,8 +76,12 @@ class SafetyLimits(Validated):
         More than this fraction of the deadlines of the last ``overrun_window_s`` skipped is a
         fault: the loop no longer keeps its rate [25 % of 1 s]. Isolated overruns are
         normal on a shared machine and are only counted.
-    max_consecutive_overruns
-        This many overrunning cycles in a row is a fault [5].
+    max_overrun_span_s
+        Overrunning cycles in a row that together span at least this long (s) — each counts
+        its (skipped + 1) periods — are a fault [0.05: five cycles at 200 Hz each one deadline
+        late, as the former "5 in a row" at 200 Hz; 25 such cycles at 1 kHz]. A time, so it
+        means the same at every rate: the loop has run at half its rate or less for 50 ms,
+        a third of the period of the 6–10 Hz closed torque loop.
     max_deflection_rad
         |θ_m/N − θ_l| beyond this means the encoders disagree (rad) [0.28 = backlash 0.0044
         + 1.5 × 15 N m / 82 N m/rad, the softest paper spring: the deflection of a person
@@ -158,8 +162,10 @@ class SafetyLimits(Validated):
         "largest fraction of deadlines skipped per window", Range(0.0, 1.0), default=0.25
     )
     overrun_window_s: float = si("overrun counting window (s)", default=1.0)
-    max_consecutive_overruns: int = si(
-        "overrunning cycles in a row that make a fault", IntRange(1, 100_000), default=5
+    max_overrun_span_s: float = si(
+        "time spanned by overrunning cycles in a row that is a fault (s)",
+        Range(0.0, 10.0, low_open=True),
+        default=0.05,
     )
     max_deflection_rad: float = si("largest plausible deflection (rad)", default=0.28)
     max_plausible_knee_speed_rad_s: float = si("encoder spike bound, knee (rad/s)", default=20.0)
@@ -241,7 +247,7 @@ class SafetyLimits(Validated):
         >>> lim.is_stall(3 * 0.005), lim.is_stall(4 * 0.005), lim.is_stall(16 * 0.001)
         (False, True, True)
         """
-        return interval_s > self.max_stall_s + _SLACK_S
+        return interval_s > self.max_stall_s + TIME_SLACK_S
 
     def is_stale(self, age_s: float) -> bool:
         """Whether ``age_s`` (s) since the last cycle that had a fresh sample is too long:
@@ -250,7 +256,7 @@ class SafetyLimits(Validated):
         >>> SafetyLimits().is_stale(3 * 0.005), SafetyLimits().is_stale(16 * 0.001)
         (False, True)
         """
-        return age_s > self.max_stale_s + _SLACK_S
+        return age_s > self.max_stale_s + TIME_SLACK_S
 
     def stall_travel_rad(self) -> float:
         """How far (rad) the worm wheel turns during the longest tolerated stall when the

@@ -49,7 +49,7 @@ from collections import deque
 from dataclasses import dataclass
 
 from kneesea.hal import DriveFault, DriveState, FaultSeverity
-from kneesea.safety.limits import SafetyLimits
+from kneesea.safety.limits import TIME_SLACK_S, SafetyLimits
 from kneesea.safety.verdict import Command, CommandKind, Decision, Reason, Verdict
 
 __all__ = [
@@ -145,7 +145,6 @@ class SupervisorState:
     """
 
     __slots__ = (
-        "consecutive_overruns",
         "ct_count",
         "ct_prev_accel_rad_s2",
         "ct_prev_speed_rad_s",
@@ -168,6 +167,7 @@ class SupervisorState:
         "output_fresh_time_s",
         "output_frozen_cycles",
         "output_stale_cycles",
+        "overrun_span_s",
         "overrun_sum",
         "overruns",
         "prev_knee_angle_rad",
@@ -207,7 +207,7 @@ class SupervisorState:
         self.knee_change_time_s = 0.0
         self.overruns: deque[tuple[float, int]] = deque()
         self.overrun_sum = 0
-        self.consecutive_overruns = 0
+        self.overrun_span_s = 0.0
         self.ct_prev_speed_rad_s: float | None = None
         self.ct_prev_accel_rad_s2 = 0.0
         self.ct_window: deque[bool] = deque()
@@ -542,8 +542,8 @@ class Supervisor:
         window = lim.overrun_window_s
         while overruns and t - overruns[0][0] >= window:
             s.overrun_sum -= overruns.popleft()[1]
-        run = s.consecutive_overruns + 1 if missed > 0 else 0
-        s.consecutive_overruns = run
+        span = s.overrun_span_s + gap if missed > 0 else 0.0  # overrunning cycles in a row
+        s.overrun_span_s = span
         if s.overrun_sum:
             due = window / period if _finite(period) and period > 0 else 1.0
             if s.overrun_sum > lim.max_skipped_fraction * due:
@@ -551,9 +551,12 @@ class Supervisor:
                 details.append(
                     f"{s.overrun_sum} of {due:.0f} deadlines skipped within {window:g} s"
                 )
-            elif run >= lim.max_consecutive_overruns:
+            elif span >= lim.max_overrun_span_s - TIME_SLACK_S:
                 reasons.append(Reason.OVERRUNS)
-                details.append(f"{run} overrunning cycles in a row")
+                details.append(
+                    f"overrunning cycles in a row for {span * 1e3:.1f} ms "
+                    f"(≥ {lim.max_overrun_span_s * 1e3:g} ms)"
+                )
 
         for fault in fb.drive_faults:
             if not isinstance(fault, DriveFault) or fault.severity is not _WARNING:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from kneesea.model.params import si
-from kneesea.model.validation import IntRange, Positive, Validated
+from kneesea.model.validation import IntRange, NonNegative, Positive, Validated
 
 __all__ = ["EposPlant", "PlantReadoutLike", "SimulatedEposConfig", "TimingMode"]
 
@@ -84,6 +84,23 @@ class SimulatedEposConfig(Validated):
         Longest single plant step (s); the EPOS velocity loop runs at 1 kHz.
     tick_s
         Real-time: period of the thread that advances the plant (s).
+    max_sync_age_s
+        Real-time: a SYNC is answered with the plant as it was when the frame arrived (its
+        reception stamp, the kernel's), however late the node's thread gets to it — at most
+        this long before now (s) [0.05]. The bound only guards against a stamp of another
+        clock; it is a time, not a period: capped at one period (1 ms at 1 kHz) a node kept
+        off the CPU for 10 ms answered a backlog of SYNCs with samples up to 9 ms younger
+        than their SYNCs, which the host dates by the SYNC — a false `motor-encoder-spike`
+        ("+0.476 rad in 2.2 ms") at 1 kHz. 50 ms is beyond the longest stall of the node's
+        process seen on the shared machine (≈ 27 ms) and beyond the 15 ms after which the
+        host's supervisor stops on stale feedback anyway.
+    host_silence_s
+        Real-time: once no SYNC has advanced the plant for this long (and at least a SYNC
+        period and a tick), the node's own thread advances it (node time, heartbeats and
+        time-outs go on while the host is stalled or dead) [0.01: the former two periods at
+        200 Hz]. A time, not a period: at 1 kHz one period and a tick (2 ms) let the thread,
+        waking first after the node's process was starved, run the plant up to now before the
+        backlog of SYNCs was answered, so their samples were all taken late.
     setpoint_timeout_s
         Optional: fault (EMCY 0x8250) when no velocity set-point arrives for this long while
         enabled. Not an EPOS 24/5 feature; None (default) = off.
@@ -99,6 +116,12 @@ class SimulatedEposConfig(Validated):
     sync_period_s: float = si("plant time per SYNC in lock-step (s)", Positive(), default=0.005)
     max_step_s: float = si("longest plant step (s)", Positive(), default=0.001)
     tick_s: float = si("real-time thread period (s)", Positive(), default=0.001)
+    max_sync_age_s: float = si(
+        "longest back-dating of a SYNC's sample (s)", NonNegative(), default=0.05
+    )
+    host_silence_s: float = si(
+        "SYNC silence after which the node advances itself (s)", Positive(), default=0.01
+    )
     setpoint_timeout_s: float | None = None
     motor_encoder_pulses_per_rev: int | None = None
 

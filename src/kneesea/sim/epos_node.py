@@ -449,11 +449,12 @@ class SimulatedEpos:
     def _run(self) -> None:
         # While SYNCs come, each SYNC advances the plant to its own arrival (the sample needs
         # it there), so this thread stays out of the way: it advances the plant only once no
-        # SYNC has done so for longer than a SYNC period and a tick (a stalled or dead host),
-        # so that node time, heartbeats and timeouts go on. Advancing here as well would make
-        # a SYNC that arrives meanwhile wait for the lock, then split the work with it.
+        # SYNC has done so for ``host_silence_s`` (and longer than a SYNC period and a tick: a
+        # stalled or dead host), so that node time, heartbeats and timeouts go on. Advancing
+        # here as well would make a SYNC that arrives meanwhile wait for the lock, then split
+        # the work with it, or sample a backlog of SYNCs late.
         cfg = self._config
-        idle_s = cfg.sync_period_s + cfg.tick_s
+        idle_s = max(cfg.sync_period_s + cfg.tick_s, cfg.host_silence_s)
         while not self._stop_event.wait(cfg.tick_s):
             with self._lock:
                 if self._network is None:
@@ -642,9 +643,10 @@ class SimulatedEpos:
                 # The EPOS samples when the SYNC reaches it: the frame's reception time stamp
                 # (python-can's, wall clock), not when this thread got to it — a starved node
                 # would otherwise sample later than the host dates the sample (by its SYNC).
+                # Bounded by a time (SimulatedEposConfig.max_sync_age_s), not a period.
                 now = self._clock() - self._clock_offset_s
                 age = time.time() - timestamp if timestamp > 0.0 else 0.0
-                self._advance_to(now - min(max(age, 0.0), self._config.sync_period_s), sync=True)
+                self._advance_to(now - min(max(age, 0.0), self._config.max_sync_age_s), sync=True)
             if self._nmt_state() is not NmtState.OPERATIONAL:
                 return
             self._refresh_pdos()
