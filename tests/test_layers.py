@@ -33,10 +33,9 @@ THIRD_PARTY: Mapping[str, frozenset[str]] = {
 STDLIB_ONLY = frozenset({"hal", "units"})
 
 KNOWN_CYCLES: Mapping[frozenset[str], str] = {
-    # modules -> why the cycle is there; each entry is checked to still be a cycle
-    frozenset(
-        {"kneesea.app.run_backend", "kneesea.app.console.process", "kneesea.app.console.bridge"}
-    ): "run_backend starts the console lazily, the console's bridge commands run_backend",
+    # modules -> why the cycle is there; each entry is checked to still be a cycle. None
+    # today: the console's bridge takes the run options from app.run_options, which imports
+    # neither run_backend nor the console.
 }
 
 

@@ -27,7 +27,7 @@ from typing import Any
 
 from kneesea.hardware.config import CycleMode
 from kneesea.model.params import ControlLoopParams, LegParams, SEAParams
-from kneesea.rig.session import SimSession, drive_config
+from kneesea.rig.session import SimSession, build_sim_orthosis, drive_config, wearer_leg
 from kneesea.sim.walk import Walk
 
 __all__ = ["NodeProcessSpec", "open_sim_process_session"]
@@ -75,36 +75,26 @@ def _child(conn: Connection, spec: NodeProcessSpec) -> None:  # pragma: no cover
     os.environ["CAN_CONFIG"] = json.dumps({"port": spec.port})
     from kneesea.model.params import paper_sea
     from kneesea.runtime.realtime import realtime
-    from kneesea.sim.epos_node import SimulatedEpos, SimulatedEposConfig, TimingMode
-    from kneesea.sim.loads import HumanLeg, HumanParams
-    from kneesea.sim.plant import OrthosisPlant
+    from kneesea.sim.epos_node import SimulatedEpos
 
-    sea = spec.sea if spec.sea is not None else paper_sea(spec.spring)
-    leg = LegParams.from_anthropometry(70.0, 1.75)
-    walk = Walk(leg, spec.cycle_s)
-    load = HumanLeg(
-        leg=leg,
-        human=HumanParams(
-            stiffness_nm_per_rad=spec.human_stiffness_nm_per_rad,
-            damping_nm_s_per_rad=spec.human_damping_nm_s_per_rad,
-        ),
-        trajectory=walk.angle,
-        active_torque=walk.torque,
+    orthosis = build_sim_orthosis(
+        sea=spec.sea if spec.sea is not None else paper_sea(spec.spring),
+        rate_hz=spec.rate_hz,
+        human_stiffness_nm_per_rad=spec.human_stiffness_nm_per_rad,
+        human_damping_nm_s_per_rad=spec.human_damping_nm_s_per_rad,
+        cycle_s=spec.cycle_s,
     )
-    plant = OrthosisPlant(sea, load)
-    walk.on_change(plant.invalidate_load)  # the plant samples the load's signals ahead
-    period = 1.0 / spec.rate_hz
-    cfg = SimulatedEposConfig(
-        timing=TimingMode.REAL_TIME,
-        sync_period_s=period,
-        tick_s=period,
-        motor_encoder_pulses_per_rev=sea.motor_encoder.counts_per_rev // 4,
+    node = SimulatedEpos(
+        orthosis.plant,
+        orthosis.node_config,
+        interface="udp_multicast",
+        channel=spec.group,
+        seed=spec.seed,
     )
-    node = SimulatedEpos(plant, cfg, interface="udp_multicast", channel=spec.group, seed=spec.seed)
     node.start()
     with realtime(spec.realtime_priority):  # after the start-up (compiling, building) work
         conn.send(("ready", time.monotonic() - node.time_s))
-        _serve(conn, node, walk)
+        _serve(conn, node, orthosis.walk)
 
 
 def _serve(conn: Connection, node: Any, walk: Walk) -> None:  # pragma: no cover - child
@@ -296,5 +286,5 @@ def open_sim_process_session(
         network.disconnect()
         remote.stop()
         raise
-    walk = RemoteWalk(LegParams.from_anthropometry(70.0, 1.75), cycle_s, remote)
+    walk = RemoteWalk(wearer_leg(), cycle_s, remote)
     return SimSession(None, RemoteNode(remote), drive, walk, f"{group}:{port}", False, network)

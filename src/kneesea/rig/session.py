@@ -7,6 +7,8 @@
   or lock-step (each SYNC advances the plant one loop period) for deterministic tests. The
   real-time command line puts the node in its own process instead
   (:mod:`kneesea.rig.process`).
+* :func:`build_sim_orthosis` — the plant, the walking person and the node's settings, the
+  one recipe of both (this process's session and the node's own process).
 * :func:`drive_config` — the driver's settings for the runtime (also those of a real EPOS).
 """
 
@@ -17,13 +19,83 @@ import time
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from kneesea.hardware.config import CycleMode
 from kneesea.model.params import ControlLoopParams, LegParams, SEAParams
 from kneesea.sim.walk import Walk
 
-__all__ = ["SimSession", "drive_config", "open_sim_session"]
+if TYPE_CHECKING:
+    from kneesea.sim.epos_config import SimulatedEposConfig
+    from kneesea.sim.plant import OrthosisPlant
+
+__all__ = [
+    "SimOrthosis",
+    "SimSession",
+    "build_sim_orthosis",
+    "drive_config",
+    "open_sim_session",
+    "wearer_leg",
+]
+
+
+def wearer_leg() -> LegParams:
+    """The simulated wearer's leg: 70 kg, 1.75 m (anthropometric tables)."""
+    return LegParams.from_anthropometry(70.0, 1.75)
+
+
+@dataclass(frozen=True)
+class SimOrthosis:
+    """What the simulated EPOS drives: the plant, the person walking in it, the node's settings."""
+
+    plant: OrthosisPlant
+    walk: Walk
+    node_config: SimulatedEposConfig
+
+
+def build_sim_orthosis(
+    *,
+    sea: SEAParams,
+    rate_hz: float,
+    lock_step: bool = False,
+    human_stiffness_nm_per_rad: float = 10.0,
+    human_damping_nm_s_per_rad: float = 1.0,
+    cycle_s: float = 2.2,
+) -> SimOrthosis:
+    """The plant (``sea`` with the wearer's leg, walking the gait of ``cycle_s``) and the
+    settings of a node answering SYNCs at ``rate_hz`` (Hz), lock-step or real time.
+
+    ``human_stiffness_nm_per_rad``, ``human_damping_nm_s_per_rad``: the person's joint
+    impedance about their intended trajectory (a relaxed subject; the inverse-dynamics torque
+    carries the leg).
+    """
+    from kneesea.sim.epos_node import SimulatedEposConfig, TimingMode
+    from kneesea.sim.loads import HumanLeg, HumanParams
+    from kneesea.sim.plant import OrthosisPlant
+
+    leg = wearer_leg()
+    walk = Walk(leg, cycle_s)
+    load = HumanLeg(
+        leg=leg,
+        human=HumanParams(
+            stiffness_nm_per_rad=human_stiffness_nm_per_rad,
+            damping_nm_s_per_rad=human_damping_nm_s_per_rad,
+        ),
+        trajectory=walk.angle,
+        active_torque=walk.torque,
+    )
+    plant = OrthosisPlant(sea, load)
+    walk.on_change(plant.invalidate_load)  # the plant samples the load's signals ahead
+    period = 1.0 / rate_hz
+    node_config = SimulatedEposConfig(
+        timing=TimingMode.LOCK_STEP if lock_step else TimingMode.REAL_TIME,
+        sync_period_s=period,
+        # Each SYNC brings the plant up to date; the tick only serves heartbeats and
+        # time-outs between SYNCs, so one per loop period is enough (fewer wake-ups).
+        tick_s=period,
+        motor_encoder_pulses_per_rev=sea.motor_encoder.counts_per_rev // 4,
+    )
+    return SimOrthosis(plant, walk, node_config)
 
 
 @dataclass
@@ -97,34 +169,19 @@ def open_sim_session(
         Where the driver sends the SYNC (:class:`~kneesea.hardware.config.CycleMode`).
     """
     from kneesea.hardware import CanBusConfig, EposDrive, HeartbeatMode
-    from kneesea.sim.epos_node import SimulatedEpos, SimulatedEposConfig, TimingMode
-    from kneesea.sim.loads import HumanLeg, HumanParams
-    from kneesea.sim.plant import OrthosisPlant
+    from kneesea.sim.epos_node import SimulatedEpos
 
-    leg = LegParams.from_anthropometry(70.0, 1.75)
-    walk = Walk(leg, cycle_s)
-    load = HumanLeg(
-        leg=leg,
-        human=HumanParams(
-            stiffness_nm_per_rad=human_stiffness_nm_per_rad,
-            damping_nm_s_per_rad=human_damping_nm_s_per_rad,
-        ),
-        trajectory=walk.angle,
-        active_torque=walk.torque,
+    orthosis = build_sim_orthosis(
+        sea=sea,
+        rate_hz=loop.rate_hz,
+        lock_step=lock_step,
+        human_stiffness_nm_per_rad=human_stiffness_nm_per_rad,
+        human_damping_nm_s_per_rad=human_damping_nm_s_per_rad,
+        cycle_s=cycle_s,
     )
-    plant = OrthosisPlant(sea, load)
-    walk.on_change(plant.invalidate_load)  # the plant samples the load's signals ahead
+    plant, walk = orthosis.plant, orthosis.walk
     channel = channel or f"kneesea-{uuid.uuid4().hex[:12]}"
-    period = 1.0 / loop.rate_hz
-    node_cfg = SimulatedEposConfig(
-        timing=TimingMode.LOCK_STEP if lock_step else TimingMode.REAL_TIME,
-        sync_period_s=period,
-        # Each SYNC brings the plant up to date; the tick only serves heartbeats and
-        # time-outs between SYNCs, so one per loop period is enough (fewer wake-ups).
-        tick_s=period,
-        motor_encoder_pulses_per_rev=sea.motor_encoder.counts_per_rev // 4,
-    )
-    node = SimulatedEpos(plant, node_cfg, channel=channel, seed=seed)
+    node = SimulatedEpos(plant, orthosis.node_config, channel=channel, seed=seed)
     drive_cfg = drive_config(loop, cycle_mode=cycle_mode)
     if lock_step:
         drive_cfg = dataclasses.replace(

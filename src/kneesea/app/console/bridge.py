@@ -11,9 +11,9 @@ the cycle that acted on it (:mod:`kneesea.app.console.sink`).
 
 Validation uses the rules of the command line and of the supervisor, never a copy:
 
-* a mode and its parameters go through :func:`kneesea.app.run_backend.mode_options` (the
-  :class:`~kneesea.app.run_backend.RunOptions` checks of ``kneesea run``) and
-  :func:`~kneesea.app.run_backend.build_mode`; the runtime refuses a torque mode before the
+* a mode and its parameters go through :func:`kneesea.app.run_options.mode_options` (the
+  :class:`~kneesea.app.run_options.RunOptions` checks of ``kneesea run``) and
+  :func:`~kneesea.app.run_options.build_mode`; the runtime refuses a torque mode before the
   calibration (:class:`~kneesea.runtime.CalibrationRequiredError`);
 * a restart needs ``"confirm": true`` and is refused while the pure
   :func:`kneesea.safety.restart` would refuse it for the present stop (asked without
@@ -42,7 +42,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from kneesea.app.console.sink import ConsoleSink, PendingCommand
-from kneesea.app.run_backend import (
+from kneesea.app.run_options import (
     MODE_PARAMETERS,
     OPTION_FIELDS,
     ModeChoice,
