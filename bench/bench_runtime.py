@@ -5,7 +5,14 @@
    row and the loop's bookkeeping): the runtime on the simulated orthosis
    (:class:`~kneesea.sim.plant_drive.PlantDrive`, lock-step) in variable impedance along a
    gait — every part does real work, no safe stop is latched — is recorded, then played back
-   to a fresh runtime by a drive that costs nothing (``_mean_s``: the mean).
+   to a fresh runtime by a drive that costs nothing (``_mean_s``: the mean). What is counted:
+   one whole iteration of :meth:`Runtime.run`'s loop (from one wake-up to the next, the
+   simulated clock's sleep included), with the telemetry row handed to a real
+   :class:`~kneesea.runtime.telemetry.TelemetryWriter`; what is not: the drive's own work
+   (``runtime.cycle_drive_calls_s``, the plant's integration here, CAN frames on a real
+   drive) and the writer thread's (it turns a part's rows into columns and Parquet off the
+   loop's thread: ``runtime.telemetry_writer_per_row_s``, columns and Arrow conversion of one
+   row, without the file write).
    ``runtime.cycle_part_<part>_s`` is the median of each part on the recording run (each call
    timed by a thin wrapper), ``runtime.cycle_compute_timed_parts_s`` that run's whole cycle
    without the drive's calls (wrappers included), ``…_without_supervisor_s`` the same less
@@ -299,6 +306,25 @@ def _replayed_cycle(cycles: int = 2000) -> tuple[float, float]:
     return float(np.median(np.diff(np.asarray(marks)))), total / cycles
 
 
+def _writer_per_row(cycles: int = 400) -> float:
+    """Median time (s) per row of what the telemetry writer's thread does with a part before
+    writing it: the rows of a walking run turned into columns and into an Arrow table."""
+    import pyarrow as pa
+
+    from kneesea.runtime.telemetry import _SCHEMA
+
+    rows: list[dict] = []  # a list is a telemetry sink: append(row)
+    rt, _, mode = _walking_runtime(rows)
+    rt.run(cycles * PERIOD_200, mode=mode)
+    writer = TelemetryWriter("unused", config={})
+    part = list(rows[-20:])  # one 0.1 s part at 200 Hz
+
+    def convert() -> None:
+        pa.Table.from_pydict(writer._columns_of(part), schema=_SCHEMA)
+
+    return _median_per_call(convert, 50) / len(part)
+
+
 def _compute_records() -> list[dict]:
     """The runtime's own work per cycle, by part (see the module docstring)."""
     parts = _cycle_parts()
@@ -317,6 +343,7 @@ def _compute_records() -> list[dict]:
     for p in ("sensors", "mode", "supervisor", "guard", "torque_loop", "telemetry"):
         recs.append(record(f"runtime.cycle_part_{p}_s", parts[p], "s", anchor_value=PERIOD_200))
     recs.append(record("runtime.cycle_drive_calls_s", parts["drive"], "s"))
+    recs.append(record("runtime.telemetry_writer_per_row_s", _writer_per_row(), "s"))
     return recs
 
 

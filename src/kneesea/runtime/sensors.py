@@ -123,6 +123,9 @@ class SensorEstimator:
             min(model.velocity_cutoff_hz, 0.45 * rate_hz), rate_hz
         )
         self._flat = self._filter.flat()
+        f = self._flat
+        self._abcd = (f.a, f.b, f.c, f.d)  # the hot path's arguments, looked up once
+        self._gear = float(model.gear_ratio)
         self._rest = rest_state_gain(self._filter)
         self._rad_per_count_m = 2.0 * math.pi / model.motor_counts_per_rev
         self._rad_per_count_l = 2.0 * math.pi / model.output_counts_per_rev
@@ -158,8 +161,8 @@ class SensorEstimator:
         theta_l = (
             feedback.output_position_counts - zeros.output_counts
         ) * self._rad_per_count_l + zeros.knee_angle_at_zero_rad
-        f = self._flat
-        xn = [0.0] * f.n_states
-        w = step_flat(f.a, f.b, f.c, f.d, state.filter_state, (theta_l,), xn)
-        meas = Measurement(theta_m, theta_l, w, theta_m / self.model.gear_ratio - theta_l)
+        x = state.filter_state
+        xn = [0.0] * len(x)
+        w = step_flat(*self._abcd, x, (theta_l,), xn)
+        meas = Measurement(theta_m, theta_l, w, theta_m / self._gear - theta_l)
         return EstimatorState(zeros, tuple(xn)), meas

@@ -85,6 +85,8 @@ def step(running: Running, inp: ModeInput) -> tuple[Running, ModeOutput, float]:
     """One cycle: the new tree, the (blended) output and the incoming weight (1 when none)."""
     if isinstance(running, Active):
         state, out = running.mode.step(running.state, inp)
+        if state is running.state:  # a mode without state, or one that did not move
+            return running, out, 1.0
         return Active(running.mode, state), out, 1.0
     old, old_out, _ = step(running.old, inp)
     new_state, new_out = running.new.mode.step(running.new.state, inp)

@@ -69,6 +69,7 @@ _OK = (Reason.OK,)
 _ENABLED = DriveState.ENABLED
 _WARNING = FaultSeverity.WARNING
 _NUMBER = (float, int)
+_isfinite = math.isfinite
 
 
 class SafetyFeedback(NamedTuple):
@@ -277,7 +278,15 @@ def initial_state() -> SupervisorState:
 
 def _finite(*values: object) -> bool:
     for v in values:  # noqa: SIM110 - a plain loop is the fastest here
-        if type(v) not in _NUMBER or not math.isfinite(v):  # type: ignore[arg-type]
+        if type(v) not in _NUMBER or not _isfinite(v):  # type: ignore[arg-type]
+            return False
+    return True
+
+
+def _finite_or_none(*values: object) -> bool:
+    """True when each value is ``None`` or a finite number (the optional sensor values)."""
+    for v in values:  # noqa: SIM110 - a plain loop is the fastest here
+        if v is not None and (type(v) not in _NUMBER or not _isfinite(v)):  # type: ignore[arg-type]
             return False
     return True
 
@@ -594,9 +603,7 @@ class Supervisor:
                 fb.deflection_rad,
                 fb.current_a,
             )
-            and (w1 is None or _finite(w1))
-            and (t_out_given is None or _finite(t_out_given))
-            and (tau is None or _finite(tau))
+            and _finite_or_none(w1, t_out_given, tau)
         ):
             reasons.append(Reason.SENSOR_NOT_FINITE)
             details.append("non-finite sensor value")
