@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -256,47 +257,109 @@ def _bw_text(run: _Run, unit: str, band_edge: float) -> str:
     return pred
 
 
-def run_damping_control(
-    config: ExperimentConfig, spring: int, variant: LoopVariant, design: LoopDesign
-) -> TaskOutcome:
-    """T_b for b_v = 5, 10, 15 N m s/rad; bandwidths and the intrinsic damping."""
-    task = Task(ExperimentId.DAMPING_CONTROL, spring, variant)
-    results, runs = _run_set(config, spring, variant, design, damping=True)
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Bandwidths:
+    """One impedance experiment: its runs, each one's bandwidth and their explanations."""
+
+    task: Task
+    results: list[_Run]
+    runs: tuple[RunRecord, ...]
+    values: dict[str, float | None]
+    explanations: dict[str, str]
+    frfs: dict[str, FRFCurve]
+    estimates: dict[str, EstimateRecord]
+
+    def outcome(self, data: dict[str, object], notes: tuple[str, ...] = ()) -> TaskOutcome:
+        """The task's outcome, with ``data`` and ``notes``."""
+        return TaskOutcome(
+            task=self.task,
+            values=self.values,
+            explanations=self.explanations,
+            estimates=self.estimates,
+            runs=self.runs,
+            frfs=self.frfs,
+            data=data,
+            notes=notes,
+        )
+
+
+def _bandwidths(
+    config: ExperimentConfig,
+    spring: int,
+    variant: LoopVariant,
+    design: LoopDesign,
+    *,
+    damping: bool,
+    before: Callable[[_Run], str] = lambda run: "",
+    after: Callable[[_Run], str] = lambda run: "",
+) -> _Bandwidths:
+    """Run the three records of damping (T_b) or stiffness (T_k) control and read each one's
+    bandwidth; ``before(run)`` and ``after(run)`` are the experiment's own words in that
+    run's explanation, before and after the bandwidth's."""
+    experiment = ExperimentId.DAMPING_CONTROL if damping else ExperimentId.STIFFNESS_CONTROL
+    quantity, kind = ("damping_bandwidth", "bv") if damping else ("stiffness_bandwidth", "kv")
+    label, unit = ("b_v", "N m s/rad") if damping else ("k_v", "N m/rad")
+    results, runs = _run_set(config, spring, variant, design, damping=damping)
     values: dict[str, float | None] = {}
     explanations: dict[str, str] = {}
     frfs: dict[str, FRFCurve] = {}
     estimates: dict[str, EstimateRecord] = {}
-    measured: list[float] = []
-    gains: list[GainResult | None] = []
     edge = config.operator.analysis_max_frequency_hz
     for run in results:
-        bv = run.parameter
-        rid = f"damping_bandwidth.spring{spring}.bv{bv:g}.{variant.value}"
+        p = run.parameter
+        rid = f"{quantity}.spring{spring}.{kind}{p:g}.{variant.value}"
         bw = run.bandwidth
         reported = reported_bandwidth(bw, (run.source,), run.why)
         values[rid] = reported.value
         if reported.record is not None:
             estimates[rid] = reported.record
-        try:
-            gain = frf_gain(run.frf, config.damping_fit_band_hz, min_coherence=config.min_coherence)
-            gains.append(gain)
-            measured.append(gain.value)
-            level = f" Low-frequency |T_b| {gain.value:.1f} N m s/rad (b_v = {bv:g})."
-        except ParameterError:
-            gains.append(None)
-            measured.append(math.nan)
-            level = ""
         explanations[rid] = (
             agreement(values[rid], result_spec(rid).paper)
-            + level
+            + before(run)
             + " "
             + ("" if bw is None else reported.note + " ")
-            + _bw_text(run, "N m s/rad", edge)
+            + _bw_text(run, unit, edge)
+            + after(run)
             + _chatter(run.saturated)
         ).strip()
-        frfs[f"bv{bv:g}"] = FRFCurve(
-            f"b_v = {bv:g} N m s/rad", run.frf, bw, run.model_f, run.model_h
+        frfs[f"{kind}{p:g}"] = FRFCurve(
+            f"{label} = {p:g} {unit}", run.frf, bw, run.model_f, run.model_h
         )
+    return _Bandwidths(
+        Task(experiment, spring, variant),
+        results,
+        tuple(runs),
+        values,
+        explanations,
+        frfs,
+        estimates,
+    )
+
+
+def _low_frequency_gain(config: ExperimentConfig, run: _Run) -> GainResult | None:
+    """Mean |T_b| over the damping fit band, ``None`` where its coherence is too low."""
+    try:
+        return frf_gain(run.frf, config.damping_fit_band_hz, min_coherence=config.min_coherence)
+    except ParameterError:
+        return None
+
+
+def run_damping_control(
+    config: ExperimentConfig, spring: int, variant: LoopVariant, design: LoopDesign
+) -> TaskOutcome:
+    """T_b for b_v = 5, 10, 15 N m s/rad; bandwidths and the intrinsic damping."""
+
+    def level(run: _Run) -> str:
+        g = _low_frequency_gain(config, run)
+        if g is None:
+            return ""
+        return f" Low-frequency |T_b| {g.value:.1f} N m s/rad (b_v = {run.parameter:g})."
+
+    table = _bandwidths(config, spring, variant, design, damping=True, before=level)
+    results = table.results
+    values, explanations, estimates = table.values, table.explanations, table.estimates
+    gains = [_low_frequency_gain(config, r) for r in results]
+    measured = [math.nan if g is None else g.value for g in gains]
     iid = f"intrinsic_damping.spring{spring}.{variant.value}"
     usable = [
         (b, g, r)
@@ -338,21 +401,15 @@ def run_damping_control(
             f"No usable low-frequency |T_b| (coherence below {config.min_coherence:g} in "
             f"{config.damping_fit_band_hz} Hz). Linear prediction {pred:.2f} N m s/rad."
         )
-    return TaskOutcome(
-        task=task,
-        values=values,
-        explanations=explanations,
-        estimates=estimates,
-        runs=tuple(runs),
-        frfs=frfs,
-        data={
+    return table.outcome(
+        {
             "measured_damping_nm_s_per_rad": measured,
             "predicted_intrinsic_damping_nm_s_per_rad": pred,
             "predicted_bandwidth_hz": [r.predicted_hz for r in results],
             "current_limited_fraction": [r.saturated for r in results],
             "free_slope": None if fit is None else fit.free_slope,
         },
-        notes=(
+        (
             f"Damping control, spring {spring}, {variant.label}: rendered "
             + ", ".join(
                 f"{m:.1f} for b_v = {b:g}"
@@ -367,42 +424,17 @@ def run_stiffness_control(
     config: ExperimentConfig, spring: int, variant: LoopVariant, design: LoopDesign
 ) -> TaskOutcome:
     """T_k for k_v = 10, 30, 60 N m/rad; Table 5's bandwidths."""
-    task = Task(ExperimentId.STIFFNESS_CONTROL, spring, variant)
-    results, runs = _run_set(config, spring, variant, design, damping=False)
-    values: dict[str, float | None] = {}
-    explanations: dict[str, str] = {}
-    frfs: dict[str, FRFCurve] = {}
-    estimates: dict[str, EstimateRecord] = {}
     b_int = design.intrinsic_damping_nm_s_per_rad
-    edge = config.operator.analysis_max_frequency_hz
-    for run in results:
-        kv = run.parameter
-        rid = f"stiffness_bandwidth.spring{spring}.kv{kv:g}.{variant.value}"
-        bw = run.bandwidth
-        reported = reported_bandwidth(bw, (run.source,), run.why)
-        values[rid] = reported.value
-        if reported.record is not None:
-            estimates[rid] = reported.record
-        simple = predicted_stiffness_departure_hz(kv, b_int)
-        explanations[rid] = (
-            agreement(values[rid], result_spec(rid).paper)
-            + " "
-            + ("" if bw is None else reported.note + " ")
-            + _bw_text(run, "N m/rad", edge)
-            + f" (k_v + jω b_int alone, b_int = {b_int:.2f} N m s/rad: {simple:.2f} Hz.)"
-            + _chatter(run.saturated)
-        ).strip()
-        frfs[f"kv{kv:g}"] = FRFCurve(f"k_v = {kv:g} N m/rad", run.frf, bw, run.model_f, run.model_h)
-    return TaskOutcome(
-        task=task,
-        values=values,
-        explanations=explanations,
-        estimates=estimates,
-        runs=tuple(runs),
-        frfs=frfs,
-        data={
+
+    def simple(run: _Run) -> str:
+        hz = predicted_stiffness_departure_hz(run.parameter, b_int)
+        return f" (k_v + jω b_int alone, b_int = {b_int:.2f} N m s/rad: {hz:.2f} Hz.)"
+
+    table = _bandwidths(config, spring, variant, design, damping=False, after=simple)
+    return table.outcome(
+        {
             "predicted_intrinsic_damping_nm_s_per_rad": b_int,
-            "predicted_bandwidth_hz": [r.predicted_hz for r in results],
-            "current_limited_fraction": [r.saturated for r in results],
-        },
+            "predicted_bandwidth_hz": [r.predicted_hz for r in table.results],
+            "current_limited_fraction": [r.saturated for r in table.results],
+        }
     )
