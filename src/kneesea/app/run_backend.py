@@ -241,7 +241,14 @@ def execute_run(
         spring=sea_spring, rate_hz=opts.rate_hz, variant=opts.variant, design_file=opts.design
     )
     echo(f"torque loop: {design_name} ({opts.variant.value})")
-    gc.collect()  # before any heartbeat runs: a full collection holds the GIL for a while
+    # Before any heartbeat runs: loading the compiled torque-loop cycle (numba's cache) holds
+    # the GIL 0.5–0.8 s on a loaded machine, longer than the drive's 150 ms heartbeat consumer
+    # (the node faulted with heartbeat_lost before the enable); the Runtime's own runner then
+    # finds it loaded. A full collection holds the GIL for a while too.
+    from kneesea.control.compiled import TorqueLoopRunner
+
+    TorqueLoopRunner(torque_loop)
+    gc.collect()
     sim_clock = SimulatedClock() if lock_step else None
     clock: Clock = sim_clock if sim_clock is not None else MonotonicClock()
     clock_s: Callable[[], float] = (
