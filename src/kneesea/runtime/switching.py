@@ -29,8 +29,8 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 from kneesea.control.bumpless import blend, blend_weight
 from kneesea.runtime.modes import Mode, ModeInput, ModeKind, ModeOutput
@@ -39,8 +39,7 @@ from kneesea.safety import Command, CommandKind
 __all__ = ["Active", "Blending", "Running", "active_kind", "enter", "step", "switch"]
 
 
-@dataclass(frozen=True)
-class Active:
+class Active(NamedTuple):
     """One mode and its state."""
 
     mode: Mode
@@ -86,6 +85,8 @@ def step(running: Running, inp: ModeInput) -> tuple[Running, ModeOutput, float]:
     """One cycle: the new tree, the (blended) output and the incoming weight (1 when none)."""
     if isinstance(running, Active):
         state, out = running.mode.step(running.state, inp)
+        if state is running.state:  # a mode without state, or one that did not move
+            return running, out, 1.0
         return Active(running.mode, state), out, 1.0
     old, old_out, _ = step(running.old, inp)
     new_state, new_out = running.new.mode.step(running.new.state, inp)
@@ -94,7 +95,7 @@ def step(running: Running, inp: ModeInput) -> tuple[Running, ModeOutput, float]:
     if new_out.command.kind is not CommandKind.TORQUE:
         return new, new_out, 1.0
     tau = blend(_torque_of(old_out), new_out.command.value, w)
-    out = replace(new_out, command=Command(CommandKind.TORQUE, tau))
+    out = new_out._replace(command=Command(CommandKind.TORQUE, tau))
     if w >= 1.0:
         return new, out, 1.0
     return Blending(old, new, running.started_s, running.duration_s), out, w
