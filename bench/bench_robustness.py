@@ -51,7 +51,7 @@ REPEATS = 3
 def _once(client: Any, tc: Any, workers: int) -> tuple[float, float]:
     """(wall s, worker CPU s) of one Monte Carlo of :data:`SAMPLES` samples."""
     cpu0 = sum(client.run(time.process_time).values())
-    res = run_robustness(client, [tc], samples=SAMPLES)
+    res = run_robustness(client, [tc], samples=SAMPLES, structured=False)
     cpu = sum(client.run(time.process_time).values()) - cpu0
     assert res.workers == workers and res.controllers[0].samples == SAMPLES
     return res.elapsed_s, cpu
@@ -72,7 +72,7 @@ def run(full: bool = False) -> list[dict]:
         clients = {w: stack.enter_context(dask_client(workers=w)) for w in (1, 2)}
         for w, client in clients.items():
             client.wait_for_workers(w)
-            run_robustness(client, [tc], samples=4 * w)  # start-up outside the timing
+            run_robustness(client, [tc], samples=4 * w, structured=False)  # start-up untimed
         for _ in range(REPEATS):
             for w, client in clients.items():
                 t, c = _once(client, tc, w)
@@ -96,7 +96,7 @@ def run(full: bool = False) -> list[dict]:
     if full:
         t0 = time.perf_counter()
         with dask_client(workers=2) as client:
-            run_robustness(client, [tc], samples=10_000)
+            run_robustness(client, [tc], samples=10_000, structured=False)
         records.append(
             record("robustness.10000_samples_s", time.perf_counter() - t0, "s", TARGET_10K_S)
         )

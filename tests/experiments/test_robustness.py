@@ -209,6 +209,10 @@ def test_cli_json_has_probabilities_and_distributions(tmp_path):
     assert c["kind"] == "pi" and 0.0 <= c["p_stable"] <= 1.0
     assert {"p05", "p50", "p95"} <= set(c["bandwidth_hz"]) and "z_width_nm_per_rad" in c
     assert "multiplicative_radius" in c["margins"]
+    mu = c["mu"]  # structured singular value against k_s, J_eq, k_p, k_i and the delay
+    assert 0.0 < mu["peak_lower"] <= mu["peak_upper"] and mu["model_error"] < 0.05
+    assert mu["radii"]["stiffness"] == pytest.approx(0.2) and mu["radii"]["delay_samples"] == 1
+    assert c["linear_vs_monte_carlo"] in {"agree", "optimistic", "pessimistic"}
 
 
 @pytest.mark.parametrize(

@@ -101,7 +101,7 @@ def _emit(result: Any, as_json: bool, out: Path | None) -> None:
     table = Table(title=f"robustness, {result.elapsed_s:.0f} s on {result.workers} worker(s)")
     for col in (
         "controller", "samples", "P(stable)", "P(chatter)", "P(linear)", "linear optimistic",
-        "BW p05/p50 (Hz)", "Z-width p05/p50", "1/‖T‖∞",
+        "BW p05/p50 (Hz)", "Z-width p05/p50", "1/‖T‖∞", "μ upper/lower", "linear vs MC",
     ):  # fmt: skip
         table.add_column(col)
     for c in result.controllers:
@@ -115,5 +115,7 @@ def _emit(result: Any, as_json: bool, out: Path | None) -> None:
             f"{c.bandwidth_hz.p05:.1f} / {c.bandwidth_hz.p50:.1f}",
             f"{c.z_width_nm_per_rad.p05:.0f} / {c.z_width_nm_per_rad.p50:.0f}",
             f"{c.margins.multiplicative_radius:.2f}",
+            "-" if c.mu is None else f"{c.mu.peak_upper:.2f} / {c.mu.peak_lower:.2f}",
+            "-" if c.linear_vs_monte_carlo is None else c.linear_vs_monte_carlo.value,
         )
     output_console().print(table)

@@ -47,6 +47,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import enum
 import functools
 import json
 import math
@@ -71,6 +72,7 @@ from kneesea.sim.scenario import Scenario, SimulationResult, simulate
 from kneesea.sim.signals import SampledSignal
 from kneesea.synthesis.controllers import ControllerKind, TorqueController
 from kneesea.synthesis.general_loop import port_impedance, z_width
+from kneesea.synthesis.structured import StructuredMu, UncertaintyRadii, structured_mu
 
 __all__ = [
     "MULTISINE_HZ",
@@ -79,6 +81,7 @@ __all__ = [
     "ControllerRobustness",
     "Distribution",
     "LinearMargins",
+    "LinearVerdict",
     "ReplayableScenario",
     "RobustnessResult",
     "SampleOutcome",
@@ -88,12 +91,14 @@ __all__ = [
     "UncertaintyRanges",
     "draw_samples",
     "linear_margins",
+    "mu_radii",
     "read_scenario",
     "replay",
     "run_chunk",
     "run_robustness",
     "run_sample",
     "scenario_to_dict",
+    "verdict",
     "warm_up",
 ]
 
@@ -504,6 +509,53 @@ class ReplayableScenario:
     path: str = ""
 
 
+class LinearVerdict(enum.Enum):
+    """μ (linear, output locked) against the Monte Carlo (nonlinear, with the wearer)."""
+
+    AGREE = "agree"
+    """Both say stable everywhere, or both find unstable plants."""
+    OPTIMISTIC = "optimistic"
+    """μ guarantees the whole ranges, the Monte Carlo finds unstable samples."""
+    PESSIMISTIC = "pessimistic"
+    """μ does not guarantee the ranges, every Monte Carlo sample is stable."""
+
+
+def verdict(mu: StructuredMu, p_stable: float) -> LinearVerdict:
+    """Where the linear analysis stands against the Monte Carlo's P(stable)."""
+    if mu.guaranteed and p_stable < 1.0:
+        return LinearVerdict.OPTIMISTIC
+    if not mu.guaranteed and p_stable == 1.0:
+        return LinearVerdict.PESSIMISTIC
+    return LinearVerdict.AGREE
+
+
+def mu_radii(
+    tc: TorqueController, ranges: UncertaintyRanges, config: ExperimentConfig
+) -> UncertaintyRadii:
+    """The Monte Carlo's ranges as μ's radii around ``tc``'s nominal plant: the largest
+    relative change of k_s, J_eq (through the rotor and worm inertias), k_p and k_i, and of the
+    delay from the loop's."""
+
+    def half(r: tuple[float, float]) -> float:
+        return max(abs(r[0] - 1.0), abs(r[1] - 1.0))
+
+    sea = config.sea_with(tc.spring if tc.spring is not None else 3)
+    j0 = sea.equivalent_inertia_kg_m2
+    one = UncertainSample(0, 1.0, 1.0, 1.0, 1.0, 0, 1.0, 1.0, 1.0, 1.0, 1.0, 0)
+    j_factors = [
+        perturbed_sea(sea, dataclasses.replace(one, inertia_factor=f)).equivalent_inertia_kg_m2 / j0
+        for f in ranges.inertia
+    ]
+    d0 = tc.loop.delay_samples
+    return UncertaintyRadii(
+        stiffness=half(ranges.stiffness),
+        inertia=max(abs(f - 1.0) for f in j_factors),
+        kp=half(ranges.velocity_gains),
+        ki=half(ranges.velocity_gains),
+        delay_samples=float(max(d0 - ranges.delay_samples[0], ranges.delay_samples[1] - d0)),
+    )
+
+
 @dataclass(frozen=True)
 class ControllerRobustness:
     """The Monte Carlo of one controller."""
@@ -525,6 +577,10 @@ class ControllerRobustness:
     z_width_nm_per_rad: Distribution
     margins: LinearMargins
     worst: tuple[ReplayableScenario, ...] = field(default=())
+    mu: StructuredMu | None = None
+    """μ of the loop against k_s, J_eq, k_p, k_i and the delay together (:func:`mu_radii`)."""
+    linear_vs_monte_carlo: LinearVerdict | None = None
+    """What μ says beside what the Monte Carlo found (:func:`verdict`)."""
 
 
 @dataclass(frozen=True)
@@ -593,6 +649,7 @@ def run_robustness(
     worst: int = 3,
     out_dir: Path | None = None,
     linear: bool = True,
+    structured: bool = True,
     on_progress: Callable[[int, int], None] | None = None,
 ) -> RobustnessResult:
     """The Monte Carlo of each controller on ``client`` (one chunk of samples per task).
@@ -627,6 +684,14 @@ def run_robustness(
     if specs:
         client.run(warm_up, cfg, spring, specs[0])
     t0 = time.perf_counter()
+    mu_futures = (
+        {
+            tc.kind: client.submit(structured_mu, tc, mu_radii(tc, rg, cfg), pure=False)
+            for tc in controllers
+        }
+        if structured
+        else {}
+    )
     futures = {}
     for tc, spec_f in zip(controllers, spec_fs, strict=True):
         for c in chunks:
@@ -637,6 +702,7 @@ def run_robustness(
         results[futures[fut]].extend(fut.result())
         if on_progress is not None:
             on_progress(done, len(futures))
+    mus: dict[ControllerKind, StructuredMu] = {k: f.result() for k, f in mu_futures.items()}
     elapsed = time.perf_counter() - t0
     out: list[ControllerRobustness] = []
     by_index = {s.index: s for s in draws}
@@ -677,6 +743,10 @@ def run_robustness(
                 z_width_nm_per_rad=Distribution.of([o.z_width_nm_per_rad for o in res]),
                 margins=linear_margins(tc, rg),
                 worst=tuple(kept),
+                mu=mus.get(tc.kind),
+                linear_vs_monte_carlo=None
+                if tc.kind not in mus
+                else verdict(mus[tc.kind], sum(stable) / n),
             )
         )
     return RobustnessResult(tuple(out), rg, seed, elapsed, workers, t0 - t_warm)
