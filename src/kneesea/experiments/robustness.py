@@ -34,7 +34,10 @@ radius 1/‖T_i‖∞ at the plant input (any stable multiplicative perturbation
 smaller than that at every frequency keeps the loop stable), the gain margins (the exact
 structured-singular-value bound for one real gain) and the delay margin; compared with the
 sampled ranges they say which perturbations the linear analysis guarantees, and the Monte
-Carlo says where it is optimistic (linearly stable, unstable in the nonlinear plant).
+Carlo says where it is optimistic (linearly stable, unstable in the nonlinear plant). And the
+structured singular value μ of the loop against k_s, J_eq, k_p, k_i and the delay together
+(:mod:`kneesea.synthesis.structured`, radii from the ranges by :func:`mu_radii`, one Dask task
+per controller beside the samples), with :func:`verdict`: agree, optimistic or pessimistic.
 
 Examples
 --------
