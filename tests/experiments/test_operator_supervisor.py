@@ -4,8 +4,8 @@ deceleration bound (:func:`~kneesea.experiments.impedance_control.operator_super
 
 * The bound is true: in every damping record (kernel engine, no supervisor) the handle's true
   deceleration stays below ``OperatorConfig.max_deceleration_rad_s2``.
-* The paper's operator motion is not a trip: the records that the leg's limits stopped run on
-  with the operator's (runtime engine, the record's first seconds, simulated clock).
+* The paper's operator motion is not a trip: records that were stopped with nothing wrong run
+  on under the operator's limits (runtime engine, the records' first seconds, simulated clock).
 * A true freeze is still caught: an output encoder that freezes while the operator's handle
   moves above the operator limits' detection speed stops the orthosis within
   ``frozen_cycles`` samples; the same motion without the fault runs on.
@@ -82,28 +82,24 @@ def test_the_handle_never_decelerates_beyond_the_operators_bound(spring, variant
         assert 50.0 < peak < bound / 1.25, (bv, peak)
 
 
-# records that the leg's limits stopped (output encoder "frozen" at a turn-round), and when
+# records the supervisor stopped as "output encoder frozen" (a 15 ms speed window and a leg's
+# deceleration bound), with the times of those stops, and how much of each runs here
 _FALSE_STOPS = [
-    (1, LoopVariant.AS_BUILT, 2, 7.0),  # b_v = 15: stopped at 5.695 s
+    (1, LoopVariant.AS_BUILT, 2, 13.0),  # b_v = 15: stopped at 5.695 s, then at 12.285 s
     (3, LoopVariant.AS_DESIGNED, 2, 7.0),  # b_v = 15: stopped at 6.365 s
 ]
 
 
 @pytest.mark.parametrize(("spring", "variant", "index", "seconds"), _FALSE_STOPS)
 def test_the_papers_operator_motion_is_not_a_trip(spring, variant, index, seconds):
-    """The first seconds of a record the leg's limits stopped: the leg's limits still stop it
-    (the record is the one that tripped), the operator's run it to the end."""
+    """The first seconds of records that were stopped with nothing wrong run on under the
+    operator's limits, on the runtime engine (the whole records: ``kneesea reproduce``)."""
     cfg = apply_overrides(CONFIG, {"engine": "runtime"})
     law = _damping(VIRTUAL_DAMPING_NM_S_PER_RAD[index])
-    design = _design(spring, variant)
-    run = operator_run(cfg, spring, design, law, index, duration_s=seconds)
+    run = operator_run(cfg, spring, _design(spring, variant), law, index, duration_s=seconds)
     assert run.supervision is not None
     assert not run.supervision.stopped, run.supervision.stop_detail
-    legs = operator_run(
-        cfg, spring, design, law, index, duration_s=seconds, supervisor=cfg.supervisor
-    ).supervision
-    assert legs is not None and legs.stopped
-    assert legs.stop_reasons == (Reason.OUTPUT_ENCODER_FROZEN.value,)
+    assert run.supervision.cycles == round(seconds * 200)
 
 
 class _FrozenOutputEncoder:

@@ -409,14 +409,42 @@ def _handle_feedback() -> list:
     return out
 
 
-def test_a_light_handle_turning_round_is_a_frozen_encoder_only_under_a_legs_limits():
-    """The recorded turn-round: a leg's 100 rad/s² make it a frozen encoder (the false stop);
-    under the handle's own bound, 250 rad/s², the still samples are explained."""
+def test_the_recorded_turn_round_is_not_a_frozen_encoder():
+    """The recorded turn-round was stopped because the speed window had come out 15 ms (three
+    samples: 9 counts, "after 1.88 rad/s") and the lag of a 15 ms window, 0.75 rad/s at
+    100 rad/s², is more than the rule's 0.8 rad/s of uncertainty allows for; over the 10 ms
+    window (6 → 5 counts, 1.57 rad/s) it runs on, under a leg's limits and the handle's."""
     n = len(_HANDLE_COUNTS)
-    ds, _ = run(_handle_feedback(), [TORQUE0] * n)
-    assert first_stop(ds) == n - 1 and ds[-1].reason is Reason.OUTPUT_ENCODER_FROZEN
-    ds, _ = run(_handle_feedback(), [TORQUE0] * n, limits=OPERATOR)
-    assert first_stop(ds) is None
+    for lim in (LIM, OPERATOR):
+        ds, _ = run(_handle_feedback(), [TORQUE0] * n, limits=lim)
+        assert first_stop(ds) is None
+
+
+def _turn_round(v0: float, decel: float, phase: float, limits) -> int | None:
+    """A knee at ``v0`` that turns round at ``decel`` to −``v0`` (quantised, 2000 counts,
+    ``phase`` into a count, dated as the runtime dates): the first stop, if any."""
+    res = 2 * math.pi / 2000
+    speeds = [v0] * 20 + [max(-v0, v0 - decel * DT * k) for k in range(1, 60)]
+    th, fbs = 0.5, []
+    for k, v in enumerate(speeds):
+        th += v * DT
+        t = (1000 + k) * 5_000_000 * 1e-9
+        a = math.floor(th / res + phase) * res
+        fbs.append(fb(k, time_s=t, sample_time_s=t, knee_angle_rad=a))
+    ds, _ = run(fbs, [TORQUE0] * len(fbs), limits=limits)
+    return first_stop(ds)
+
+
+def test_a_handle_turning_round_is_a_frozen_encoder_only_under_a_legs_bound():
+    """The handle turns round at up to 180 rad/s² (the damping records): from 2 rad/s at
+    150 rad/s², beyond a leg's 100, some encoder phases make a frozen encoder of it under the
+    leg's limits; under the handle's own bound (250 rad/s²) no turn-round within that bound
+    ever does."""
+    assert any(_turn_round(2.0, 150.0, i / 20, LIM) is not None for i in range(20))
+    for v0 in (1.5, 2.0, 2.5, 3.0):
+        for decel in (100.0, 150.0, 180.0, 200.0, 250.0):
+            for i in range(0, 20, 2):
+                assert _turn_round(v0, decel, i / 20, OPERATOR) is None, (v0, decel, i)
 
 
 def test_the_operators_limits_keep_the_claim_above_their_own_detection_speed():
@@ -431,6 +459,22 @@ def test_the_operators_limits_keep_the_claim_above_their_own_detection_speed():
     leg = LIM.frozen_output_detection_speed_rad_s(DT)
     at_leg = {_frozen_stop_after(leg, i / 20, OPERATOR) for i in range(20)}
     assert at_leg - {OPERATOR.frozen_cycles}, at_leg
+
+
+def test_the_speed_window_is_two_samples_however_the_times_round():
+    """Samples dated in whole nanoseconds, as the runtime dates them, far from 0: the window
+    is the 10 ms of two 200 Hz samples (not three because 5.685 − 5.675 came out 9.999… ms),
+    so one count per sample reads 0.31 rad/s everywhere."""
+    res = 2 * math.pi / 2000
+    speeds = set()
+    st = initial_state()
+    for k in range(400):
+        t = (1000 + k) * 5_000_000 * 1e-9
+        f = fb(k, time_s=t, sample_time_s=t, knee_angle_rad=0.3 + k * res)
+        _, st = check(f, TORQUE0, st, LIM)
+        if k >= 2:
+            speeds.add(round(st.knee_speed_rad_s, 9))
+    assert speeds == {round(2 * res / 0.01, 9)}
 
 
 def test_knee_that_decelerates_to_rest_is_not_frozen():

@@ -819,11 +819,12 @@ class Supervisor:
             reasons.append(Reason.OUTPUT_ENCODER_SPIKE)
             details.append(f"output angle jumped {dk:+.4f} rad in {dt * 1e3:.1f} ms")
 
-        # Knee speed: finite difference over a window of at least knee_speed_window_s.
+        # Knee speed: finite difference over a window of at least knee_speed_window_s (with
+        # the time slack: two samples 10 ms apart in floating point are 10 ms apart).
         window = lim.knee_speed_window_s
         ref = hist[0]
         for sample in reversed(hist):
-            if t_out - sample[0] >= window:
+            if t_out - sample[0] >= window - TIME_SLACK_S:
                 ref = sample
                 break
         hist.append((t_out, th))
