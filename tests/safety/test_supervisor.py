@@ -237,10 +237,12 @@ def test_watchdog_trip_is_a_loop_stall():
 
 
 def test_repeated_overruns_fault_but_sparse_ones_do_not():
-    # Five overrunning cycles in a row: the loop cannot keep its rate.
-    dense = [fb(2 * k, missed_cycles=1) for k in range(LIM.max_consecutive_overruns)]
+    # Five overrunning cycles in a row, each one deadline late (50 ms): the loop cannot keep
+    # its rate.
+    assert LIM.max_overrun_span_s == 0.05
+    dense = [fb(2 * k, missed_cycles=1) for k in range(5)]
     ds, _ = run(dense, [TORQUE0] * len(dense))
-    assert first_stop(ds) == LIM.max_consecutive_overruns - 1
+    assert first_stop(ds) == 4
     assert ds[-1].reason is Reason.OVERRUNS
     # More than a quarter of the deadlines of one second skipped: an on-time cycle, then one
     # after two skipped deadlines (no stall), and so on (never two overruns in a row).
@@ -349,7 +351,7 @@ def test_output_encoder_frozen_while_the_knee_moves_stops_within_two_cycles():
     assert ds[stop].reason is Reason.OUTPUT_ENCODER_FROZEN
 
 
-def _frozen_stop_after(speed: float, offset_counts: float) -> int | None:
+def _frozen_stop_after(speed: float, offset_counts: float, limits=LIM) -> int | None:
     """Samples from the first still sample to the stop, a knee at constant ``speed`` whose
     output encoder (2000 counts, starting ``offset_counts`` into a count) freezes at k0."""
     res = 2 * math.pi / 2000
@@ -357,7 +359,9 @@ def _frozen_stop_after(speed: float, offset_counts: float) -> int | None:
     true = [a + offset_counts * res for a in _knee_profile([speed] * 40)]
     angles = [math.floor(a / res) * res for a in true]
     frozen = angles[:k0] + [angles[k0 - 1]] * 20
-    ds, _ = run([fb(k, knee_angle_rad=a) for k, a in enumerate(frozen)], [TORQUE0] * 40)
+    ds, _ = run(
+        [fb(k, knee_angle_rad=a) for k, a in enumerate(frozen)], [TORQUE0] * 40, limits=limits
+    )
     stop = first_stop(ds)
     if stop is None:
         return None
@@ -384,6 +388,93 @@ def test_below_the_detection_speed_two_cycles_are_not_claimed():
     at_169 = {_frozen_stop_after(1.69, i / 20) for i in range(20)}
     assert at_169 - {LIM.frozen_cycles}, at_169
     assert {_frozen_stop_after(1.2, i / 20) for i in range(20)} == {None}
+
+
+# The reproduction's false stop (damping control, spring 1, b_v = 15, as built, 5.600–5.695 s):
+# the operator's 0.02 kg m² handle swings in the loop's current-limited oscillation and turns
+# round after +9 counts (2000 per rev), within 20 ms, as recorded.
+_HANDLE_COUNTS = [0, -1, -4, -6, -9, -11, -13, -14, -15, -14, -12, -10, -7, -3, 0, 4, 7, 9, 9, 9]
+OPERATOR = LIM.for_deceleration(250.0, 2000)
+"""The operator experiments' limits (``impedance_control.operator_supervisor``)."""
+
+
+def _handle_feedback() -> list:
+    """The record as feedback, dated as the runtime dates it (whole ns from 5.600 s: which
+    samples are 10 ms apart in floating point decides the speed window, as in the record)."""
+    res = 2 * math.pi / 2000
+    out = []
+    for k, c in enumerate(_HANDLE_COUNTS):
+        t = (1120 + k) * 5_000_000 * 1e-9
+        out.append(fb(k, time_s=t, sample_time_s=t, knee_angle_rad=c * res))
+    return out
+
+
+def test_the_recorded_turn_round_is_not_a_frozen_encoder():
+    """The recorded turn-round was stopped because the speed window had come out 15 ms (three
+    samples: 9 counts, "after 1.88 rad/s") and the lag of a 15 ms window, 0.75 rad/s at
+    100 rad/s², is more than the rule's 0.8 rad/s of uncertainty allows for; over the 10 ms
+    window (6 → 5 counts, 1.57 rad/s) it runs on, under a leg's limits and the handle's."""
+    n = len(_HANDLE_COUNTS)
+    for lim in (LIM, OPERATOR):
+        ds, _ = run(_handle_feedback(), [TORQUE0] * n, limits=lim)
+        assert first_stop(ds) is None
+
+
+def _turn_round(v0: float, decel: float, phase: float, limits) -> int | None:
+    """A knee at ``v0`` that turns round at ``decel`` to −``v0`` (quantised, 2000 counts,
+    ``phase`` into a count, dated as the runtime dates): the first stop, if any."""
+    res = 2 * math.pi / 2000
+    speeds = [v0] * 20 + [max(-v0, v0 - decel * DT * k) for k in range(1, 60)]
+    th, fbs = 0.5, []
+    for k, v in enumerate(speeds):
+        th += v * DT
+        t = (1000 + k) * 5_000_000 * 1e-9
+        a = math.floor(th / res + phase) * res
+        fbs.append(fb(k, time_s=t, sample_time_s=t, knee_angle_rad=a))
+    ds, _ = run(fbs, [TORQUE0] * len(fbs), limits=limits)
+    return first_stop(ds)
+
+
+def test_a_handle_turning_round_is_a_frozen_encoder_only_under_a_legs_bound():
+    """The handle turns round at up to 180 rad/s² (the damping records): from 2 rad/s at
+    150 rad/s², beyond a leg's 100, some encoder phases make a frozen encoder of it under the
+    leg's limits; under the handle's own bound (250 rad/s²) no turn-round within that bound
+    ever does."""
+    assert any(_turn_round(2.0, 150.0, i / 20, LIM) is not None for i in range(20))
+    for v0 in (1.5, 2.0, 2.5, 3.0):
+        for decel in (100.0, 150.0, 180.0, 200.0, 250.0):
+            for i in range(0, 20, 2):
+                assert _turn_round(v0, decel, i / 20, OPERATOR) is None, (v0, decel, i)
+
+
+def test_the_operators_limits_keep_the_claim_above_their_own_detection_speed():
+    """The price of the handle's bound: the two-cycle claim starts at 4.51 rad/s (2.61 for a
+    leg); above it a freeze is caught at the frozen_cycles-th still sample, whatever the
+    encoder's phase; at the leg's detection speed no longer always."""
+    v = OPERATOR.frozen_output_detection_speed_rad_s(DT)
+    assert v == pytest.approx(4.51, abs=0.005)
+    for margin in (0.0, 0.5):
+        for i in range(20):
+            assert _frozen_stop_after(v + margin, i / 20, OPERATOR) == OPERATOR.frozen_cycles
+    leg = LIM.frozen_output_detection_speed_rad_s(DT)
+    at_leg = {_frozen_stop_after(leg, i / 20, OPERATOR) for i in range(20)}
+    assert at_leg - {OPERATOR.frozen_cycles}, at_leg
+
+
+def test_the_speed_window_is_two_samples_however_the_times_round():
+    """Samples dated in whole nanoseconds, as the runtime dates them, far from 0: the window
+    is the 10 ms of two 200 Hz samples (not three because 5.685 − 5.675 came out 9.999… ms),
+    so one count per sample reads 0.31 rad/s everywhere."""
+    res = 2 * math.pi / 2000
+    speeds = set()
+    st = initial_state()
+    for k in range(400):
+        t = (1000 + k) * 5_000_000 * 1e-9
+        f = fb(k, time_s=t, sample_time_s=t, knee_angle_rad=0.3 + k * res)
+        _, st = check(f, TORQUE0, st, LIM)
+        if k >= 2:
+            speeds.add(round(st.knee_speed_rad_s, 9))
+    assert speeds == {round(2 * res / 0.01, 9)}
 
 
 def test_knee_that_decelerates_to_rest_is_not_frozen():

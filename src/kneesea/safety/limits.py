@@ -33,10 +33,10 @@ from kneesea.model.validation import (
 from kneesea.safety.drivetrain import DrivetrainBounds, paper_drivetrain
 from kneesea.units import rpm_to_rad_s
 
-__all__ = ["SafetyLimits"]
+__all__ = ["TIME_SLACK_S", "SafetyLimits"]
 
 _ANGLE = Range(-math.pi, math.pi)
-_SLACK_S = 1e-9
+TIME_SLACK_S = 1e-9
 """Slack (s) of the time limits: a float sum of whole periods at the limit is not beyond it."""
 
 
@@ -76,8 +76,12 @@ class SafetyLimits(Validated):
         More than this fraction of the deadlines of the last ``overrun_window_s`` skipped is a
         fault: the loop no longer keeps its rate [25 % of 1 s]. Isolated overruns are
         normal on a shared machine and are only counted.
-    max_consecutive_overruns
-        This many overrunning cycles in a row is a fault [5].
+    max_overrun_span_s
+        Overrunning cycles in a row that together span at least this long (s) — each counts
+        its (skipped + 1) periods — are a fault [0.05: five cycles at 200 Hz each one deadline
+        late, as the former "5 in a row" at 200 Hz; 25 such cycles at 1 kHz]. A time, so it
+        means the same at every rate: the loop has run at half its rate or less for 50 ms,
+        a third of the period of the 6–10 Hz closed torque loop.
     max_deflection_rad
         |θ_m/N − θ_l| beyond this means the encoders disagree (rad) [0.28 = backlash 0.0044
         + 1.5 × 15 N m / 82 N m/rad, the softest paper spring: the deflection of a person
@@ -111,7 +115,8 @@ class SafetyLimits(Validated):
         Largest deceleration the knee can have (rad/s²) [100; walking at 1.1 s per cycle
         peaks at 77 rad/s² on the normal gait]. Also taken as the bound of its acceleration
         (the windowed speed may under-read the true one by ``knee_speed_uncertainty_rad_s``).
-        :meth:`frozen_output_detection_speed_rad_s` is the detection limit these imply.
+        :meth:`frozen_output_detection_speed_rad_s` is the detection limit these imply; an
+        output that moves another load states its own (:meth:`for_deceleration`).
     max_plausible_torque_request_nm
         A torque request beyond this (N m) is a defect of the mode, not a request to clamp:
         stop [10 000: no working mode asks more than k_v ≤ 1000 N m/rad × the 2.27 rad of the
@@ -158,8 +163,10 @@ class SafetyLimits(Validated):
         "largest fraction of deadlines skipped per window", Range(0.0, 1.0), default=0.25
     )
     overrun_window_s: float = si("overrun counting window (s)", default=1.0)
-    max_consecutive_overruns: int = si(
-        "overrunning cycles in a row that make a fault", IntRange(1, 100_000), default=5
+    max_overrun_span_s: float = si(
+        "time spanned by overrunning cycles in a row that is a fault (s)",
+        Range(0.0, 10.0, low_open=True),
+        default=0.05,
     )
     max_deflection_rad: float = si("largest plausible deflection (rad)", default=0.28)
     max_plausible_knee_speed_rad_s: float = si("encoder spike bound, knee (rad/s)", default=20.0)
@@ -232,6 +239,37 @@ class SafetyLimits(Validated):
             frozen_min_expected_motor_travel_rad=self.frozen_min_expected_motor_travel_rad / gain,
         )
 
+    def for_deceleration(
+        self, deceleration_rad_s2: float, output_counts_per_rev: int
+    ) -> SafetyLimits:
+        """These limits for an output whose load decelerates at up to ``deceleration_rad_s2``
+        (rad/s²) — another load than a walking leg — with the windowed knee speed's
+        uncertainty that goes with it for an output encoder of ``output_counts_per_rev``
+        counts: one count over the window plus the window's lag at that deceleration,
+        q/w + a w/2 (0.81 rad/s for the defaults' 100 rad/s² and 2000 counts, the 0.8 of
+        ``knee_speed_uncertainty_rad_s``). Only the frozen-output rule uses the two.
+
+        >>> lim = SafetyLimits().for_deceleration(250.0, 2000)
+        >>> lim.max_knee_deceleration_rad_s2, round(lim.knee_speed_uncertainty_rad_s, 2)
+        (250.0, 1.56)
+        >>> round(lim.frozen_output_detection_speed_rad_s(0.005), 2)
+        4.51
+        """
+        owner = type(self).__name__
+        for name, value in (
+            ("deceleration_rad_s2", deceleration_rad_s2),
+            ("output_counts_per_rev", output_counts_per_rev),
+        ):
+            if not (math.isfinite(value) and value > 0):
+                raise ParameterError(owner, name, value, "must be > 0")
+        w = self.knee_speed_window_s
+        return dataclasses.replace(
+            self,
+            max_knee_deceleration_rad_s2=deceleration_rad_s2,
+            knee_speed_uncertainty_rad_s=2 * math.pi / output_counts_per_rev / w
+            + 0.5 * deceleration_rad_s2 * w,
+        )
+
     def is_stall(self, interval_s: float) -> bool:
         """Whether ``interval_s`` (s) between two cycle starts (or since the last one) is a
         loop stall: longer than ``max_stall_s``, with 1 ns of slack for the float sum of
@@ -241,7 +279,7 @@ class SafetyLimits(Validated):
         >>> lim.is_stall(3 * 0.005), lim.is_stall(4 * 0.005), lim.is_stall(16 * 0.001)
         (False, True, True)
         """
-        return interval_s > self.max_stall_s + _SLACK_S
+        return interval_s > self.max_stall_s + TIME_SLACK_S
 
     def is_stale(self, age_s: float) -> bool:
         """Whether ``age_s`` (s) since the last cycle that had a fresh sample is too long:
@@ -250,7 +288,7 @@ class SafetyLimits(Validated):
         >>> SafetyLimits().is_stale(3 * 0.005), SafetyLimits().is_stale(16 * 0.001)
         (False, True)
         """
-        return age_s > self.max_stale_s + _SLACK_S
+        return age_s > self.max_stale_s + TIME_SLACK_S
 
     def stall_travel_rad(self) -> float:
         """How far (rad) the worm wheel turns during the longest tolerated stall when the

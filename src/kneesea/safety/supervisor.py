@@ -29,11 +29,11 @@ A torque request above the limit is clamped in the same cycle:
 (the slew limit allows 500 N m/s × 5 ms = 2.5 N m from the previous zero). A knee leaving the
 hard range (120°) is stopped in that very cycle, and the stop stays latched:
 
->>> import dataclasses, math
+>>> import math
 >>> st = initial_state()
 >>> for k, deg in enumerate([119.6, 119.8, 120.0, 120.2]):
-...     fb_k = dataclasses.replace(fb, time_s=k * 0.005, sample_time_s=k * 0.005,
-...                                knee_angle_rad=math.radians(deg))
+...     fb_k = fb._replace(time_s=k * 0.005, sample_time_s=k * 0.005,
+...                        knee_angle_rad=math.radians(deg))
 ...     d, st = check(fb_k, Command(CommandKind.TORQUE, 0.0), st, lim)
 ...     print(deg, d.verdict.value, d.reason.value)
 119.6 ok ok
@@ -47,9 +47,10 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from kneesea.hal import DriveFault, DriveState, FaultSeverity
-from kneesea.safety.limits import SafetyLimits
+from kneesea.safety.limits import TIME_SLACK_S, SafetyLimits
 from kneesea.safety.verdict import Command, CommandKind, Decision, Reason, Verdict
 
 __all__ = [
@@ -68,11 +69,14 @@ _OK = (Reason.OK,)
 _ENABLED = DriveState.ENABLED
 _WARNING = FaultSeverity.WARNING
 _NUMBER = (float, int)
+_isfinite = math.isfinite
 
 
-@dataclass(frozen=True, slots=True)
-class SafetyFeedback:
+class SafetyFeedback(NamedTuple):
     """What the supervisor sees each cycle, in SI units (the runtime converts the counts).
+
+    An immutable named record, made every cycle (so a :class:`~typing.NamedTuple`, cheap to
+    build; ``fb._replace(...)`` gives a changed copy).
 
     Attributes
     ----------
@@ -145,7 +149,6 @@ class SupervisorState:
     """
 
     __slots__ = (
-        "consecutive_overruns",
         "ct_count",
         "ct_prev_accel_rad_s2",
         "ct_prev_speed_rad_s",
@@ -168,6 +171,7 @@ class SupervisorState:
         "output_fresh_time_s",
         "output_frozen_cycles",
         "output_stale_cycles",
+        "overrun_span_s",
         "overrun_sum",
         "overruns",
         "prev_knee_angle_rad",
@@ -207,7 +211,7 @@ class SupervisorState:
         self.knee_change_time_s = 0.0
         self.overruns: deque[tuple[float, int]] = deque()
         self.overrun_sum = 0
-        self.consecutive_overruns = 0
+        self.overrun_span_s = 0.0
         self.ct_prev_speed_rad_s: float | None = None
         self.ct_prev_accel_rad_s2 = 0.0
         self.ct_window: deque[bool] = deque()
@@ -274,7 +278,15 @@ def initial_state() -> SupervisorState:
 
 def _finite(*values: object) -> bool:
     for v in values:  # noqa: SIM110 - a plain loop is the fastest here
-        if type(v) not in _NUMBER or not math.isfinite(v):  # type: ignore[arg-type]
+        if type(v) not in _NUMBER or not _isfinite(v):  # type: ignore[arg-type]
+            return False
+    return True
+
+
+def _finite_or_none(*values: object) -> bool:
+    """True when each value is ``None`` or a finite number (the optional sensor values)."""
+    for v in values:  # noqa: SIM110 - a plain loop is the fastest here
+        if v is not None and (type(v) not in _NUMBER or not _isfinite(v)):  # type: ignore[arg-type]
             return False
     return True
 
@@ -542,8 +554,8 @@ class Supervisor:
         window = lim.overrun_window_s
         while overruns and t - overruns[0][0] >= window:
             s.overrun_sum -= overruns.popleft()[1]
-        run = s.consecutive_overruns + 1 if missed > 0 else 0
-        s.consecutive_overruns = run
+        span = s.overrun_span_s + gap if missed > 0 else 0.0  # overrunning cycles in a row
+        s.overrun_span_s = span
         if s.overrun_sum:
             due = window / period if _finite(period) and period > 0 else 1.0
             if s.overrun_sum > lim.max_skipped_fraction * due:
@@ -551,9 +563,12 @@ class Supervisor:
                 details.append(
                     f"{s.overrun_sum} of {due:.0f} deadlines skipped within {window:g} s"
                 )
-            elif run >= lim.max_consecutive_overruns:
+            elif span >= lim.max_overrun_span_s - TIME_SLACK_S:
                 reasons.append(Reason.OVERRUNS)
-                details.append(f"{run} overrunning cycles in a row")
+                details.append(
+                    f"overrunning cycles in a row for {span * 1e3:.1f} ms "
+                    f"(≥ {lim.max_overrun_span_s * 1e3:g} ms)"
+                )
 
         for fault in fb.drive_faults:
             if not isinstance(fault, DriveFault) or fault.severity is not _WARNING:
@@ -588,9 +603,7 @@ class Supervisor:
                 fb.deflection_rad,
                 fb.current_a,
             )
-            and (w1 is None or _finite(w1))
-            and (t_out_given is None or _finite(t_out_given))
-            and (tau is None or _finite(tau))
+            and _finite_or_none(w1, t_out_given, tau)
         ):
             reasons.append(Reason.SENSOR_NOT_FINITE)
             details.append("non-finite sensor value")
@@ -813,11 +826,12 @@ class Supervisor:
             reasons.append(Reason.OUTPUT_ENCODER_SPIKE)
             details.append(f"output angle jumped {dk:+.4f} rad in {dt * 1e3:.1f} ms")
 
-        # Knee speed: finite difference over a window of at least knee_speed_window_s.
+        # Knee speed: finite difference over a window of at least knee_speed_window_s (with
+        # the time slack: two samples 10 ms apart in floating point are 10 ms apart).
         window = lim.knee_speed_window_s
         ref = hist[0]
         for sample in reversed(hist):
-            if t_out - sample[0] >= window:
+            if t_out - sample[0] >= window - TIME_SLACK_S:
                 ref = sample
                 break
         hist.append((t_out, th))
