@@ -226,23 +226,55 @@ def test_synth_writes_a_four_input_file_that_run_runs_on_the_simulated_clock(
     _run_on_the_simulated_clock(out, tmp_path / "log", "cascade, spring 3, 200 Hz")
 
 
-def _run_on_the_simulated_clock(design: Path, log: Path, name: str) -> None:
-    """``kneesea run --backend sim --mode torque --design FILE`` for 2 s, lock-step."""
+def _run_on_the_simulated_clock(
+    design: Path, log: Path, name: str, rate_hz: float = 200.0, duration_s: float = 2.0
+) -> Any:
+    """``kneesea run --backend sim --mode torque --design FILE --rate R``, lock-step; its log."""
     lines: list[str] = []
-    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=2.0, log=log, design=design)
+    opts = RunOptions(
+        mode=ModeChoice.TORQUE, duration_s=duration_s, log=log, design=design, rate_hz=rate_hz
+    )
     run = execute_run(opts, lock_step=True, echo=lines.append)
     assert run.exit_code == 0 and run.result.stopped_by == "duration"
     assert f"torque loop: {name} (as-designed)" in lines
     df = read_log(log)
-    assert run.result.cycles == 400 and len(df) >= 400
+    cycles = round(rate_hz * duration_s)
+    assert run.result.cycles == cycles and len(df) >= cycles
     assert np.all(np.isfinite(df.motor_velocity_cmd_rad_s))
     assert df.motor_velocity_cmd_rad_s.abs().max() > 0.0  # the controller commanded something
+    return df
 
 
 def test_a_saved_dob_runs_on_the_simulated_clock(tmp_path: Path) -> None:
     tc = _tuned(ControllerKind.DOB)
     path = save_design(tc, tmp_path / "dob.json")
     _run_on_the_simulated_clock(path, tmp_path / "log", tc.name)
+
+
+def test_a_four_input_file_tuned_at_1_khz_runs_at_1_khz_on_the_simulated_clock(
+    tmp_path: Path,
+) -> None:
+    """A DOB for the 1 kHz loop (gains of its rule's range; stable there with its margins):
+    saved, read back and run lock-step at 1 kHz — 1000 cycles a simulated second, each
+    1 ms apart; refused at 200 Hz before anything moves."""
+    p = plant_parameters(3, None)
+    lp = dataclasses.replace(paper_control_loop(), rate_hz=1000.0)
+    gains = {"kp_rad_s_per_nm": 90.0, "q_cutoff_hz": 5.0}
+    k = dob_controller(p, lp, **gains)
+    name = "DOB, spring 3, 1000 Hz"
+    tc = TorqueController(
+        name=name, kind=ControllerKind.DOB, controller=k, plant_params=p, loop=lp,
+        rule="fixed gains (test)", gains=gains, analysis=analyse_general(k, p, lp, name=name),
+        spring=3,
+    )  # fmt: skip
+    assert tc.analysis.stable and (tc.analysis.phase_margin_deg or 0.0) > 45.0
+    path = save_design(tc, tmp_path / "dob-1k.json")
+    df = _run_on_the_simulated_clock(path, tmp_path / "log", name, rate_hz=1000.0, duration_s=1.0)
+    t = np.asarray(df.t_s, dtype=float)  # each cycle's due time
+    assert np.allclose(np.diff(t[:1000]), 1e-3, rtol=1e-9)  # the simulated clock's 1 ms
+    argv = ["run", "--duration", "1", "--rate", "200", "--design", str(path)]
+    result = CliRunner().invoke(build_app(), argv)
+    assert result.exit_code == 2 and "runs at 1000 Hz only" in result.output
 
 
 def test_synth_refuses_a_controller_whose_sampled_loop_is_unstable(
