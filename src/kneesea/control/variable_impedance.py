@@ -74,10 +74,22 @@ class ImpedanceSchedule(Validated):
         self, state: ScheduleState, phase: GaitPhase, *, dt_s: float
     ) -> tuple[ScheduleState, ImpedanceLaw]:
         """Move towards the law of ``phase`` by one sample of ``dt_s`` (s)."""
+        new, k, b = self.gains(state, phase, dt_s=dt_s)
+        if new is state:
+            return state, self.target(phase)
+        return new, ImpedanceLaw(stiffness_nm_per_rad=k, damping_nm_s_per_rad=b)
+
+    def gains(
+        self, state: ScheduleState, phase: GaitPhase, *, dt_s: float
+    ) -> tuple[ScheduleState, float, float]:
+        """:meth:`step` as the new state and the stiffness (N m/rad) and damping
+        (N m s/rad) in use, without a law object (a validated parameter set) per sample: the
+        runtime's cycle. The state is returned unchanged (the same object) on the phase's law.
+        """
         goal = self.stance if phase is GaitPhase.STANCE else self.swing
         gk, gb = goal.stiffness_nm_per_rad, goal.damping_nm_s_per_rad
         if state.stiffness_nm_per_rad == gk and state.damping_nm_s_per_rad == gb:
-            return state, goal  # on the phase's law: nothing moves (the common case)
+            return state, gk, gb  # on the phase's law: nothing moves (the common case)
         if self.transition_s <= 0.0:
             k, b = gk, gb
         else:
@@ -86,8 +98,7 @@ class ImpedanceSchedule(Validated):
             frac = dt_s / self.transition_s
             k = _toward(state.stiffness_nm_per_rad, gk, span_k * frac)
             b = _toward(state.damping_nm_s_per_rad, gb, span_b * frac)
-        law = ImpedanceLaw(stiffness_nm_per_rad=k, damping_nm_s_per_rad=b)
-        return ScheduleState(k, b), law
+        return ScheduleState(k, b), k, b
 
 
 def _toward(value: float, goal: float, step: float) -> float:

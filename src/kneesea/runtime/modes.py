@@ -249,10 +249,10 @@ class TorqueMode:
 
 
 def _impedance(
-    law: ImpedanceLaw, traj: Trajectory, inp: ModeInput, phase: GaitPhase | None = None
+    k: float, b: float, traj: Trajectory, inp: ModeInput, phase: GaitPhase | None = None
 ) -> ModeOutput:
+    """Eq. (17) with stiffness ``k`` (N m/rad) and damping ``b`` (N m s/rad) along ``traj``."""
     p = traj.at(inp.time_s)
-    k, b = law.stiffness_nm_per_rad, law.damping_nm_s_per_rad
     tau = impedance_torque(
         k, b, p.angle_rad, p.velocity_rad_s, inp.knee_angle_rad, inp.knee_velocity_rad_s
     )
@@ -277,7 +277,10 @@ class ImpedanceMode:
 
     def step(self, state: None, inp: ModeInput) -> tuple[None, ModeOutput]:
         """τ_d = k_v (θ_d − θ) + b_v (θ̇_d − θ̂̇)."""
-        return None, _impedance(self.law, self.trajectory, inp)
+        law = self.law
+        return None, _impedance(
+            law.stiffness_nm_per_rad, law.damping_nm_s_per_rad, self.trajectory, inp
+        )
 
 
 def _trajectory_law() -> ImpedanceLaw:
@@ -305,11 +308,13 @@ class TrajectoryMode:
 
     def step(self, state: None, inp: ModeInput) -> tuple[None, ModeOutput]:
         """Stiff eq. (17)."""
-        return None, _impedance(self.law, self.trajectory, inp)
+        law = self.law
+        return None, _impedance(
+            law.stiffness_nm_per_rad, law.damping_nm_s_per_rad, self.trajectory, inp
+        )
 
 
-@dataclass(frozen=True)
-class VariableImpedanceState:
+class VariableImpedanceState(NamedTuple):
     """Detector state and schedule state."""
 
     detector: Any
@@ -359,8 +364,8 @@ class VariableImpedanceMode:
                 angle_rad=inp.knee_angle_rad,
                 velocity_rad_s=inp.knee_velocity_rad_s,
             )
-        sstate, law = self.schedule.step(state.schedule, phase, dt_s=inp.dt_s)
-        out = _impedance(law, self.trajectory, inp, phase)
+        sstate, k, b = self.schedule.gains(state.schedule, phase, dt_s=inp.dt_s)
+        out = _impedance(k, b, self.trajectory, inp, phase)
         if dstate is state.detector and sstate is state.schedule:
             return state, out
         return VariableImpedanceState(dstate, sstate), out
