@@ -68,7 +68,7 @@ _IDLE = Command(CommandKind.IDLE, 0.0)
 _OK = (Reason.OK,)
 _ENABLED = DriveState.ENABLED
 _WARNING = FaultSeverity.WARNING
-_NUMBER = (float, int)
+_NUMBER_TYPES = frozenset((float, int))
 _isfinite = math.isfinite
 
 
@@ -277,18 +277,14 @@ def initial_state() -> SupervisorState:
 
 
 def _finite(*values: object) -> bool:
-    for v in values:  # noqa: SIM110 - a plain loop is the fastest here
-        if type(v) not in _NUMBER or not _isfinite(v):  # type: ignore[arg-type]
-            return False
-    return True
+    """True when each value is a finite ``float`` or ``int`` (not a bool, not a numpy scalar):
+    the types checked first, in one pass in C, then finiteness (which cannot raise then)."""
+    return _NUMBER_TYPES.issuperset(map(type, values)) and all(map(_isfinite, values))  # type: ignore[arg-type]
 
 
 def _finite_or_none(*values: object) -> bool:
     """True when each value is ``None`` or a finite number (the optional sensor values)."""
-    for v in values:  # noqa: SIM110 - a plain loop is the fastest here
-        if v is not None and (type(v) not in _NUMBER or not _isfinite(v)):  # type: ignore[arg-type]
-            return False
-    return True
+    return _finite(*[v for v in values if v is not None])
 
 
 class Supervisor:
