@@ -88,7 +88,9 @@ class SafetyLimits(Validated):
         pushing 50 % beyond a saturated set-point].
     max_plausible_knee_speed_rad_s, max_plausible_motor_speed_rad_s
         A one-sample change implying more than these speeds is an encoder spike
-        [20 rad/s at the knee; 1.5 × 8200 rpm at the motor].
+        [20 rad/s at the knee, over the interval plus ``sample_jitter_s`` of dating
+        uncertainty (at 1 kHz two output samples were dated 0.1 ms apart: one count would
+        have been 31 rad/s); 1.5 × 8200 rpm at the motor].
     motor_velocity_consistency_rad_s, sample_jitter_s
         A motor-encoder change further than (this × the sample interval + ``sample_jitter_s``
         × the speed) outside the drive's measured velocities at the two ends of the sample,

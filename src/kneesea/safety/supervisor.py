@@ -814,10 +814,15 @@ class Supervisor:
             return
         dt = t_out - last_out
         dk = th - s.prev_knee_angle_rad
-        spike = abs(dk) > lim.max_plausible_knee_speed_rad_s * dt
+        # Either sample may be dated up to sample_jitter_s wrong: a time, so one count between
+        # two samples dated 0.1 ms apart (at 1 kHz) is not 31 rad/s of knee speed.
+        bound = lim.max_plausible_knee_speed_rad_s * (dt + lim.sample_jitter_s)
+        spike = abs(dk) > bound
         if spike:
             reasons.append(Reason.OUTPUT_ENCODER_SPIKE)
-            details.append(f"output angle jumped {dk:+.4f} rad in {dt * 1e3:.1f} ms")
+            details.append(
+                f"output angle jumped {dk:+.4f} rad in {dt * 1e3:.1f} ms (beyond {bound:.3f} rad)"
+            )
 
         # Knee speed: finite difference over a window of at least knee_speed_window_s.
         window = lim.knee_speed_window_s
