@@ -28,6 +28,7 @@ def _model(v: Mapping[str, float]) -> dict[str, float | None]:
         "prod": (a - 0.5) * (b - 0.5),  # pure interaction: S1 = 0, ST = 1 for both
         "const": 2.0,
         "gap": None if a > 0.9 else a,
+        "rare": None if a > 0.999 else a,
     }
 
 
@@ -45,6 +46,10 @@ def test_sobol_indices_match_the_closed_form() -> None:
     # nothing to apportion: no indices, the range only
     assert by["const"].st == () and by["const"].low == by["const"].high == 2.0
     assert by["gap"].st == () and by["gap"].n_missing > 0
+    # a few base samples with a run not determined are left out, not the number
+    rare = by["rare"]
+    assert 1 <= rare.n_dropped <= 0.1 * 2048 and rare.n_missing >= rare.n_dropped
+    assert rare.st == pytest.approx((1.0, 0.0), abs=0.03)
     assert run.unit_points.shape == (2048 * 4, 2) and lin.n_runs == 2048 * 4
     assert SobolOutput.from_dict(lin.to_dict()) == lin
 

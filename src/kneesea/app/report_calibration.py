@@ -375,10 +375,11 @@ def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure
             continue
         idx = {n: i for i, n in enumerate(o.names)}
         top = [n for n in o.ranked() if o.st[idx[n]] >= 0.05][:4] or list(o.ranked()[:1])
+        left_out = f" ({o.n_dropped} base samples left out: n.d.)" if o.n_dropped else ""
         rows.append(
             (
                 o.id,
-                str(o.n_runs),
+                str(o.n_runs) + left_out,
                 ", ".join(f"{n} {o.st[idx[n]]:.2f} ± {o.st_conf[idx[n]]:.2f}" for n in top),
                 ", ".join(f"{o.s1[idx[n]]:.2f} ± {o.s1_conf[idx[n]]:.2f}" for n in top),
                 rng,
@@ -398,8 +399,9 @@ def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure
         f"by construction). {exps}. {doc['elapsed_s'] / 60:.0f} min on "
         f"{prov.get('workers', '?')} Dask workers of a shared 2-core machine, commit "
         f"{prov.get('commit', '?')}; source: {where}. With N this small the intervals are "
-        "wide: read the ranking, not the second digit. Numbers not determined at every run "
-        "get no index (their range only).",
+        "wide: read the ranking, not the second digit. A base sample with a run where the number is not determined is left "
+        "out of that number's indices (at most 10 % of them; otherwise no index, the range "
+        "only).",
     )
     return (
         ReportSection(

@@ -73,6 +73,7 @@ from kneesea.model.validation import InputError
 
 __all__ = [
     "FIXED_SPREAD",
+    "MAX_DROPPED",
     "MOVES_THRESHOLD",
     "SECTION_45",
     "MorrisSettings",
@@ -103,6 +104,10 @@ SECTION_45: tuple[ExperimentId, ...] = (
     ExperimentId.VARIABLE_IMPEDANCE,
 )
 """The experiments of sections 4 and 5 (γ, Figs. 14, 16–21, Table 5)."""
+
+MAX_DROPPED = 0.10
+"""Sobol: at most this share of base samples may be left out (a run not determined) before a
+number gets no indices."""
 
 MOVES_THRESHOLD = 0.05
 """A parameter moves a number when μ* over its range is ≥ 5 % of the number at the default."""
@@ -709,6 +714,9 @@ class SobolOutput:
         Runs at which it was not determined.
     n_runs
         Runs of the analysis.
+    n_dropped
+        Base samples left out of the indices because one of their runs was not determined
+        (at most :data:`MAX_DROPPED` of them).
     """
 
     id: str
@@ -721,6 +729,7 @@ class SobolOutput:
     high: float | None
     n_missing: int
     n_runs: int
+    n_dropped: int = 0
 
     def ranked(self) -> tuple[str, ...]:
         """The parameters by total index, largest first."""
@@ -740,6 +749,7 @@ class SobolOutput:
             "high": self.high,
             "n_missing": self.n_missing,
             "n_runs": self.n_runs,
+            "n_dropped": self.n_dropped,
         }
 
     @staticmethod
@@ -756,6 +766,7 @@ class SobolOutput:
             d["high"],
             int(d["n_missing"]),
             int(d["n_runs"]),
+            int(d.get("n_dropped", 0)),
         )
 
 
@@ -793,8 +804,10 @@ def run_sobol(
 ) -> tuple[tuple[SobolOutput, ...], SobolRun]:
     """First- and total-order Sobol indices of ``model``'s numbers over ``parameters``' box.
 
-    The other unpublished parameters keep their defaults. A number not determined at some run
-    gets no indices (its range only); a constant number gets none either.
+    The other unpublished parameters keep their defaults. A base sample (its k + 2 runs) with
+    a run where the number is not determined is left out of that number's indices; if more
+    than :data:`MAX_DROPPED` of them are, or the number is constant, it gets no indices (its
+    range only).
 
     Parameters
     ----------
@@ -836,10 +849,20 @@ def run_sobol(
         lo = float(np.min(y[finite])) if finite.any() else None
         hi = float(np.max(y[finite])) if finite.any() else None
         idx: dict[str, tuple[float, ...]] = {"s1": (), "s1_conf": (), "st": (), "st_conf": ()}
-        if finite.all() and float(np.ptp(y)) > 1e-12 * max(1.0, abs(float(np.mean(y)))):
+        # Saltelli's runs come in blocks of k + 2 per base sample (A, AB_1..AB_k, B): a block
+        # with a run where the number is not determined is dropped whole, up to MAX_DROPPED
+        blocks = finite.reshape(-1, len(parameters) + 2).all(axis=1)
+        kept = np.repeat(blocks, len(parameters) + 2)
+        yk = y[kept]
+        dropped = int((~blocks).sum())
+        if (
+            dropped <= MAX_DROPPED * len(blocks)
+            and yk.size
+            and float(np.ptp(yk)) > 1e-12 * max(1.0, abs(float(np.mean(yk))))
+        ):
             res = sobol_analyze.analyze(
                 _problem(parameters),
-                y,
+                yk,
                 calc_second_order=False,
                 num_resamples=settings.resamples,
                 seed=settings.seed,
@@ -860,6 +883,7 @@ def run_sobol(
                 hi,
                 int((~finite).sum()),
                 len(points),
+                dropped if idx["st"] else 0,
             )
         )
     return tuple(outputs), SobolRun(names, X, tuple(values))
@@ -924,7 +948,11 @@ def sobol_by_experiment(
             ids=ids,
             client=client,
         )
-        entry.update(runs=len(run.values), elapsed_s=time.perf_counter() - t1)
+        entry.update(
+            runs=len(run.values),
+            elapsed_s=time.perf_counter() - t1,
+            values={rid: [v.get(rid) for v in run.values] for rid in ids},
+        )
         doc["experiments"].append(entry)
         doc["outputs"] += [o.to_dict() for o in outs]
         if progress is not None:
