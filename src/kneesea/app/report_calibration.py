@@ -257,7 +257,7 @@ def _trace_figure(results: Sequence[tuple[Any, str]]) -> ReportFigure | None:
 
 
 def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
-    from kneesea.experiments.reach import TOLERANCE, Why
+    from kneesea.experiments.reach import MECHANISMS, TOLERANCE, Why
 
     rows: list[tuple[str, ...]] = [
         (
@@ -303,8 +303,9 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
                     broken,
                 )
             )
-            if r.mechanism:
-                mechanisms[b.id.split(".")[0]] = r.mechanism
+            exp = result_spec(b.id).experiment.value
+            # the documented text of the current code; the run's own if it has none
+            mechanisms[exp] = MECHANISMS.get(exp, r.mechanism)
     paragraphs = [
         f"Every held-out number more than {100 * TOLERANCE:.0f} % from the paper at the "
         "calibrated set, with its reachable range: the value closest to the paper over the "

@@ -409,25 +409,33 @@ def load_reach(path: Path) -> tuple[tuple[ReachReport, ...], dict[str, Any]]:
 MECHANISMS: dict[str, str] = {
     "hinf_synthesis": (
         "γ is the H∞ synthesis on the published plant with Table 4's weights: no unpublished "
-        "parameter enters it (μ* = 0 for all of them in the screening); its gap is the reading "
-        "of Table 4 (docs/ambiguities.md)"
+        "parameter enters it (μ* = 0 for all of them in the screening), so its reach is one "
+        "value; its gap is the reading of Table 4 (docs/ambiguities.md)"
     ),
     "stiffness_control": (
         "T_k = k_v T + Z: the published torque loop's lag at Table 5's frequencies turns part "
         "of k_v into a negative damping k_v sin φ/ω, so the stiffness loop departs from k_v "
-        "later than the spring-damper the paper's numbers follow; the unpublished parameters "
-        "move the operator's excitation and the drive's limits, not that lag "
-        "(kneesea.experiments.gaps; tests/experiments/test_held_out_reason.py)"
+        "later than the spring-damper the paper's numbers follow (kneesea.experiments.gaps; "
+        "tests/experiments/test_held_out_reason.py: the lag exceeds what the paper's numbers "
+        "allow at 8 of 9 entries even at delay 0). The unpublished parameters only move where "
+        "the operator's excitation reads the crossing: where that reaches a Table 5 number it "
+        "is by the operator (corner frequency, arm) that Fig. 16's damping runs share, and it "
+        "breaks those — a trade-off through the shared operator; where it does not, the "
+        "crossing jumps past the paper's value (the bandwidth is read at the first −3 dB "
+        "crossing and moves in steps)"
     ),
     "zero_torque_walking": (
         "the zero-torque loop's residual damping is the published torque loop's impedance at "
-        "the gait's frequencies; the actuator's unpublished values move it only through the "
-        "current limit and the gear's friction"
+        "the gait's frequencies; of the unpublished values only the delay, the current limit "
+        "and the gear's friction move it, by a few per cent"
     ),
     "torque_tracking": (
-        "the rms error of the 0.1 Hz torque sine against the wearer is the torque loop's "
-        "sensitivity times the wearer's reflected motion: it moves with the wearer's knee "
-        "stiffness, which no training experiment has"
+        "the rms error of the 0.1 Hz torque sine grows as the wearer's knee softens (the same "
+        "torque moves a softer knee more, and the loop's residual impedance turns that motion "
+        "into error); the knee's stiffness is the only parameter that moves it much, and no "
+        "training experiment has a wearer, so a point that reaches it by the knee alone leaves "
+        "the training fit untouched ('unseen'); one that needs a knee softer than the "
+        "admissible 1 N m/rad is unreachable"
     ),
 }
 """The physical mechanism behind each held-out experiment's number, by experiment."""
