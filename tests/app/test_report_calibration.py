@@ -115,7 +115,7 @@ def test_convergence_reach_and_sobol_sections_from_the_output_directory(tmp_path
     row = next(r for r in reach.table if r[1] == box.id)  # (others: shipped runs)
     assert row[0] == "as_built" and row[7] == "unreachable"
     assert row[4] == "1.95 (+30 %)" and row[6] == "delay"
-    assert any("the torque loop's lag" in p for p in reach.paragraphs)
+    assert any("torque loop's lag" in p for p in reach.paragraphs)
     sob = next(s for s in rep.sections if s.title.startswith("Sobol"))
     assert sob.table[1][0] == "torque_bandwidth.spring1.as_built" and "±" in sob.table[1][2]
     assert "this output directory" in sob.paragraphs[0]
