@@ -19,6 +19,11 @@
    the supervisor's rules and guard. The anchor is the 200 Hz period, so ``ratio`` is how many
    such cycles fit in one period.
 
+2. ``runtime.cycle_python_bytecodes`` and ``runtime.cycle_python_calls`` — the Python
+   bytecodes executed and the Python functions called per cycle of the same replayed run
+   (``sys.settrace``): the cycle's interpreted work, a count that machine load does not
+   change (the times above are medians on a shared machine; compare counts across commits).
+
 The rate achieved over the simulated bus is in ``bench/bench_rate.py``.
 """
 
@@ -325,6 +330,54 @@ def _writer_per_row(cycles: int = 400) -> float:
     return _median_per_call(convert, 50) / len(part)
 
 
+def _bytecodes_per_cycle(cycles: int = 200) -> tuple[float, float]:
+    """(Python bytecodes, Python function calls) per cycle of the replayed walking run: a
+    measure of the cycle's interpreted work that no machine load changes (``sys.settrace``
+    with opcode events on the loop's thread; C functions count as the call that enters them)."""
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    feedback: list[DriveFeedback] = []
+    rt, _, mode = _walking_runtime(None)
+    drive = rt.drive
+
+    class Recording:
+        def __getattr__(self, name):
+            return getattr(drive, name)
+
+        def read_feedback(self) -> DriveFeedback:
+            fb = drive.read_feedback()
+            feedback.append(fb)
+            return fb
+
+    rt.drive = Recording()
+    rt.run(1.0, mode=mode)
+    rt.run(cycles * PERIOD_200)
+    writer = TelemetryWriter(Path(tempfile.mkdtemp()) / "log", config={})
+    writer.open()
+    rt, _, mode = _walking_runtime(writer)
+    rt.drive = _ReplayDrive(feedback)
+    rt.run(1.0, mode=mode)
+    counts = [0, 0]
+
+    def tracer(frame, event, arg):
+        if event == "opcode":
+            counts[0] += 1
+        elif event == "call":
+            counts[1] += 1
+            frame.f_trace_opcodes = True
+        return tracer
+
+    sys.settrace(tracer)
+    try:
+        rt.run(cycles * PERIOD_200)
+    finally:
+        sys.settrace(None)
+        writer.close()
+    return counts[0] / cycles, counts[1] / cycles
+
+
 def _compute_records() -> list[dict]:
     """The runtime's own work per cycle, by part (see the module docstring)."""
     parts = _cycle_parts()
@@ -344,6 +397,9 @@ def _compute_records() -> list[dict]:
         recs.append(record(f"runtime.cycle_part_{p}_s", parts[p], "s", anchor_value=PERIOD_200))
     recs.append(record("runtime.cycle_drive_calls_s", parts["drive"], "s"))
     recs.append(record("runtime.telemetry_writer_per_row_s", _writer_per_row(), "s"))
+    ops, calls = _bytecodes_per_cycle()
+    recs.append(record("runtime.cycle_python_bytecodes", ops, "1"))
+    recs.append(record("runtime.cycle_python_calls", calls, "1"))
     return recs
 
 
