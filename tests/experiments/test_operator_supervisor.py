@@ -131,7 +131,7 @@ class _FrozenOutputEncoder:
             return fb
         if self._held is None:
             self._held = fb.output_position_counts
-        return dataclasses.replace(fb, output_position_counts=self._held)
+        return fb._replace(output_position_counts=self._held)
 
     def close(self) -> None:
         self._inner.close()

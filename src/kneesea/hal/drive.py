@@ -8,8 +8,8 @@ current in A. The unit the drive itself uses (rpm on an EPOS) is the implementat
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from dataclasses import dataclass
+from typing import NamedTuple, Protocol, runtime_checkable
 
 __all__ = [
     "Drive",
@@ -68,9 +68,9 @@ class DriveFault:
     severity: FaultSeverity = FaultSeverity.FAULT
 
 
-@dataclass(frozen=True)
-class DriveFeedback:
-    """One sample of the drive's state, as received by the host.
+class DriveFeedback(NamedTuple):
+    """One sample of the drive's state, as received by the host (an immutable named record,
+    made every cycle; ``fb._replace(...)`` gives a changed copy).
 
     Attributes
     ----------
@@ -107,7 +107,7 @@ class DriveFeedback:
     motor_velocity_rad_s: float
     current_a: float
     state: DriveState
-    faults: tuple[DriveFault, ...] = field(default_factory=tuple)
+    faults: tuple[DriveFault, ...] = ()
     output_position_age_s: float = 0.0
     statusword: int = 0
     sample_age_s: float = 0.0
