@@ -5,7 +5,8 @@
    row and the loop's bookkeeping): the runtime on the simulated orthosis
    (:class:`~kneesea.sim.plant_drive.PlantDrive`, lock-step) in variable impedance along a
    gait — every part does real work, no safe stop is latched — is recorded, then played back
-   to a fresh runtime by a drive that costs nothing (``_mean_s``: the mean). What is counted:
+   five times, each to a fresh runtime, by a drive that costs nothing (the 5 × 2000
+   iterations pooled; ``_mean_s``: the mean). What is counted:
    one whole iteration of :meth:`Runtime.run`'s loop (from one wake-up to the next, the
    simulated clock's sleep included), with the telemetry row handed to a real
    :class:`~kneesea.runtime.telemetry.TelemetryWriter`; what is not: the drive's own work
@@ -252,10 +253,11 @@ class _ReplayDrive:
         return next(self._feedback)
 
 
-def _replayed_cycle(cycles: int = 2000) -> tuple[float, float]:
+def _replayed_cycle(cycles: int = 2000, repeats: int = 5) -> tuple[float, float]:
     """(median, mean) wall time (s) of one loop iteration of the runtime alone: the walking
-    run of :func:`_walking_runtime` recorded on PlantDrive, then played back to a fresh
-    runtime through :class:`_ReplayDrive` (its commands checked equal to the recorded ones)."""
+    run of :func:`_walking_runtime` recorded on PlantDrive, then played back ``repeats``
+    times, each to a fresh runtime through :class:`_ReplayDrive` (its commands checked equal
+    to the recorded ones); the iterations of all the replays pooled."""
     import tempfile
     from pathlib import Path
 
@@ -289,26 +291,30 @@ def _replayed_cycle(cycles: int = 2000) -> tuple[float, float]:
     rt.run(1.0, mode=mode)
     rt.run(cycles * PERIOD_200)
     writer.close()
-    replay = _ReplayDrive(feedback)
-    rt, clk, mode, writer = session(lambda _d: replay)
-    rt.run(1.0, mode=mode)
-    marks: list[float] = []
-    sleep = clk.sleep_until_ns
+    intervals: list[float] = []
+    total = 0.0
+    for _ in range(repeats):  # pooled: one burst of load on the shared machine weighs less
+        replay = _ReplayDrive(feedback)
+        rt, clk, mode, writer = session(lambda _d, r=replay: r)
+        rt.run(1.0, mode=mode)
+        marks: list[float] = []
+        sleep = clk.sleep_until_ns
 
-    def mark(t_ns: int) -> None:
-        marks.append(time.perf_counter())
-        sleep(t_ns)
+        def mark(t_ns: int, marks=marks, sleep=sleep) -> None:
+            marks.append(time.perf_counter())
+            sleep(t_ns)
 
-    clk.sleep_until_ns = mark
-    gc.collect()
-    t0 = time.perf_counter()
-    rt.run(cycles * PERIOD_200)
-    total = time.perf_counter() - t0
-    clk.sleep_until_ns = sleep
-    writer.close()
-    assert replay.sent == sent[: len(replay.sent)] and len(replay.sent) >= cycles
-    assert not rt.supervisor_state.is_latched, rt._events
-    return float(np.median(np.diff(np.asarray(marks)))), total / cycles
+        clk.sleep_until_ns = mark
+        gc.collect()
+        t0 = time.perf_counter()
+        rt.run(cycles * PERIOD_200)
+        total += time.perf_counter() - t0
+        clk.sleep_until_ns = sleep
+        writer.close()
+        assert replay.sent == sent[: len(replay.sent)] and len(replay.sent) >= cycles
+        assert not rt.supervisor_state.is_latched, rt._events
+        intervals.extend(np.diff(np.asarray(marks)))
+    return float(np.median(intervals)), total / (cycles * repeats)
 
 
 def _writer_per_row(cycles: int = 400) -> float:
