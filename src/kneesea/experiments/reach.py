@@ -417,12 +417,13 @@ MECHANISMS: dict[str, str] = {
         "of k_v into a negative damping k_v sin φ/ω, so the stiffness loop departs from k_v "
         "later than the spring-damper the paper's numbers follow (kneesea.experiments.gaps; "
         "tests/experiments/test_held_out_reason.py: the lag exceeds what the paper's numbers "
-        "allow at 8 of 9 entries even at delay 0). The unpublished parameters only move where "
-        "the operator's excitation reads the crossing: where that reaches a Table 5 number it "
-        "is by the operator (corner frequency, arm) that Fig. 16's damping runs share, and it "
-        "breaks those — a trade-off through the shared operator; where it does not, the "
-        "crossing jumps past the paper's value (the bandwidth is read at the first −3 dB "
-        "crossing and moves in steps)"
+        "allow at 8 of 9 entries even at delay 0). What the unpublished parameters move is "
+        "where the operator's excitation reads the crossing and how far the drive's limits "
+        "let the loop follow: where a Table 5 entry is reached, it is by changing the "
+        "operator (excitation, arm) that Fig. 16's damping runs share and the drive limits "
+        "that Fig. 14's chirps see, and the point breaks those training numbers — a "
+        "trade-off through the shared operator and actuator; where it is not, the crossing "
+        "jumps past the paper's value (the bandwidth moves in steps of the FRF's bins)"
     ),
     "zero_torque_walking": (
         "the zero-torque loop's residual damping is the published torque loop's impedance at "
@@ -430,12 +431,14 @@ MECHANISMS: dict[str, str] = {
         "and the gear's friction move it, by a few per cent"
     ),
     "torque_tracking": (
-        "the rms error of the 0.1 Hz torque sine grows as the wearer's knee softens (the same "
-        "torque moves a softer knee more, and the loop's residual impedance turns that motion "
-        "into error); the knee's stiffness is the only parameter that moves it much, and no "
-        "training experiment has a wearer, so a point that reaches it by the knee alone leaves "
-        "the training fit untouched ('unseen'); one that needs a knee softer than the "
-        "admissible 1 N m/rad is unreachable"
+        "the rms error of the 0.1 Hz torque sine is the loop's residual impedance acting on "
+        "the motion the torque gives the wearer's knee: it falls as the knee stiffens "
+        "(resisting) and grows as it softens (compliant). The knee's stiffness is the only "
+        "parameter that moves it much (Sobol ST ≈ 1) and no training experiment has a "
+        "wearer: where the knee alone reaches the paper's value the number is unseen by the "
+        "training half; where the paper's value needs a knee beyond its admissible range "
+        "(stiffer than 500 N m/rad resisting, softer than 1 N m/rad compliant) it is "
+        "unreachable"
     ),
 }
 """The physical mechanism behind each held-out experiment's number, by experiment."""
