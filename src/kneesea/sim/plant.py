@@ -28,8 +28,7 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,9 +49,8 @@ _BLOCK_STEPS = 4096
 """Fine steps of the load's signals sampled at once (a prescribed or human load)."""
 
 
-@dataclass(frozen=True)
-class PlantReadout:
-    """What the plant shows at one instant.
+class PlantReadout(NamedTuple):
+    """What the plant shows at one instant (an immutable named record, made every cycle).
 
     Attributes
     ----------
