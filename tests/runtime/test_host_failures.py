@@ -72,7 +72,10 @@ def test_an_exception_in_the_loop_stops_the_drive_and_the_log_records_the_stop()
     assert len(stop_rows) >= 2
     assert "host failure: ZeroDivisionError: a defect in a mode" in stop_rows.events.iloc[0]
     assert "stop: zero set-point and quick stop sent" in stop_rows.events.iloc[0]
-    assert "stop: disable sent" in df.events.iloc[-1]
+    assert (
+        "stop: disable sent" in "|".join(df.events)
+        and "stop: drive reports disabled" in df.events.iloc[-1]
+    )
     assert (stop_rows.verdict == "safe-stop").all() and (stop_rows.reasons == "host-failure").all()
     assert df.drive_state.iloc[-1] == "disabled"
     assert (stop_rows.motor_velocity_cmd_rad_s == 0.0).all()
@@ -90,7 +93,11 @@ def test_sigterm_is_a_host_failure_and_sigint_a_clean_stop():
         rig.runtime.stop()
         df = rig.sink.frame()
         assert result.stopped_by is cause and run_exit_code(result) is code
-        assert df.drive_state.iloc[-1] == "disabled" and "stop: disable sent" in df.events.iloc[-1]
+        assert (
+            df.drive_state.iloc[-1] == "disabled"
+            and "stop: disable sent" in "|".join(df.events)
+            and "stop: drive reports disabled" in df.events.iloc[-1]
+        )
         report = RunReport(result, "pi", None, ())
         line = report.final_line()
         if cause is StopCause.HOST_FAILURE:
@@ -101,6 +108,50 @@ def test_sigterm_is_a_host_failure_and_sigint_a_clean_stop():
             assert result.latched == () and line == "stopped: operator stop, clean stop (exit 0)"
             assert (df.reasons.iloc[result.cycles :] == "operator-stop").all()
             assert (df.verdict.iloc[result.cycles :] == "ok").all()
+
+
+@pytest.mark.parametrize(("late_reads", "confirmed"), [(2, True), (1000, False)])
+def test_the_stop_reads_the_drive_until_it_reports_disabled(late_reads, confirmed):
+    """A sample taken before the drive acted on the disable still shows the quick stop (over
+    CANopen on a loaded host): the stop reads on, once per period, until the drive reports
+    disabled — or records, after 0.1 s, that it did not."""
+    import dataclasses
+
+    from kneesea.hal import DriveState
+
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    result = rig.runtime.run(0.5, mode=ZeroTorqueMode())
+    drive = rig.drive
+    real_read, real_disable = drive.read_feedback, drive.disable
+    stale = {"left": 0}
+
+    def disable():
+        real_disable()
+        stale["left"] = late_reads
+
+    def read_feedback():
+        fb = real_read()
+        if stale["left"] > 0:
+            stale["left"] -= 1
+            return dataclasses.replace(fb, state=DriveState.QUICK_STOP)
+        return fb
+
+    drive.disable, drive.read_feedback = disable, read_feedback
+    t_disable = rig.clock.now_ns()
+    rig.runtime.stop()
+    df = rig.sink.frame().iloc[result.cycles :]
+    sent = next(i for i, e in enumerate(df.events) if "stop: disable sent" in e)
+    after = df.iloc[sent:]
+    if confirmed:
+        assert list(after.drive_state) == ["quick-stop", "quick-stop", "disabled"]
+        assert "stop: drive reports disabled" in after.events.iloc[-1]
+    else:
+        assert (after.drive_state == "quick-stop").all()
+        assert (
+            "stop: drive still reports quick-stop 0.1 s after the disable" in after.events.iloc[-1]
+        )
+        assert len(after) == 21  # one read per 5 ms period over 0.1 s, and the last one
+        assert rig.clock.now_ns() - t_disable <= 0.4e9
 
 
 def test_refused_input_inside_the_loop_still_raises_after_the_stop():

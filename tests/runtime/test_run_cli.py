@@ -84,7 +84,11 @@ def test_execute_run_on_the_sim_backend_calibrates_walks_and_logs(tmp_path):
     stop_rows = df.iloc[r.cycles :]  # the stop sequence: zero set-point, quick stop, disable
     assert len(stop_rows) >= 2 and (stop_rows.motor_velocity_cmd_rad_s == 0.0).all()
     assert "stop: zero set-point and quick stop sent" in stop_rows.events.iloc[0]
-    assert "stop: disable sent" in df.events.iloc[-1] and df.drive_state.iloc[-1] == "disabled"
+    assert (
+        "stop: disable sent" in "|".join(df.events)
+        and "stop: drive reports disabled" in df.events.iloc[-1]
+        and df.drive_state.iloc[-1] == "disabled"
+    )
     assert report.exit_code == 3 and "safe stop (estop) at t = 5.500 s" in report.final_line()
     assert {"calibration", "variable-impedance"} <= set(df["mode"])
     assert {"stance", "swing"} <= set(df.phase)
@@ -158,7 +162,11 @@ def test_a_signal_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path, s
         assert last.startswith("error: host failure at t = ") and f"{name} received" in last
     df = read_log(log)  # closed cleanly: every row up to the stop is there
     assert df.t_s.iloc[-1] < 30.0 and (df.cycle.diff().dropna() >= 1).all()
-    assert "stop: disable sent" in df.events.iloc[-1] and df.drive_state.iloc[-1] == "disabled"
+    assert (
+        "stop: disable sent" in "|".join(df.events)
+        and "stop: drive reports disabled" in df.events.iloc[-1]
+        and df.drive_state.iloc[-1] == "disabled"
+    )
     assert df.motor_velocity_cmd_rad_s.iloc[-1] == 0.0
     assert "failed" not in "|".join(df.events)
 

@@ -74,6 +74,9 @@ _DONE = CalibrationPhase.DONE.value
 _STOP_POLL_LIMIT_S = 0.25
 """Longest wait for the drive to come to rest in :meth:`Runtime.stop` (s): the quick-stop
 ramp (0x6085, 100 000 rpm/s) stops the motor from full speed in 82 ms."""
+_DISABLE_CONFIRM_LIMIT_S = 0.1
+"""How long :meth:`Runtime.stop` reads the drive after the disable for it to report disabled
+(s); a drive that does not is recorded as such (its own heartbeat consumer is the back-up)."""
 
 
 @dataclass
@@ -447,8 +450,10 @@ class Runtime:
         never raises).
 
         Between the quick stop and the disable the drive's feedback is read once per period
-        and logged (zero command), so the log shows the motor coming to rest and the drive
-        ending disabled.
+        and logged (zero command), so the log shows the motor coming to rest; after the
+        disable it is read until the drive reports disabled (at most 0.1 s), so the last row
+        is the drive's own word that it is off ("stop: drive reports disabled"), or says that
+        it did not come.
         """
         if not self._started:
             return
@@ -476,7 +481,25 @@ class Runtime:
             events.append("stop: disable sent")
         except Exception as exc:  # the link may be gone; the drive stops on its own then
             events.append(f"disable failed: {exc!r}")
-        fb, link_ok = self._read(events)  # the drive's state after the disable
+        # The drive's state after the disable, read until the drive reports it (a sample
+        # taken before the drive acted on the frame still shows the quick stop).
+        deadline = self.clock.now_ns() + round(_DISABLE_CONFIRM_LIMIT_S * 1e9)
+        while True:
+            fb, link_ok = self._read(events)
+            if not link_ok:
+                break
+            if fb.state in (DriveState.DISABLED, DriveState.FAULT):
+                events.append(f"stop: drive reports {fb.state.value}")
+                break
+            if self.clock.now_ns() >= deadline:
+                events.append(
+                    f"stop: drive still reports {fb.state.value} "
+                    f"{_DISABLE_CONFIRM_LIMIT_S:g} s after the disable"
+                )
+                break
+            self._record_stop_row(fb, link_ok, events)
+            events = []
+            self.clock.sleep_until_ns(self.clock.now_ns() + period)
         self._record_stop_row(fb, link_ok, events)
 
     def _record_stop_row(self, fb: DriveFeedback, link_ok: bool, events: list[str]) -> None:
