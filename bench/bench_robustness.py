@@ -16,6 +16,11 @@ during the run hits both alike.
   and ``robustness.worker_cpu_share.*`` (worker CPU seconds / (workers × wall): the share of
   its core each worker got; below 1 when other processes — the machine's other users, the
   scheduler and client — take CPU). rate = share × workers / (CPU per sample).
+* ``robustness.worker_busy_fraction.*`` — the tasks' compute time (Dask's task stream) /
+  (workers × wall): the gaps between tasks and the idle tail (1 − it) — and, from it, the
+  efficiency a quiet machine would give, ``robustness.scaling_efficiency_at_full_share`` =
+  (busy₂/busy₁)·(cpu₁/cpu₂): what remains of the efficiency when every worker has its core
+  (derived: the measured rates are what they are).
 * ``robustness.10000_samples_s`` — with ``--full``, 10 000 samples on 2 workers (target
   ≤ 120 s: the anchor, so ratio > 1 meets it); without, extrapolated from the 2-worker rate
   (named ``…_extrapolated``); ``robustness.10000_samples_s_idle_2_cores`` from the CPU cost.
@@ -48,13 +53,22 @@ SAMPLES = 600
 REPEATS = 3
 
 
-def _once(client: Any, tc: Any, workers: int) -> tuple[float, float]:
-    """(wall s, worker CPU s) of one Monte Carlo of :data:`SAMPLES` samples."""
+def _once(client: Any, tc: Any, workers: int) -> tuple[float, float, float]:
+    """(wall s, worker CPU s, tasks' compute s) of one Monte Carlo of :data:`SAMPLES` samples."""
+    from distributed import get_task_stream
+
     cpu0 = sum(client.run(time.process_time).values())
-    res = run_robustness(client, [tc], samples=SAMPLES, structured=False)
+    with get_task_stream(client) as stream:
+        res = run_robustness(client, [tc], samples=SAMPLES, structured=False)
     cpu = sum(client.run(time.process_time).values()) - cpu0
     assert res.workers == workers and res.controllers[0].samples == SAMPLES
-    return res.elapsed_s, cpu
+    busy = sum(
+        ss["stop"] - ss["start"]
+        for task in stream.data
+        for ss in task.get("startstops", ())
+        if ss.get("action") == "compute"
+    )
+    return res.elapsed_s, cpu, busy
 
 
 def _with_load(r: dict) -> dict:
@@ -68,6 +82,7 @@ def run(full: bool = False) -> list[dict]:
     tc = controller_set(cfg, 3, 200.0, (ControllerKind.PI,))[0][0]
     wall: dict[int, list[float]] = {1: [], 2: []}
     cpu: dict[int, list[float]] = {1: [], 2: []}
+    busy: dict[int, list[float]] = {1: [], 2: []}
     with ExitStack() as stack:
         clients = {w: stack.enter_context(dask_client(workers=w)) for w in (1, 2)}
         for w, client in clients.items():
@@ -75,12 +90,14 @@ def run(full: bool = False) -> list[dict]:
             run_robustness(client, [tc], samples=4 * w, structured=False)  # start-up untimed
         for _ in range(REPEATS):
             for w, client in clients.items():
-                t, c = _once(client, tc, w)
+                t, c, b = _once(client, tc, w)
                 wall[w].append(t)
                 cpu[w].append(c)
+                busy[w].append(b / (w * t))
     t1, t2 = statistics.median(wall[1]), statistics.median(wall[2])
     c1, c2 = (statistics.median(cpu[w]) / SAMPLES for w in (1, 2))
     r1, r2 = SAMPLES / t1, SAMPLES / t2
+    u1, u2 = statistics.median(busy[1]), statistics.median(busy[2])
     records = [
         record("robustness.samples_per_s.1_worker", r1, "1/s"),
         record("robustness.samples_per_s.2_workers", r2, "1/s"),
@@ -89,6 +106,16 @@ def run(full: bool = False) -> list[dict]:
         record("robustness.worker_cpu_s_per_sample.2_workers", c2, "s", c1),
         record("robustness.worker_cpu_share.1_worker", c1 * SAMPLES / t1, "-"),
         record("robustness.worker_cpu_share.2_workers", c2 * SAMPLES / (2 * t2), "-"),
+        record("robustness.worker_busy_fraction.1_worker", u1, "-"),
+        record("robustness.worker_busy_fraction.2_workers", u2, "-"),
+        # what the efficiency is when each worker has its core (a quiet machine): the tasks
+        # keep the workers as busy as measured, and a sample costs the CPU it costs
+        record(
+            "robustness.scaling_efficiency_at_full_share",
+            (u2 / u1) * (c1 / c2),
+            "-",
+            TARGET_EFFICIENCY,
+        ),
         # what 10 000 samples take on 2 idle cores at the measured CPU cost per sample
         record("robustness.10000_samples_s_idle_2_cores", 10_000 * c2 / 2, "s", TARGET_10K_S),
     ]

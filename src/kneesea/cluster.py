@@ -54,9 +54,10 @@ SCHEDULER_TIMEOUT_S = 10.0
 """How long (s) :func:`dask_client` tries to reach a scheduler before it gives up."""
 MAX_WORKERS = 256
 """Most local worker processes :func:`dask_client` starts."""
-CHUNKS_PER_WORKER = 4
-"""Fewest tasks per worker :func:`balanced_chunks` makes: the last task's tail is then at most
-a quarter of a worker's share, while the scheduler's cost per task (≈ 1 ms) stays negligible."""
+CHUNKS_PER_WORKER = 8
+"""Fewest tasks per worker :func:`balanced_chunks` makes: the idle tail at the end is then at
+most an eighth of a worker's share, while the scheduler's cost per task (≈ 1 ms) stays
+negligible (with 4, 600 robustness samples on 2 workers left them idle 3.4 % of the time)."""
 
 _T = TypeVar("_T")
 
@@ -113,10 +114,10 @@ def balanced_chunks(
 
     Examples
     --------
-    >>> [len(c) for c in balanced_chunks(range(10), 2, max_size=100)]
+    >>> [len(c) for c in balanced_chunks(range(10), 2, max_size=100, per_worker=4)]
     [1, 1, 2, 1, 1, 2, 1, 1]
-    >>> [len(c) for c in balanced_chunks(range(400), 1, max_size=80)]
-    [80, 80, 80, 80, 80]
+    >>> [len(c) for c in balanced_chunks(range(1000), 1, max_size=80)]
+    [77, 77, 77, 77, 77, 77, 76, 77, 77, 77, 77, 77, 77]
     >>> balanced_chunks([1, 2], 4, max_size=100)
     [[1], [2]]
     """
