@@ -5,7 +5,8 @@
    row and the loop's bookkeeping): the runtime on the simulated orthosis
    (:class:`~kneesea.sim.plant_drive.PlantDrive`, lock-step) in variable impedance along a
    gait — every part does real work, no safe stop is latched — is recorded, then played back
-   to a fresh runtime by a drive that costs nothing (``_mean_s``: the mean). What is counted:
+   five times, each to a fresh runtime, by a drive that costs nothing (the 5 × 2000
+   iterations pooled; ``_mean_s``: the mean). What is counted:
    one whole iteration of :meth:`Runtime.run`'s loop (from one wake-up to the next, the
    simulated clock's sleep included), with the telemetry row handed to a real
    :class:`~kneesea.runtime.telemetry.TelemetryWriter`; what is not: the drive's own work
@@ -18,6 +19,11 @@
    without the drive's calls (wrappers included), ``…_without_supervisor_s`` the same less
    the supervisor's rules and guard. The anchor is the 200 Hz period, so ``ratio`` is how many
    such cycles fit in one period.
+
+2. ``runtime.cycle_python_bytecodes`` and ``runtime.cycle_python_calls`` — the Python
+   bytecodes executed and the Python functions called per cycle of the same replayed run
+   (``sys.settrace``): the cycle's interpreted work, a count that machine load does not
+   change (the times above are medians on a shared machine; compare counts across commits).
 
 The rate achieved over the simulated bus is in ``bench/bench_rate.py``.
 """
@@ -247,10 +253,11 @@ class _ReplayDrive:
         return next(self._feedback)
 
 
-def _replayed_cycle(cycles: int = 2000) -> tuple[float, float]:
+def _replayed_cycle(cycles: int = 2000, repeats: int = 5) -> tuple[float, float]:
     """(median, mean) wall time (s) of one loop iteration of the runtime alone: the walking
-    run of :func:`_walking_runtime` recorded on PlantDrive, then played back to a fresh
-    runtime through :class:`_ReplayDrive` (its commands checked equal to the recorded ones)."""
+    run of :func:`_walking_runtime` recorded on PlantDrive, then played back ``repeats``
+    times, each to a fresh runtime through :class:`_ReplayDrive` (its commands checked equal
+    to the recorded ones); the iterations of all the replays pooled."""
     import tempfile
     from pathlib import Path
 
@@ -284,26 +291,30 @@ def _replayed_cycle(cycles: int = 2000) -> tuple[float, float]:
     rt.run(1.0, mode=mode)
     rt.run(cycles * PERIOD_200)
     writer.close()
-    replay = _ReplayDrive(feedback)
-    rt, clk, mode, writer = session(lambda _d: replay)
-    rt.run(1.0, mode=mode)
-    marks: list[float] = []
-    sleep = clk.sleep_until_ns
+    intervals: list[float] = []
+    total = 0.0
+    for _ in range(repeats):  # pooled: one burst of load on the shared machine weighs less
+        replay = _ReplayDrive(feedback)
+        rt, clk, mode, writer = session(lambda _d, r=replay: r)
+        rt.run(1.0, mode=mode)
+        marks: list[float] = []
+        sleep = clk.sleep_until_ns
 
-    def mark(t_ns: int) -> None:
-        marks.append(time.perf_counter())
-        sleep(t_ns)
+        def mark(t_ns: int, marks=marks, sleep=sleep) -> None:
+            marks.append(time.perf_counter())
+            sleep(t_ns)
 
-    clk.sleep_until_ns = mark
-    gc.collect()
-    t0 = time.perf_counter()
-    rt.run(cycles * PERIOD_200)
-    total = time.perf_counter() - t0
-    clk.sleep_until_ns = sleep
-    writer.close()
-    assert replay.sent == sent[: len(replay.sent)] and len(replay.sent) >= cycles
-    assert not rt.supervisor_state.is_latched, rt._events
-    return float(np.median(np.diff(np.asarray(marks)))), total / cycles
+        clk.sleep_until_ns = mark
+        gc.collect()
+        t0 = time.perf_counter()
+        rt.run(cycles * PERIOD_200)
+        total += time.perf_counter() - t0
+        clk.sleep_until_ns = sleep
+        writer.close()
+        assert replay.sent == sent[: len(replay.sent)] and len(replay.sent) >= cycles
+        assert not rt.supervisor_state.is_latched, rt._events
+        intervals.extend(np.diff(np.asarray(marks)))
+    return float(np.median(intervals)), total / (cycles * repeats)
 
 
 def _writer_per_row(cycles: int = 400) -> float:
@@ -325,6 +336,54 @@ def _writer_per_row(cycles: int = 400) -> float:
     return _median_per_call(convert, 50) / len(part)
 
 
+def _bytecodes_per_cycle(cycles: int = 200) -> tuple[float, float]:
+    """(Python bytecodes, Python function calls) per cycle of the replayed walking run: a
+    measure of the cycle's interpreted work that no machine load changes (``sys.settrace``
+    with opcode events on the loop's thread; C functions count as the call that enters them)."""
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    feedback: list[DriveFeedback] = []
+    rt, _, mode = _walking_runtime(None)
+    drive = rt.drive
+
+    class Recording:
+        def __getattr__(self, name):
+            return getattr(drive, name)
+
+        def read_feedback(self) -> DriveFeedback:
+            fb = drive.read_feedback()
+            feedback.append(fb)
+            return fb
+
+    rt.drive = Recording()
+    rt.run(1.0, mode=mode)
+    rt.run(cycles * PERIOD_200)
+    writer = TelemetryWriter(Path(tempfile.mkdtemp()) / "log", config={})
+    writer.open()
+    rt, _, mode = _walking_runtime(writer)
+    rt.drive = _ReplayDrive(feedback)
+    rt.run(1.0, mode=mode)
+    counts = [0, 0]
+
+    def tracer(frame, event, arg):
+        if event == "opcode":
+            counts[0] += 1
+        elif event == "call":
+            counts[1] += 1
+            frame.f_trace_opcodes = True
+        return tracer
+
+    sys.settrace(tracer)
+    try:
+        rt.run(cycles * PERIOD_200)
+    finally:
+        sys.settrace(None)
+        writer.close()
+    return counts[0] / cycles, counts[1] / cycles
+
+
 def _compute_records() -> list[dict]:
     """The runtime's own work per cycle, by part (see the module docstring)."""
     parts = _cycle_parts()
@@ -344,6 +403,9 @@ def _compute_records() -> list[dict]:
         recs.append(record(f"runtime.cycle_part_{p}_s", parts[p], "s", anchor_value=PERIOD_200))
     recs.append(record("runtime.cycle_drive_calls_s", parts["drive"], "s"))
     recs.append(record("runtime.telemetry_writer_per_row_s", _writer_per_row(), "s"))
+    ops, calls = _bytecodes_per_cycle()
+    recs.append(record("runtime.cycle_python_bytecodes", ops, "1"))
+    recs.append(record("runtime.cycle_python_calls", calls, "1"))
     return recs
 
 
