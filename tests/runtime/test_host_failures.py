@@ -115,8 +115,6 @@ def test_the_stop_reads_the_drive_until_it_reports_disabled(late_reads, confirme
     """A sample taken before the drive acted on the disable still shows the quick stop (over
     CANopen on a loaded host): the stop reads on, once per period, until the drive reports
     disabled — or records, after 0.1 s, that it did not."""
-    import dataclasses
-
     from kneesea.hal import DriveState
 
     rig = make_rig(walk=False, zeros=Zeros(referenced=True))
@@ -133,7 +131,7 @@ def test_the_stop_reads_the_drive_until_it_reports_disabled(late_reads, confirme
         fb = real_read()
         if stale["left"] > 0:
             stale["left"] -= 1
-            return dataclasses.replace(fb, state=DriveState.QUICK_STOP)
+            return fb._replace(state=DriveState.QUICK_STOP)
         return fb
 
     drive.disable, drive.read_feedback = disable, read_feedback
