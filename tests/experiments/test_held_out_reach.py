@@ -61,6 +61,8 @@ def test_classification_by_the_bound_the_unseen_reach_and_the_training_numbers()
     seen_only = Reach("h", 2.0, 1.0, 2.0, {}, (), 1.0, 2.0, 9, ("knee_resisting_stiffness",))
     assert classify(1.0, 2.0, box_near, seen_only, t_cal, {"t": 1.5}, t_paper)[0] is Why.UNSEEN
     assert classify(1.9, 2.0, box_far, None, t_cal, t_cal, t_paper)[0] is Why.MET
+    # reached, nothing the calibration met breaks: the training half does not decide it
+    assert classify(1.0, 2.0, box_near, None, t_cal, {"t": 1.1}, t_paper) == (Why.COMPATIBLE, {})
     assert TOLERANCE == 0.2
 
 

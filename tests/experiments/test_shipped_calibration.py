@@ -55,9 +55,12 @@ def test_every_missed_held_out_number_has_a_reason_consistent_with_its_numbers(
             assert box.reachable and r.broken
             assert not (unseen is not None and unseen.reachable)
             assert all(b is None or abs(b) > TOLERANCE for b in r.broken.values())
+        elif r.why is Why.UNSEEN:
+            assert unseen is not None and unseen.reachable
         else:
-            assert r.why is Why.UNSEEN
-            assert (unseen is not None and unseen.reachable) or (box.reachable and not r.broken)
+            assert r.why is Why.COMPATIBLE
+            assert box.reachable and not r.broken
+            assert not (unseen is not None and unseen.reachable)
         assert r.mechanism
 
 

@@ -317,7 +317,9 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
         "'trade-off': a point reaches it but breaks the training numbers listed, and the "
         "parameters no training experiment sees do not reach it alone; 'unseen': reached "
         "by parameters no training number depends on (the training fit untouched), which the "
-        "held-out check therefore cannot test.",
+        "held-out check therefore cannot test; 'compatible': reached by a point that breaks "
+        "no training number the calibration met — the training half does not decide it and "
+        "the fit did not land there.",
     ]
     for variant, c in counts.items():
         paragraphs.append(

@@ -18,6 +18,9 @@ refined by a bounded Powell search. :func:`classify` then says why it misses:
 * :attr:`Why.UNSEEN` — it is reached by varying only parameters no training number depends on
   (the wearer of section 5), the training fit untouched: the held-out check cannot test it,
   and fitting those on this number would be fitting on the held-out half.
+* :attr:`Why.COMPATIBLE` — some admissible point reaches it and breaks no training number
+  the calibration met: the training half does not decide it, and the joint fit simply did
+  not land there (a sign it is not unique, or not converged).
 * :attr:`Why.MET` — within the tolerance at the calibrated point (not a miss).
 
 A bound from optimisation is what the search found, not a proof; it is reported with the
@@ -84,6 +87,7 @@ class Why(enum.Enum):
     UNREACHABLE = "unreachable"
     TRADE_OFF = "trade-off"
     UNSEEN = "unseen"
+    COMPATIBLE = "compatible"
 
 
 @dataclass(frozen=True)
@@ -370,7 +374,7 @@ def classify(
             and (after is None or abs(after) > tolerance)
         ):
             broken[tid] = after
-    return (Why.TRADE_OFF if broken else Why.UNSEEN), broken
+    return (Why.TRADE_OFF if broken else Why.COMPATIBLE), broken
 
 
 def save_reach(reports: Sequence[ReachReport], path: Path, meta: Mapping[str, Any]) -> Path:
