@@ -105,3 +105,14 @@ def test_balanced_chunks_cover_the_items_in_order_evenly(n, workers, max_size, p
     assert all(s >= 1 for s in sizes) and (not sizes or max(sizes) - min(sizes) <= 1)
     assert len(chunks) == min(n, max(-(-n // max_size), per_worker * workers))
     assert all(s <= max_size for s in sizes)
+
+
+def test_local_workers_run_without_the_statistical_profiler():
+    """It would cost each worker ≈ 1.5 % of a core (kneesea.cluster._LOCAL_CONFIG)."""
+    import dask
+
+    with dask_client(workers=1, processes=False) as client:
+        enabled = client.run(lambda: dask.config.get("distributed.worker.profile.enabled"))
+        assert list(enabled.values()) == [False]
+        (worker,) = client.cluster.workers.values()
+        assert worker.profile_recent["count"] == 0  # nothing sampled

@@ -6,7 +6,8 @@ twin's sensitivity study) takes an injected ``distributed.Client`` and gets it h
 
 * without an address, a :class:`distributed.LocalCluster` of ``workers`` worker *processes*
   with one thread each (gmsh and the compiled kernel run one task per process; processes
-  sidestep the GIL), on a free dashboard port so that two clusters never clash;
+  sidestep the GIL), on a free dashboard port so that two clusters never clash, without the
+  workers' statistical profiler (:data:`_LOCAL_CONFIG`);
 * with ``scheduler="tcp://host:8786"``, a client of that scheduler (its workers need kneesea
   installed). An unreachable or malformed address is refused input
   (:class:`~kneesea.model.validation.InputError`, one line, exit code 2 on the command line).
@@ -103,6 +104,12 @@ def as_completed(futures: Iterable[Any]) -> Iterator[Any]:
     yield from completed(list(futures))
 
 
+_LOCAL_CONFIG = {"distributed.worker.profile.enabled": False}
+"""Dask settings of a local cluster: no statistical profiler in the workers (it samples each
+worker's stack every 10 ms for the dashboard: ≈ 1.5 % of a core per worker, idle or busy,
+measured on the 2-core machine — CPU the tasks need)."""
+
+
 def balanced_chunks(
     items: Sequence[_T], workers: int, *, max_size: int, per_worker: int = CHUNKS_PER_WORKER
 ) -> list[list[_T]]:
@@ -171,6 +178,7 @@ def dask_client(
     """
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -191,6 +199,7 @@ def dask_client(
     if isinstance(t, bool) or not isinstance(t, int) or t < 1:
         raise InputError("threads_per_worker", threads_per_worker, "must be a whole number >= 1")
     with (
+        dask.config.set(_LOCAL_CONFIG),  # read by the workers when they are spawned
         LocalCluster(
             n_workers=n,
             threads_per_worker=threads_per_worker,
