@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from kneesea.app.report_calibration import reach_markdown, shipped
-from kneesea.experiments.calibration import Half, load_calibration
+from kneesea.experiments.calibration import Half, ids_of, load_calibration
 from kneesea.experiments.reach import TOLERANCE, Why, load_reach
 from kneesea.experiments.registry import LoopVariant
 from kneesea.experiments.sensitivity import SobolOutput
@@ -92,3 +92,17 @@ def test_the_sobol_run_records_its_sample_size_and_intervals() -> None:
             assert all(c >= 0 for c in o.st_conf)
         else:
             assert o.n_missing > 0 or o.low == o.high
+
+
+def test_the_independent_start_check_is_reported_beside_the_fit() -> None:
+    from kneesea.app.report_calibration import calibration_report
+
+    checks = [v for v in LoopVariant if shipped(f"calibration.{v.value}.check.json").is_file()]
+    if not checks:
+        pytest.skip("no convergence check shipped")
+    cal = next(s for s in calibration_report(None).sections if s.title.startswith("Joint"))
+    for v in checks:
+        other = load_calibration(shipped(f"calibration.{v.value}.check.json"))
+        assert other.variant is v and other.settings["start"] is None  # a start of its own
+        assert other.settings["training"] == list(ids_of(Half.TRAINING, v))
+        assert any(p.startswith(f"{v.value}, convergence check") for p in cal.paragraphs)

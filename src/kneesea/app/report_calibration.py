@@ -190,6 +190,19 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
             f"source: {where}."
         )
         paragraphs.append(_convergence_text(v, res.settings))
+        check = shipped(f"calibration.{res.variant.value}.check.json")
+        if check.is_file():
+            from kneesea.experiments.calibration import load_calibration
+
+            other = load_calibration(check)
+            paragraphs.append(
+                f"{v}, convergence check: an independent run "
+                f"({other.settings.get('start_from', '?')}, {other.settings.get('generations_run')} "
+                f"generations, {other.n_evaluations} runs) reached cost {other.cost:.4g} against "
+                f"{res.cost:.4g} ({other.within(Half.TRAINING)}/{len(other.half(Half.TRAINING))} "
+                f"training, {other.within(Half.HELD_OUT)}/{len(other.half(Half.HELD_OUT))} held "
+                "out within 20 %); not shipped as a preset."
+            )
         for r in res.rows:
             rows.append(
                 (
