@@ -302,7 +302,10 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
             why = r.why.value
             if r.why is Why.UNSEEN and r.unseen is not None:
                 why += f" (by {', '.join(r.unseen.parameters)} alone: {_fmt(r.unseen.bound)})"
-            broken = ", ".join(f"{k} {_pct(x)}" for k, x in r.broken.items()) or "—"
+            broken = (
+                ", ".join(f"{k} {'n.d.' if x is None else _pct(x)}" for k, x in r.broken.items())
+                or "—"
+            )
             rows.append(
                 (
                     variant,
