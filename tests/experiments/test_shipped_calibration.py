@@ -103,6 +103,14 @@ def test_the_independent_start_check_is_reported_beside_the_fit() -> None:
     cal = next(s for s in calibration_report(None).sections if s.title.startswith("Joint"))
     for v in checks:
         other = load_calibration(shipped(f"calibration.{v.value}.check.json"))
-        assert other.variant is v and other.settings["start"] is None  # a start of its own
+        cal_v = load_calibration(shipped(f"calibration.{v.value}.json"))
+        assert other.variant is v
         assert other.settings["training"] == list(ids_of(Half.TRAINING, v))
+        # a start of its own: another seed or another point in the first population
+        assert (other.settings["seed"], other.settings["start"]) != (
+            cal_v.settings["seed"],
+            cal_v.settings["start"],
+        )
+        # the preset is the better of the two fits
+        assert cal_v.cost <= other.cost
         assert any(p.startswith(f"{v.value}, convergence check") for p in cal.paragraphs)
