@@ -298,13 +298,21 @@ class Supervisor:
         The state to start from (default :func:`initial_state`); updated in place.
     """
 
-    __slots__ = ("limits", "state")
+    __slots__ = ("_limits", "_stale_s", "_stall_s", "state")
 
     def __init__(self, limits: SafetyLimits, state: SupervisorState | None = None) -> None:
         if not isinstance(limits, SafetyLimits):
             raise TypeError(f"limits of type {type(limits).__name__}")
-        self.limits = limits
+        self._limits = limits
+        # The time limits with their slack, once (SafetyLimits.is_stale / is_stall per cycle).
+        self._stale_s = limits.max_stale_s + TIME_SLACK_S
+        self._stall_s = limits.max_stall_s + TIME_SLACK_S
         self.state = state if state is not None else initial_state()
+
+    @property
+    def limits(self) -> SafetyLimits:
+        """The limits enforced (fixed for the supervisor's life)."""
+        return self._limits
 
     # ------------------------------------------------------------------ the three calls
 
@@ -328,19 +336,22 @@ class Supervisor:
         if s.latched:
             self._remember_sent(0.0)
             return Decision(Verdict.SAFE_STOP, s.latched, _IDLE, fault_code=s.fault_code)
-        if not _finite(motor_velocity_rad_s):
+        tv = type(motor_velocity_rad_s)
+        if not ((tv is float or tv is int) and _isfinite(motor_velocity_rad_s)):
             return self._latch(
                 [Reason.SETPOINT_NOT_FINITE],
                 time_s,
                 detail=f"motor-velocity command {motor_velocity_rad_s!r} rejected",
             )
-        vmax = self.limits.max_motor_velocity_rad_s
+        vmax = self._limits.max_motor_velocity_rad_s
         v = float(motor_velocity_rad_s)
         if v > vmax:
             v = vmax
         elif v < -vmax:
             v = -vmax
-        self._remember_sent(v)
+        s.prev_velocity2_rad_s = s.prev_velocity_rad_s  # remembered for the motor rules
+        s.prev_velocity_rad_s = v
+        s.sent_count += 1
         if v != motor_velocity_rad_s:
             return Decision(
                 Verdict.CLAMP, (Reason.VELOCITY_LIMIT,), Command(CommandKind.MOTOR_VELOCITY, v)
@@ -417,7 +428,7 @@ class Supervisor:
 
     def _check(self, fb: SafetyFeedback, cmd: Command) -> Decision:
         s = self.state
-        lim = self.limits
+        lim = self._limits
         dt = fb.period_s if s.last_time_s is None else fb.time_s - s.last_time_s
         if s.latched:
             # Keep watching (so the log shows what the sensors do) but send nothing.
@@ -434,7 +445,7 @@ class Supervisor:
         if found is None and kind is not CommandKind.IDLE:
             if type(kind) is not CommandKind:
                 found = ([Reason.COMMAND_NOT_UNDERSTOOD], [f"command {cmd!r}"], 0)
-            elif not _finite(cmd.value):
+            elif not (((tc := type(cmd.value)) is float or tc is int) and _isfinite(cmd.value)):
                 found = (
                     [Reason.SETPOINT_NOT_FINITE],
                     [f"{kind.value} set-point {cmd.value!r} rejected"],
@@ -517,7 +528,7 @@ class Supervisor:
         """Every stop rule; updates the memory. ``None`` when no rule trips, else
         (reasons, details, EMCY code)."""
         s = self.state
-        lim = self.limits
+        lim = self._limits
         reasons: list[Reason] = []
         details: list[str] = []
         code = 0
@@ -537,7 +548,7 @@ class Supervisor:
         if fb.watchdog_tripped:
             reasons.append(Reason.LOOP_STALL)
             details.append("host watchdog tripped")
-        elif lim.is_stall(gap):
+        elif gap > self._stall_s:  # lim.is_stall(gap)
             reasons.append(Reason.LOOP_STALL)
             details.append(
                 f"{missed} cycles missed in one stall: {gap * 1e3:.1f} ms since the previous "
@@ -589,17 +600,25 @@ class Supervisor:
         w1 = fb.motor_velocity_rad_s
         tau = fb.measured_torque_nm
         t_out_given = fb.output_sample_time_s
-        if not (
-            _finite(
-                fb.time_s,
-                fb.sample_time_s,
-                period,
-                fb.motor_angle_rad,
-                fb.knee_angle_rad,
-                fb.deflection_rad,
-                fb.current_a,
+        # All ten given and finite numbers (the common case) in one pass in C; else the
+        # required seven finite numbers and the optional three None or finite.
+        values = (
+            t,
+            fb.sample_time_s,
+            period,
+            fb.motor_angle_rad,
+            fb.knee_angle_rad,
+            fb.deflection_rad,
+            fb.current_a,
+            w1,
+            t_out_given,
+            tau,
+        )
+        if (
+            not (
+                _NUMBER_TYPES.issuperset(map(type, values)) and all(map(_isfinite, values))  # type: ignore[arg-type]
             )
-            and _finite_or_none(w1, t_out_given, tau)
+            and not (_finite(*values[:7]) and _finite_or_none(*values[7:]))
         ):
             reasons.append(Reason.SENSOR_NOT_FINITE)
             details.append("non-finite sensor value")
@@ -622,7 +641,8 @@ class Supervisor:
         if fresh_out or not _finite(s.output_fresh_time_s):
             s.output_fresh_time_s = t
         age, age_out = t - s.fresh_time_s, t - s.output_fresh_time_s
-        if lim.is_stale(age) or lim.is_stale(age_out):
+        stale_s = self._stale_s
+        if age > stale_s or age_out > stale_s:  # lim.is_stale(age) or lim.is_stale(age_out)
             reasons.append(Reason.FEEDBACK_STALE)
             which = "feedback" if age >= age_out else "output-encoder samples"
             n = stale if age >= age_out else stale_out
@@ -659,7 +679,7 @@ class Supervisor:
     ) -> None:
         """Spike, consistency, frozen and following rules of the motor on a fresh sample."""
         s = self.state
-        lim = self.limits
+        lim = self._limits
         ts, tm = fb.sample_time_s, fb.motor_angle_rad
         w1 = fb.motor_velocity_rad_s
         w0 = s.prev_motor_velocity_rad_s
@@ -717,7 +737,7 @@ class Supervisor:
         motor is on its way there (its velocity changed towards that range since the previous
         sample)."""
         s = self.state
-        lim = self.limits
+        lim = self._limits
         g = lim.velocity_command_gain
         c1 = s.prev_velocity_rad_s * g
         c2 = s.prev_velocity2_rad_s * g
@@ -759,7 +779,7 @@ class Supervisor:
         velocity by a sample). Counts only while referenced and enabled.
         """
         s = self.state
-        b = self.limits.drivetrain
+        b = self._limits.drivetrain
         if last is None or prev_motor_angle_rad is None or not fb.sample_time_s > last:
             s.ct_prev_speed_rad_s = None
             s.ct_prev_accel_rad_s2 = 0.0
@@ -805,7 +825,7 @@ class Supervisor:
     ) -> None:
         """Spike, speed and frozen rules of the output (knee) encoder on a fresh sample."""
         s = self.state
-        lim = self.limits
+        lim = self._limits
         th = fb.knee_angle_rad
         hist = s.knee_history
         if s.prev_knee_angle_rad is None or last_out is None:
