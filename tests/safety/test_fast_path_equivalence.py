@@ -30,13 +30,15 @@ _WARN = DriveFault(0x4210, "temperature", "warm", FaultSeverity.WARNING)
 
 
 def _same(a: object, b: object) -> bool:
-    """Equal, NaN equal to NaN, recursively through tuples (and the type the same)."""
+    """Equal and of the same type, floats bit for bit, recursively through tuples."""
     if type(a) is not type(b):
         return False
     if isinstance(a, tuple):
         return len(a) == len(b) and all(map(_same, a, b))  # type: ignore[arg-type]
-    if isinstance(a, float) and a != a:
-        return b != b
+    if isinstance(a, float):  # bit for bit: NaN equals NaN, -0.0 differs from 0.0
+        if a != a:
+            return b != b  # type: ignore[comparison-overlap]
+        return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)  # type: ignore[arg-type]
     return a == b
 
 

@@ -298,7 +298,7 @@ class Supervisor:
         The state to start from (default :func:`initial_state`); updated in place.
     """
 
-    __slots__ = ("_limits", "_stale_s", "_stall_s", "state")
+    __slots__ = ("_knee_keep_s", "_knee_window_s", "_limits", "_stale_s", "_stall_s", "state")
 
     def __init__(self, limits: SafetyLimits, state: SupervisorState | None = None) -> None:
         if not isinstance(limits, SafetyLimits):
@@ -307,6 +307,8 @@ class Supervisor:
         # The time limits with their slack, once (SafetyLimits.is_stale / is_stall per cycle).
         self._stale_s = limits.max_stale_s + TIME_SLACK_S
         self._stall_s = limits.max_stall_s + TIME_SLACK_S
+        self._knee_window_s = limits.knee_speed_window_s - TIME_SLACK_S
+        self._knee_keep_s = limits.knee_speed_window_s * 2
         self.state = state if state is not None else initial_state()
 
     @property
@@ -500,18 +502,23 @@ class Supervisor:
                 detail=f"torque request {tau:g} N m beyond any mode's "
                 f"(±{lim.max_plausible_torque_request_nm:g} N m)",
             )
+        # min(x, y) and max(x, y) written out as the builtins compute them (``y if y < x else
+        # x``, ``y if y > x else x``): the same values, signed zeros included, without the calls.
         if fb.referenced:
             if fb.knee_angle_rad > lim.soft_max_knee_rad:
-                hi = min(hi, 0.0)
+                hi = 0.0 if hi > 0.0 else hi  # min(hi, 0.0)
             if fb.knee_angle_rad < lim.soft_min_knee_rad:
-                lo = max(lo, 0.0)
-        mag = min(max(tau, -limit), limit)
-        step = lim.torque_slew_nm_per_s * max(dt, 0.0)
+                lo = 0.0 if lo < 0.0 else lo  # max(lo, 0.0)
+        mag = lo_lim if (lo_lim := -limit) > tau else tau
+        mag = limit if limit < mag else mag  # min(max(tau, -limit), limit)
+        step = lim.torque_slew_nm_per_s * (0.0 if dt < 0.0 else dt)  # ... * max(dt, 0.0)
         prev = s.prev_torque_nm
-        slewed = min(max(mag, prev - step), prev + step)
+        slewed = down if (down := prev - step) > mag else mag
+        slewed = up if (up := prev + step) < slewed else slewed  # min(max(mag, down), up)
         # The previous set-point lies within ±limit, so only the soft range can act here;
         # it wins over the slew limit (no torque pushing further out, at once).
-        bounded = min(max(slewed, lo), hi)
+        bounded = lo if lo > slewed else slewed
+        bounded = hi if hi < bounded else bounded  # min(max(slewed, lo), hi)
         s.prev_torque_nm = bounded
         if bounded == tau:
             return Decision(Verdict.OK, _OK, cmd, lo, hi)
@@ -693,10 +700,13 @@ class Supervisor:
             elif w0 is not None and w1 is not None:
                 # The travel over the sample lies between the velocities at its ends times its
                 # length, within a margin and the uncertainty of the sampling instants.
-                margin = lim.motor_velocity_consistency_rad_s * dt + lim.sample_jitter_s * max(
-                    abs(w0), abs(w1)
+                # (min and max of two numbers written out: the same values, no calls)
+                a0, a1 = abs(w0), abs(w1)
+                margin = lim.motor_velocity_consistency_rad_s * dt + lim.sample_jitter_s * (
+                    a1 if a1 > a0 else a0
                 )
-                if not min(w0, w1) * dt - margin <= dm <= max(w0, w1) * dt + margin:
+                w_lo, w_hi = (w1, w0) if w1 < w0 else (w0, w1)
+                if not w_lo * dt - margin <= dm <= w_hi * dt + margin:
                     reasons.append(Reason.MOTOR_ENCODER_SPIKE)
                     details.append(
                         f"motor angle changed {dm:+.3f} rad in {dt * 1e3:.1f} ms while the "
@@ -849,14 +859,14 @@ class Supervisor:
 
         # Knee speed: finite difference over a window of at least knee_speed_window_s (with
         # the time slack: two samples 10 ms apart in floating point are 10 ms apart).
-        window = lim.knee_speed_window_s
+        window = self._knee_window_s  # lim.knee_speed_window_s - TIME_SLACK_S
         ref = hist[0]
         for sample in reversed(hist):
-            if t_out - sample[0] >= window - TIME_SLACK_S:
+            if t_out - sample[0] >= window:
                 ref = sample
                 break
         hist.append((t_out, th))
-        keep = window * 2 + dt
+        keep = self._knee_keep_s + dt  # lim.knee_speed_window_s * 2 + dt
         while t_out - hist[0][0] > keep:
             hist.popleft()
         speed = abs(th - ref[1]) / (t_out - ref[0]) if t_out > ref[0] else 0.0
