@@ -323,7 +323,118 @@ class Supervisor:
         try:
             if type(feedback) is not SafetyFeedback:
                 raise TypeError(f"feedback of type {type(feedback).__name__}")
-            return self._check(feedback, command)
+            fb, cmd = feedback, command
+            s = self.state
+            lim = self._limits
+            dt = fb.period_s if s.last_time_s is None else fb.time_s - s.last_time_s
+            if s.latched:
+                # Keep watching (so the log shows what the sensors do) but send nothing.
+                self._monitor(fb)
+                s.last_time_s = fb.time_s
+                s.prev_velocity_rad_s = 0.0
+                return Decision(
+                    Verdict.SAFE_STOP,
+                    s.latched,
+                    _IDLE,
+                    fault_code=s.fault_code,
+                    detail=s.latch_detail,
+                )
+
+            found = self._monitor(fb)
+            s.last_time_s = fb.time_s
+            kind = cmd.kind if type(cmd) is Command else None
+            if found is None and kind is not CommandKind.IDLE:
+                if type(kind) is not CommandKind:
+                    found = ([Reason.COMMAND_NOT_UNDERSTOOD], [f"command {cmd!r}"], 0)
+                elif not (((tc := type(cmd.value)) is float or tc is int) and _isfinite(cmd.value)):
+                    found = (
+                        [Reason.SETPOINT_NOT_FINITE],
+                        [f"{kind.value} set-point {cmd.value!r} rejected"],
+                        0,
+                    )
+                elif fb.drive_state is not _ENABLED:
+                    found = (
+                        [Reason.DRIVE_STATE],
+                        [f"drive is {fb.drive_state.value}, not enabled"],
+                        0,
+                    )
+            elif found is not None:
+                reasons, details, code = found
+                if type(kind) is not CommandKind:
+                    reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
+                    details.append(f"command {cmd!r}")
+                elif kind is not CommandKind.IDLE and not _finite(cmd.value):
+                    reasons.append(Reason.SETPOINT_NOT_FINITE)
+                    details.append(f"{kind.value} set-point {cmd.value!r} rejected")
+                elif (
+                    kind is not CommandKind.IDLE
+                    and fb.drive_state is not _ENABLED
+                    and Reason.DRIVE_FAULT not in reasons
+                ):
+                    reasons.append(Reason.DRIVE_STATE)
+                    details.append(f"drive is {fb.drive_state.value}, not enabled")
+            if found is not None:
+                reasons, details, code = found
+                return self._latch(reasons, fb.time_s, code=code, detail="; ".join(details))
+
+            limit = lim.torque_limit_nm
+            lo, hi = -limit, limit
+            if kind is CommandKind.IDLE:
+                s.prev_torque_nm = 0.0
+                return Decision(Verdict.OK, _OK, _IDLE, lo, hi)
+
+            if kind is CommandKind.MOTOR_VELOCITY:
+                vmax = lim.max_direct_motor_velocity_rad_s
+                v = min(max(cmd.value, -vmax), vmax)
+                s.prev_torque_nm = 0.0
+                if v != cmd.value:
+                    return Decision(
+                        Verdict.CLAMP,
+                        (Reason.VELOCITY_LIMIT,),
+                        Command(CommandKind.MOTOR_VELOCITY, v),
+                        lo,
+                        hi,
+                    )
+                return Decision(Verdict.OK, _OK, cmd, lo, hi)
+
+            tau = cmd.value
+            if abs(tau) > lim.max_plausible_torque_request_nm:
+                return self._latch(
+                    [Reason.SETPOINT_IMPLAUSIBLE],
+                    fb.time_s,
+                    detail=f"torque request {tau:g} N m beyond any mode's "
+                    f"(±{lim.max_plausible_torque_request_nm:g} N m)",
+                )
+            # min(x, y) and max(x, y) written out as the builtins compute them (``y if y < x else
+            # x``, ``y if y > x else x``): the same values, signed zeros included, without the calls.
+            if fb.referenced:
+                if fb.knee_angle_rad > lim.soft_max_knee_rad:
+                    hi = 0.0 if hi > 0.0 else hi  # min(hi, 0.0)
+                if fb.knee_angle_rad < lim.soft_min_knee_rad:
+                    lo = 0.0 if lo < 0.0 else lo  # max(lo, 0.0)
+            mag = lo_lim if (lo_lim := -limit) > tau else tau
+            mag = limit if limit < mag else mag  # min(max(tau, -limit), limit)
+            step = lim.torque_slew_nm_per_s * (0.0 if dt < 0.0 else dt)  # ... * max(dt, 0.0)
+            prev = s.prev_torque_nm
+            slewed = down if (down := prev - step) > mag else mag
+            slewed = up if (up := prev + step) < slewed else slewed  # min(max(mag, down), up)
+            # The previous set-point lies within ±limit, so only the soft range can act here;
+            # it wins over the slew limit (no torque pushing further out, at once).
+            bounded = lo if lo > slewed else slewed
+            bounded = hi if hi < bounded else bounded  # min(max(slewed, lo), hi)
+            s.prev_torque_nm = bounded
+            if bounded == tau:
+                return Decision(Verdict.OK, _OK, cmd, lo, hi)
+            clamps: list[Reason] = []
+            if mag != tau:
+                clamps.append(Reason.TORQUE_LIMIT)
+            if slewed != mag:
+                clamps.append(Reason.SLEW_LIMIT)
+            if bounded != slewed:
+                clamps.append(Reason.SOFT_RANGE)
+            return Decision(
+                Verdict.CLAMP, tuple(clamps), Command(CommandKind.TORQUE, bounded), lo, hi
+            )
         except Exception as exc:  # fail closed: whatever went wrong, stop
             t = getattr(feedback, "time_s", math.nan)
             return self._latch(
@@ -427,109 +538,6 @@ class Supervisor:
             fault_code=code,
             detail=detail,
         )
-
-    def _check(self, fb: SafetyFeedback, cmd: Command) -> Decision:
-        s = self.state
-        lim = self._limits
-        dt = fb.period_s if s.last_time_s is None else fb.time_s - s.last_time_s
-        if s.latched:
-            # Keep watching (so the log shows what the sensors do) but send nothing.
-            self._monitor(fb)
-            s.last_time_s = fb.time_s
-            s.prev_velocity_rad_s = 0.0
-            return Decision(
-                Verdict.SAFE_STOP, s.latched, _IDLE, fault_code=s.fault_code, detail=s.latch_detail
-            )
-
-        found = self._monitor(fb)
-        s.last_time_s = fb.time_s
-        kind = cmd.kind if type(cmd) is Command else None
-        if found is None and kind is not CommandKind.IDLE:
-            if type(kind) is not CommandKind:
-                found = ([Reason.COMMAND_NOT_UNDERSTOOD], [f"command {cmd!r}"], 0)
-            elif not (((tc := type(cmd.value)) is float or tc is int) and _isfinite(cmd.value)):
-                found = (
-                    [Reason.SETPOINT_NOT_FINITE],
-                    [f"{kind.value} set-point {cmd.value!r} rejected"],
-                    0,
-                )
-            elif fb.drive_state is not _ENABLED:
-                found = ([Reason.DRIVE_STATE], [f"drive is {fb.drive_state.value}, not enabled"], 0)
-        elif found is not None:
-            reasons, details, code = found
-            if type(kind) is not CommandKind:
-                reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
-                details.append(f"command {cmd!r}")
-            elif kind is not CommandKind.IDLE and not _finite(cmd.value):
-                reasons.append(Reason.SETPOINT_NOT_FINITE)
-                details.append(f"{kind.value} set-point {cmd.value!r} rejected")
-            elif (
-                kind is not CommandKind.IDLE
-                and fb.drive_state is not _ENABLED
-                and Reason.DRIVE_FAULT not in reasons
-            ):
-                reasons.append(Reason.DRIVE_STATE)
-                details.append(f"drive is {fb.drive_state.value}, not enabled")
-        if found is not None:
-            reasons, details, code = found
-            return self._latch(reasons, fb.time_s, code=code, detail="; ".join(details))
-
-        limit = lim.torque_limit_nm
-        lo, hi = -limit, limit
-        if kind is CommandKind.IDLE:
-            s.prev_torque_nm = 0.0
-            return Decision(Verdict.OK, _OK, _IDLE, lo, hi)
-
-        if kind is CommandKind.MOTOR_VELOCITY:
-            vmax = lim.max_direct_motor_velocity_rad_s
-            v = min(max(cmd.value, -vmax), vmax)
-            s.prev_torque_nm = 0.0
-            if v != cmd.value:
-                return Decision(
-                    Verdict.CLAMP,
-                    (Reason.VELOCITY_LIMIT,),
-                    Command(CommandKind.MOTOR_VELOCITY, v),
-                    lo,
-                    hi,
-                )
-            return Decision(Verdict.OK, _OK, cmd, lo, hi)
-
-        tau = cmd.value
-        if abs(tau) > lim.max_plausible_torque_request_nm:
-            return self._latch(
-                [Reason.SETPOINT_IMPLAUSIBLE],
-                fb.time_s,
-                detail=f"torque request {tau:g} N m beyond any mode's "
-                f"(±{lim.max_plausible_torque_request_nm:g} N m)",
-            )
-        # min(x, y) and max(x, y) written out as the builtins compute them (``y if y < x else
-        # x``, ``y if y > x else x``): the same values, signed zeros included, without the calls.
-        if fb.referenced:
-            if fb.knee_angle_rad > lim.soft_max_knee_rad:
-                hi = 0.0 if hi > 0.0 else hi  # min(hi, 0.0)
-            if fb.knee_angle_rad < lim.soft_min_knee_rad:
-                lo = 0.0 if lo < 0.0 else lo  # max(lo, 0.0)
-        mag = lo_lim if (lo_lim := -limit) > tau else tau
-        mag = limit if limit < mag else mag  # min(max(tau, -limit), limit)
-        step = lim.torque_slew_nm_per_s * (0.0 if dt < 0.0 else dt)  # ... * max(dt, 0.0)
-        prev = s.prev_torque_nm
-        slewed = down if (down := prev - step) > mag else mag
-        slewed = up if (up := prev + step) < slewed else slewed  # min(max(mag, down), up)
-        # The previous set-point lies within ±limit, so only the soft range can act here;
-        # it wins over the slew limit (no torque pushing further out, at once).
-        bounded = lo if lo > slewed else slewed
-        bounded = hi if hi < bounded else bounded  # min(max(slewed, lo), hi)
-        s.prev_torque_nm = bounded
-        if bounded == tau:
-            return Decision(Verdict.OK, _OK, cmd, lo, hi)
-        clamps: list[Reason] = []
-        if mag != tau:
-            clamps.append(Reason.TORQUE_LIMIT)
-        if slewed != mag:
-            clamps.append(Reason.SLEW_LIMIT)
-        if bounded != slewed:
-            clamps.append(Reason.SOFT_RANGE)
-        return Decision(Verdict.CLAMP, tuple(clamps), Command(CommandKind.TORQUE, bounded), lo, hi)
 
     def _monitor(self, fb: SafetyFeedback) -> tuple[list[Reason], list[str], int] | None:
         """Every stop rule; updates the memory. ``None`` when no rule trips, else
@@ -730,7 +738,34 @@ class Supervisor:
                     f"motor encoder still for {mf} samples at {s.prev_velocity_rad_s:+.1f} rad/s"
                 )
         if w1 is not None and fb.drive_state is _ENABLED and s.sent_count >= 2:
-            self._following_rule(w1, w0, reasons, details)
+            # The drive follows the command: the measured velocity lies near the range of the
+            # last two commands sent (a sample reflects the set-point of one or the other), or
+            # the motor is on its way there (its velocity changed towards that range since the
+            # previous sample).
+            g = lim.velocity_command_gain
+            c1 = s.prev_velocity_rad_s * g
+            c2 = s.prev_velocity2_rad_s * g
+            lo, hi = (c1, c2) if c1 <= c2 else (c2, c1)
+            if w1 > hi:
+                err = w1 - hi
+                away = w0 is None or w1 >= w0
+            elif w1 < lo:
+                err = lo - w1
+                away = w0 is None or w1 <= w0
+            else:
+                err = 0.0
+                away = False
+            s.follow_error_rad_s = err
+            if away and err > lim.following_margin_rad_s:
+                s.follow_cycles += 1
+            else:
+                s.follow_cycles = 0
+            if s.follow_cycles >= lim.following_cycles:
+                reasons.append(Reason.DRIVE_NOT_FOLLOWING)
+                details.append(
+                    f"motor at {w1:+.1f} rad/s, {err:.1f} rad/s off the commanded "
+                    f"{lo:+.1f} … {hi:+.1f} rad/s for {s.follow_cycles} samples"
+                )
         else:
             s.follow_cycles = 0
             s.follow_error_rad_s = None
@@ -738,40 +773,6 @@ class Supervisor:
         s.prev_motor_angle_rad = tm
         s.prev_motor_velocity_rad_s = w1
         s.motor_frozen_cycles = mf
-
-    def _following_rule(
-        self, w1: float, w0: float | None, reasons: list[Reason], details: list[str]
-    ) -> None:
-        """The drive follows the command: the measured velocity lies near the range of the
-        last two commands sent (a sample reflects the set-point of one or the other), or the
-        motor is on its way there (its velocity changed towards that range since the previous
-        sample)."""
-        s = self.state
-        lim = self._limits
-        g = lim.velocity_command_gain
-        c1 = s.prev_velocity_rad_s * g
-        c2 = s.prev_velocity2_rad_s * g
-        lo, hi = (c1, c2) if c1 <= c2 else (c2, c1)
-        if w1 > hi:
-            err = w1 - hi
-            away = w0 is None or w1 >= w0
-        elif w1 < lo:
-            err = lo - w1
-            away = w0 is None or w1 <= w0
-        else:
-            err = 0.0
-            away = False
-        s.follow_error_rad_s = err
-        if away and err > lim.following_margin_rad_s:
-            s.follow_cycles += 1
-        else:
-            s.follow_cycles = 0
-        if s.follow_cycles >= lim.following_cycles:
-            reasons.append(Reason.DRIVE_NOT_FOLLOWING)
-            details.append(
-                f"motor at {w1:+.1f} rad/s, {err:.1f} rad/s off the commanded "
-                f"{lo:+.1f} … {hi:+.1f} rad/s for {s.follow_cycles} samples"
-            )
 
     def _current_torque_rule(
         self,
