@@ -298,13 +298,23 @@ class Supervisor:
         The state to start from (default :func:`initial_state`); updated in place.
     """
 
-    __slots__ = ("limits", "state")
+    __slots__ = ("_knee_keep_s", "_knee_window_s", "_limits", "_stale_s", "_stall_s", "state")
 
     def __init__(self, limits: SafetyLimits, state: SupervisorState | None = None) -> None:
         if not isinstance(limits, SafetyLimits):
             raise TypeError(f"limits of type {type(limits).__name__}")
-        self.limits = limits
+        self._limits = limits
+        # The time limits with their slack, once (SafetyLimits.is_stale / is_stall per cycle).
+        self._stale_s = limits.max_stale_s + TIME_SLACK_S
+        self._stall_s = limits.max_stall_s + TIME_SLACK_S
+        self._knee_window_s = limits.knee_speed_window_s - TIME_SLACK_S
+        self._knee_keep_s = limits.knee_speed_window_s * 2
         self.state = state if state is not None else initial_state()
+
+    @property
+    def limits(self) -> SafetyLimits:
+        """The limits enforced (fixed for the supervisor's life)."""
+        return self._limits
 
     # ------------------------------------------------------------------ the three calls
 
@@ -313,7 +323,118 @@ class Supervisor:
         try:
             if type(feedback) is not SafetyFeedback:
                 raise TypeError(f"feedback of type {type(feedback).__name__}")
-            return self._check(feedback, command)
+            fb, cmd = feedback, command
+            s = self.state
+            lim = self._limits
+            dt = fb.period_s if s.last_time_s is None else fb.time_s - s.last_time_s
+            if s.latched:
+                # Keep watching (so the log shows what the sensors do) but send nothing.
+                self._monitor(fb)
+                s.last_time_s = fb.time_s
+                s.prev_velocity_rad_s = 0.0
+                return Decision(
+                    Verdict.SAFE_STOP,
+                    s.latched,
+                    _IDLE,
+                    fault_code=s.fault_code,
+                    detail=s.latch_detail,
+                )
+
+            found = self._monitor(fb)
+            s.last_time_s = fb.time_s
+            kind = cmd.kind if type(cmd) is Command else None
+            if found is None and kind is not CommandKind.IDLE:
+                if type(kind) is not CommandKind:
+                    found = ([Reason.COMMAND_NOT_UNDERSTOOD], [f"command {cmd!r}"], 0)
+                elif not (((tc := type(cmd.value)) is float or tc is int) and _isfinite(cmd.value)):
+                    found = (
+                        [Reason.SETPOINT_NOT_FINITE],
+                        [f"{kind.value} set-point {cmd.value!r} rejected"],
+                        0,
+                    )
+                elif fb.drive_state is not _ENABLED:
+                    found = (
+                        [Reason.DRIVE_STATE],
+                        [f"drive is {fb.drive_state.value}, not enabled"],
+                        0,
+                    )
+            elif found is not None:
+                reasons, details, code = found
+                if type(kind) is not CommandKind:
+                    reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
+                    details.append(f"command {cmd!r}")
+                elif kind is not CommandKind.IDLE and not _finite(cmd.value):
+                    reasons.append(Reason.SETPOINT_NOT_FINITE)
+                    details.append(f"{kind.value} set-point {cmd.value!r} rejected")
+                elif (
+                    kind is not CommandKind.IDLE
+                    and fb.drive_state is not _ENABLED
+                    and Reason.DRIVE_FAULT not in reasons
+                ):
+                    reasons.append(Reason.DRIVE_STATE)
+                    details.append(f"drive is {fb.drive_state.value}, not enabled")
+            if found is not None:
+                reasons, details, code = found
+                return self._latch(reasons, fb.time_s, code=code, detail="; ".join(details))
+
+            limit = lim.torque_limit_nm
+            lo, hi = -limit, limit
+            if kind is CommandKind.IDLE:
+                s.prev_torque_nm = 0.0
+                return Decision(Verdict.OK, _OK, _IDLE, lo, hi)
+
+            if kind is CommandKind.MOTOR_VELOCITY:
+                vmax = lim.max_direct_motor_velocity_rad_s
+                v = min(max(cmd.value, -vmax), vmax)
+                s.prev_torque_nm = 0.0
+                if v != cmd.value:
+                    return Decision(
+                        Verdict.CLAMP,
+                        (Reason.VELOCITY_LIMIT,),
+                        Command(CommandKind.MOTOR_VELOCITY, v),
+                        lo,
+                        hi,
+                    )
+                return Decision(Verdict.OK, _OK, cmd, lo, hi)
+
+            tau = cmd.value
+            if abs(tau) > lim.max_plausible_torque_request_nm:
+                return self._latch(
+                    [Reason.SETPOINT_IMPLAUSIBLE],
+                    fb.time_s,
+                    detail=f"torque request {tau:g} N m beyond any mode's "
+                    f"(±{lim.max_plausible_torque_request_nm:g} N m)",
+                )
+            # min(x, y) and max(x, y) written out as the builtins compute them (``y if y < x else
+            # x``, ``y if y > x else x``): the same values, signed zeros included, without the calls.
+            if fb.referenced:
+                if fb.knee_angle_rad > lim.soft_max_knee_rad:
+                    hi = 0.0 if hi > 0.0 else hi  # min(hi, 0.0)
+                if fb.knee_angle_rad < lim.soft_min_knee_rad:
+                    lo = 0.0 if lo < 0.0 else lo  # max(lo, 0.0)
+            mag = lo_lim if (lo_lim := -limit) > tau else tau
+            mag = limit if limit < mag else mag  # min(max(tau, -limit), limit)
+            step = lim.torque_slew_nm_per_s * (0.0 if dt < 0.0 else dt)  # ... * max(dt, 0.0)
+            prev = s.prev_torque_nm
+            slewed = down if (down := prev - step) > mag else mag
+            slewed = up if (up := prev + step) < slewed else slewed  # min(max(mag, down), up)
+            # The previous set-point lies within ±limit, so only the soft range can act here;
+            # it wins over the slew limit (no torque pushing further out, at once).
+            bounded = lo if lo > slewed else slewed
+            bounded = hi if hi < bounded else bounded  # min(max(slewed, lo), hi)
+            s.prev_torque_nm = bounded
+            if bounded == tau:
+                return Decision(Verdict.OK, _OK, cmd, lo, hi)
+            clamps: list[Reason] = []
+            if mag != tau:
+                clamps.append(Reason.TORQUE_LIMIT)
+            if slewed != mag:
+                clamps.append(Reason.SLEW_LIMIT)
+            if bounded != slewed:
+                clamps.append(Reason.SOFT_RANGE)
+            return Decision(
+                Verdict.CLAMP, tuple(clamps), Command(CommandKind.TORQUE, bounded), lo, hi
+            )
         except Exception as exc:  # fail closed: whatever went wrong, stop
             t = getattr(feedback, "time_s", math.nan)
             return self._latch(
@@ -328,19 +449,22 @@ class Supervisor:
         if s.latched:
             self._remember_sent(0.0)
             return Decision(Verdict.SAFE_STOP, s.latched, _IDLE, fault_code=s.fault_code)
-        if not _finite(motor_velocity_rad_s):
+        tv = type(motor_velocity_rad_s)
+        if not ((tv is float or tv is int) and _isfinite(motor_velocity_rad_s)):
             return self._latch(
                 [Reason.SETPOINT_NOT_FINITE],
                 time_s,
                 detail=f"motor-velocity command {motor_velocity_rad_s!r} rejected",
             )
-        vmax = self.limits.max_motor_velocity_rad_s
+        vmax = self._limits.max_motor_velocity_rad_s
         v = float(motor_velocity_rad_s)
         if v > vmax:
             v = vmax
         elif v < -vmax:
             v = -vmax
-        self._remember_sent(v)
+        s.prev_velocity2_rad_s = s.prev_velocity_rad_s  # remembered for the motor rules
+        s.prev_velocity_rad_s = v
+        s.sent_count += 1
         if v != motor_velocity_rad_s:
             return Decision(
                 Verdict.CLAMP, (Reason.VELOCITY_LIMIT,), Command(CommandKind.MOTOR_VELOCITY, v)
@@ -415,109 +539,11 @@ class Supervisor:
             detail=detail,
         )
 
-    def _check(self, fb: SafetyFeedback, cmd: Command) -> Decision:
-        s = self.state
-        lim = self.limits
-        dt = fb.period_s if s.last_time_s is None else fb.time_s - s.last_time_s
-        if s.latched:
-            # Keep watching (so the log shows what the sensors do) but send nothing.
-            self._monitor(fb)
-            s.last_time_s = fb.time_s
-            s.prev_velocity_rad_s = 0.0
-            return Decision(
-                Verdict.SAFE_STOP, s.latched, _IDLE, fault_code=s.fault_code, detail=s.latch_detail
-            )
-
-        found = self._monitor(fb)
-        s.last_time_s = fb.time_s
-        kind = cmd.kind if type(cmd) is Command else None
-        if found is None and kind is not CommandKind.IDLE:
-            if type(kind) is not CommandKind:
-                found = ([Reason.COMMAND_NOT_UNDERSTOOD], [f"command {cmd!r}"], 0)
-            elif not _finite(cmd.value):
-                found = (
-                    [Reason.SETPOINT_NOT_FINITE],
-                    [f"{kind.value} set-point {cmd.value!r} rejected"],
-                    0,
-                )
-            elif fb.drive_state is not _ENABLED:
-                found = ([Reason.DRIVE_STATE], [f"drive is {fb.drive_state.value}, not enabled"], 0)
-        elif found is not None:
-            reasons, details, code = found
-            if type(kind) is not CommandKind:
-                reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
-                details.append(f"command {cmd!r}")
-            elif kind is not CommandKind.IDLE and not _finite(cmd.value):
-                reasons.append(Reason.SETPOINT_NOT_FINITE)
-                details.append(f"{kind.value} set-point {cmd.value!r} rejected")
-            elif (
-                kind is not CommandKind.IDLE
-                and fb.drive_state is not _ENABLED
-                and Reason.DRIVE_FAULT not in reasons
-            ):
-                reasons.append(Reason.DRIVE_STATE)
-                details.append(f"drive is {fb.drive_state.value}, not enabled")
-        if found is not None:
-            reasons, details, code = found
-            return self._latch(reasons, fb.time_s, code=code, detail="; ".join(details))
-
-        limit = lim.torque_limit_nm
-        lo, hi = -limit, limit
-        if kind is CommandKind.IDLE:
-            s.prev_torque_nm = 0.0
-            return Decision(Verdict.OK, _OK, _IDLE, lo, hi)
-
-        if kind is CommandKind.MOTOR_VELOCITY:
-            vmax = lim.max_direct_motor_velocity_rad_s
-            v = min(max(cmd.value, -vmax), vmax)
-            s.prev_torque_nm = 0.0
-            if v != cmd.value:
-                return Decision(
-                    Verdict.CLAMP,
-                    (Reason.VELOCITY_LIMIT,),
-                    Command(CommandKind.MOTOR_VELOCITY, v),
-                    lo,
-                    hi,
-                )
-            return Decision(Verdict.OK, _OK, cmd, lo, hi)
-
-        tau = cmd.value
-        if abs(tau) > lim.max_plausible_torque_request_nm:
-            return self._latch(
-                [Reason.SETPOINT_IMPLAUSIBLE],
-                fb.time_s,
-                detail=f"torque request {tau:g} N m beyond any mode's "
-                f"(±{lim.max_plausible_torque_request_nm:g} N m)",
-            )
-        if fb.referenced:
-            if fb.knee_angle_rad > lim.soft_max_knee_rad:
-                hi = min(hi, 0.0)
-            if fb.knee_angle_rad < lim.soft_min_knee_rad:
-                lo = max(lo, 0.0)
-        mag = min(max(tau, -limit), limit)
-        step = lim.torque_slew_nm_per_s * max(dt, 0.0)
-        prev = s.prev_torque_nm
-        slewed = min(max(mag, prev - step), prev + step)
-        # The previous set-point lies within ±limit, so only the soft range can act here;
-        # it wins over the slew limit (no torque pushing further out, at once).
-        bounded = min(max(slewed, lo), hi)
-        s.prev_torque_nm = bounded
-        if bounded == tau:
-            return Decision(Verdict.OK, _OK, cmd, lo, hi)
-        clamps: list[Reason] = []
-        if mag != tau:
-            clamps.append(Reason.TORQUE_LIMIT)
-        if slewed != mag:
-            clamps.append(Reason.SLEW_LIMIT)
-        if bounded != slewed:
-            clamps.append(Reason.SOFT_RANGE)
-        return Decision(Verdict.CLAMP, tuple(clamps), Command(CommandKind.TORQUE, bounded), lo, hi)
-
     def _monitor(self, fb: SafetyFeedback) -> tuple[list[Reason], list[str], int] | None:
         """Every stop rule; updates the memory. ``None`` when no rule trips, else
         (reasons, details, EMCY code)."""
         s = self.state
-        lim = self.limits
+        lim = self._limits
         reasons: list[Reason] = []
         details: list[str] = []
         code = 0
@@ -537,7 +563,7 @@ class Supervisor:
         if fb.watchdog_tripped:
             reasons.append(Reason.LOOP_STALL)
             details.append("host watchdog tripped")
-        elif lim.is_stall(gap):
+        elif gap > self._stall_s:  # lim.is_stall(gap)
             reasons.append(Reason.LOOP_STALL)
             details.append(
                 f"{missed} cycles missed in one stall: {gap * 1e3:.1f} ms since the previous "
@@ -589,17 +615,25 @@ class Supervisor:
         w1 = fb.motor_velocity_rad_s
         tau = fb.measured_torque_nm
         t_out_given = fb.output_sample_time_s
-        if not (
-            _finite(
-                fb.time_s,
-                fb.sample_time_s,
-                period,
-                fb.motor_angle_rad,
-                fb.knee_angle_rad,
-                fb.deflection_rad,
-                fb.current_a,
+        # All ten given and finite numbers (the common case) in one pass in C; else the
+        # required seven finite numbers and the optional three None or finite.
+        values = (
+            t,
+            fb.sample_time_s,
+            period,
+            fb.motor_angle_rad,
+            fb.knee_angle_rad,
+            fb.deflection_rad,
+            fb.current_a,
+            w1,
+            t_out_given,
+            tau,
+        )
+        if (
+            not (
+                _NUMBER_TYPES.issuperset(map(type, values)) and all(map(_isfinite, values))  # type: ignore[arg-type]
             )
-            and _finite_or_none(w1, t_out_given, tau)
+            and not (_finite(*values[:7]) and _finite_or_none(*values[7:]))
         ):
             reasons.append(Reason.SENSOR_NOT_FINITE)
             details.append("non-finite sensor value")
@@ -622,7 +656,8 @@ class Supervisor:
         if fresh_out or not _finite(s.output_fresh_time_s):
             s.output_fresh_time_s = t
         age, age_out = t - s.fresh_time_s, t - s.output_fresh_time_s
-        if lim.is_stale(age) or lim.is_stale(age_out):
+        stale_s = self._stale_s
+        if age > stale_s or age_out > stale_s:  # lim.is_stale(age) or lim.is_stale(age_out)
             reasons.append(Reason.FEEDBACK_STALE)
             which = "feedback" if age >= age_out else "output-encoder samples"
             n = stale if age >= age_out else stale_out
@@ -659,7 +694,7 @@ class Supervisor:
     ) -> None:
         """Spike, consistency, frozen and following rules of the motor on a fresh sample."""
         s = self.state
-        lim = self.limits
+        lim = self._limits
         ts, tm = fb.sample_time_s, fb.motor_angle_rad
         w1 = fb.motor_velocity_rad_s
         w0 = s.prev_motor_velocity_rad_s
@@ -673,10 +708,13 @@ class Supervisor:
             elif w0 is not None and w1 is not None:
                 # The travel over the sample lies between the velocities at its ends times its
                 # length, within a margin and the uncertainty of the sampling instants.
-                margin = lim.motor_velocity_consistency_rad_s * dt + lim.sample_jitter_s * max(
-                    abs(w0), abs(w1)
+                # (min and max of two numbers written out: the same values, no calls)
+                a0, a1 = abs(w0), abs(w1)
+                margin = lim.motor_velocity_consistency_rad_s * dt + lim.sample_jitter_s * (
+                    a1 if a1 > a0 else a0
                 )
-                if not min(w0, w1) * dt - margin <= dm <= max(w0, w1) * dt + margin:
+                w_lo, w_hi = (w1, w0) if w1 < w0 else (w0, w1)
+                if not w_lo * dt - margin <= dm <= w_hi * dt + margin:
                     reasons.append(Reason.MOTOR_ENCODER_SPIKE)
                     details.append(
                         f"motor angle changed {dm:+.3f} rad in {dt * 1e3:.1f} ms while the "
@@ -700,7 +738,34 @@ class Supervisor:
                     f"motor encoder still for {mf} samples at {s.prev_velocity_rad_s:+.1f} rad/s"
                 )
         if w1 is not None and fb.drive_state is _ENABLED and s.sent_count >= 2:
-            self._following_rule(w1, w0, reasons, details)
+            # The drive follows the command: the measured velocity lies near the range of the
+            # last two commands sent (a sample reflects the set-point of one or the other), or
+            # the motor is on its way there (its velocity changed towards that range since the
+            # previous sample).
+            g = lim.velocity_command_gain
+            c1 = s.prev_velocity_rad_s * g
+            c2 = s.prev_velocity2_rad_s * g
+            lo, hi = (c1, c2) if c1 <= c2 else (c2, c1)
+            if w1 > hi:
+                err = w1 - hi
+                away = w0 is None or w1 >= w0
+            elif w1 < lo:
+                err = lo - w1
+                away = w0 is None or w1 <= w0
+            else:
+                err = 0.0
+                away = False
+            s.follow_error_rad_s = err
+            if away and err > lim.following_margin_rad_s:
+                s.follow_cycles += 1
+            else:
+                s.follow_cycles = 0
+            if s.follow_cycles >= lim.following_cycles:
+                reasons.append(Reason.DRIVE_NOT_FOLLOWING)
+                details.append(
+                    f"motor at {w1:+.1f} rad/s, {err:.1f} rad/s off the commanded "
+                    f"{lo:+.1f} … {hi:+.1f} rad/s for {s.follow_cycles} samples"
+                )
         else:
             s.follow_cycles = 0
             s.follow_error_rad_s = None
@@ -708,40 +773,6 @@ class Supervisor:
         s.prev_motor_angle_rad = tm
         s.prev_motor_velocity_rad_s = w1
         s.motor_frozen_cycles = mf
-
-    def _following_rule(
-        self, w1: float, w0: float | None, reasons: list[Reason], details: list[str]
-    ) -> None:
-        """The drive follows the command: the measured velocity lies near the range of the
-        last two commands sent (a sample reflects the set-point of one or the other), or the
-        motor is on its way there (its velocity changed towards that range since the previous
-        sample)."""
-        s = self.state
-        lim = self.limits
-        g = lim.velocity_command_gain
-        c1 = s.prev_velocity_rad_s * g
-        c2 = s.prev_velocity2_rad_s * g
-        lo, hi = (c1, c2) if c1 <= c2 else (c2, c1)
-        if w1 > hi:
-            err = w1 - hi
-            away = w0 is None or w1 >= w0
-        elif w1 < lo:
-            err = lo - w1
-            away = w0 is None or w1 <= w0
-        else:
-            err = 0.0
-            away = False
-        s.follow_error_rad_s = err
-        if away and err > lim.following_margin_rad_s:
-            s.follow_cycles += 1
-        else:
-            s.follow_cycles = 0
-        if s.follow_cycles >= lim.following_cycles:
-            reasons.append(Reason.DRIVE_NOT_FOLLOWING)
-            details.append(
-                f"motor at {w1:+.1f} rad/s, {err:.1f} rad/s off the commanded "
-                f"{lo:+.1f} … {hi:+.1f} rad/s for {s.follow_cycles} samples"
-            )
 
     def _current_torque_rule(
         self,
@@ -759,7 +790,7 @@ class Supervisor:
         velocity by a sample). Counts only while referenced and enabled.
         """
         s = self.state
-        b = self.limits.drivetrain
+        b = self._limits.drivetrain
         if last is None or prev_motor_angle_rad is None or not fb.sample_time_s > last:
             s.ct_prev_speed_rad_s = None
             s.ct_prev_accel_rad_s2 = 0.0
@@ -805,7 +836,7 @@ class Supervisor:
     ) -> None:
         """Spike, speed and frozen rules of the output (knee) encoder on a fresh sample."""
         s = self.state
-        lim = self.limits
+        lim = self._limits
         th = fb.knee_angle_rad
         hist = s.knee_history
         if s.prev_knee_angle_rad is None or last_out is None:
@@ -829,14 +860,14 @@ class Supervisor:
 
         # Knee speed: finite difference over a window of at least knee_speed_window_s (with
         # the time slack: two samples 10 ms apart in floating point are 10 ms apart).
-        window = lim.knee_speed_window_s
+        window = self._knee_window_s  # lim.knee_speed_window_s - TIME_SLACK_S
         ref = hist[0]
         for sample in reversed(hist):
-            if t_out - sample[0] >= window - TIME_SLACK_S:
+            if t_out - sample[0] >= window:
                 ref = sample
                 break
         hist.append((t_out, th))
-        keep = window * 2 + dt
+        keep = self._knee_keep_s + dt  # lim.knee_speed_window_s * 2 + dt
         while t_out - hist[0][0] > keep:
             hist.popleft()
         speed = abs(th - ref[1]) / (t_out - ref[0]) if t_out > ref[0] else 0.0
