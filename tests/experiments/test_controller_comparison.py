@@ -102,6 +102,19 @@ def test_compare_json_lists_every_controller_with_bandwidths_and_z_width(tmp_pat
         assert imp["bandwidth_hz"] >= (pub["bandwidth_at_amplitude_hz"]["5"] or 0.0)
     assert (tmp_path / "index.html").read_text().count("<figure") >= 4
     assert json.loads((tmp_path / "comparison.json").read_text()) == data
+    # the file reads back (reproduce's report shows it) and writes out the same JSON
+    from kneesea.app.report_comparison import comparison_report
+    from kneesea.experiments.controller_comparison import Comparison
+    from kneesea.model.files import dumps_json
+
+    assert json.loads(dumps_json(Comparison.from_dict(data).to_dict())) == data
+    out = tmp_path / "reproduce"
+    (out / "comparison").mkdir(parents=True)
+    (out / "comparison" / "comparison.json").write_text(r.output)
+    rep = comparison_report(out)
+    assert [s.title for s in rep.sections] == ["Torque controllers compared"]
+    assert str(out / "comparison" / "comparison.json") in rep.sections[0].paragraphs[-1]
+    assert len(rep.sections[0].table) == 1 + len(entries) and len(rep.figures) >= 4
 
 
 def _entry(kind, bw5, z_sim, spring=3):  # type: ignore[no-untyped-def]
@@ -153,3 +166,20 @@ def test_improvements_are_better_on_one_and_not_worse_on_the_other():
         ControllerKind.CASCADE: ("Z-width",),
     }
     assert c.to_dict()["improvements"][0]["published_bandwidth_hz"] == 8.0
+    from kneesea.model.files import dumps_json
+
+    assert Comparison.from_dict(json.loads(dumps_json(c.to_dict()))) == c
+
+
+def test_reproduces_report_shows_the_shipped_comparison():
+    """The comparison shipped in kneesea/experiments/data is read back whole and becomes a
+    section (one row per controller, spring and rate) and a figure per quantity."""
+    from kneesea.app.report_comparison import comparison_report
+
+    rep = comparison_report(None)
+    (sec,) = rep.sections
+    rows = sec.table[1:]
+    assert {r[0].split()[0] for r in rows} == {k.value for k in ControllerKind}
+    assert len(rows) == len(ControllerKind) * 3 * 2  # springs 1-3, 200 Hz and 1 kHz
+    assert "made by `kneesea compare --out DIR` at commit" in sec.paragraphs[-1]
+    assert {f.key for f in rep.figures} >= {"cmp-bandwidth", "cmp-zwidth", "cmp-damping"}

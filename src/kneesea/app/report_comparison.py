@@ -3,13 +3,19 @@
 :func:`comparison_section` and :func:`comparison_figures` turn a
 :class:`~kneesea.experiments.controller_comparison.Comparison` into the report's
 :class:`~kneesea.app.report.ReportSection` and :class:`~kneesea.app.report.ReportFigure` s;
-``kneesea compare --out DIR`` writes them as ``DIR/index.html``.
+``kneesea compare --out DIR`` writes them as ``DIR/index.html``, and
+:func:`comparison_report` puts the shipped comparison (or one in the output directory) into
+``kneesea reproduce``'s report — reproduce does not rerun it (it takes longer than the whole
+reproduction); the section says which run it shows.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from kneesea.app.report import ReportFigure, ReportSection
@@ -19,7 +25,50 @@ if TYPE_CHECKING:
 
     from kneesea.experiments.controller_comparison import ComparedController, Comparison
 
-__all__ = ["comparison_figures", "comparison_section"]
+__all__ = ["ComparisonReport", "comparison_figures", "comparison_report", "comparison_section"]
+
+SHIPPED_NAME = "comparison.json"
+"""The comparison shipped in ``kneesea/experiments/data`` (made by ``kneesea compare --out``)."""
+
+
+@dataclass(frozen=True)
+class ComparisonReport:
+    """The comparison's part of reproduce's report (empty when there is no comparison)."""
+
+    sections: tuple[ReportSection, ...]
+    figures: tuple[ReportFigure, ...]
+
+
+def comparison_report(out_dir: Path | None = None) -> ComparisonReport:
+    """The section and figures of ``out_dir/comparison/comparison.json`` if there is one,
+    else of the comparison shipped with kneesea; nothing if neither exists."""
+    from kneesea.app.report_calibration import shipped
+    from kneesea.experiments.controller_comparison import Comparison
+    from kneesea.model.files import read_text
+
+    local = None if out_dir is None else out_dir / "comparison" / SHIPPED_NAME
+    if local is not None and local.is_file():
+        path, where = local, f"{local} (this output directory)"
+    else:
+        path, where = shipped(SHIPPED_NAME), f"the run shipped with kneesea ({SHIPPED_NAME})"
+        if not path.is_file():
+            return ComparisonReport((), ())
+    data = json.loads(read_text(path, what="controller comparison (JSON)"))
+    c = Comparison.from_dict(data)
+    made = data.get("made_by", {})
+    at = f" at commit {made['commit']} ({made.get('date', '')})" if "commit" in made else ""
+    sec = comparison_section(c)
+    sec = ReportSection(
+        sec.title,
+        (
+            *sec.paragraphs,
+            f"Shown: {where}, made by `kneesea compare --out DIR`{at}; not rerun by reproduce "
+            "(`kneesea compare` recomputes it).",
+        ),
+        sec.items,
+        sec.table,
+    )
+    return ComparisonReport((sec,), tuple(comparison_figures(c)))
 
 
 def _f(x: float | None, digits: int = 1) -> str:

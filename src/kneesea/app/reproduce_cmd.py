@@ -110,6 +110,7 @@ def reproduce(
 
     from kneesea.app.report import write_report
     from kneesea.app.report_calibration import calibration_report
+    from kneesea.app.report_comparison import comparison_report
     from kneesea.app.report_figures import build_figures
     from kneesea.app.report_limits import limiting_factors
     from kneesea.app.report_text import report_preamble, report_sections
@@ -168,12 +169,15 @@ def reproduce(
         figures = build_figures(outcomes)
         # issue 13: ranges, sensitivity and calibration of the unpublished parameters
         calib = calibration_report(out_dir)
+        cmp = comparison_report(out_dir)  # issue 14: the controllers side by side
         elapsed = time.perf_counter() - t0
         write_report(
             out_dir / "index.html",
             records,
-            figures + list(calib.figures),
-            report_sections(records, outcomes, config, designs) + list(calib.sections),
+            figures + list(calib.figures) + list(cmp.figures),
+            report_sections(records, outcomes, config, designs)
+            + list(calib.sections)
+            + list(cmp.sections),
             preamble=report_preamble(records, quick=quick),
             footer=_footer(quick, overrides or {}, elapsed, workers, config.engine.value),
             limits=limiting_factors(outcomes, records, config),

@@ -344,6 +344,87 @@ class Comparison:
             }
         return out
 
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Comparison:
+        """The comparison back from :meth:`to_dict`'s dictionary (a JSON file written by
+        ``kneesea compare --json``/``--out``); null in a float field reads as NaN.
+
+        Raises
+        ------
+        KeyError, TypeError, ValueError
+            If ``d`` is not such a dictionary.
+        """
+        return Comparison(
+            entries=tuple(_entry_from_dict(e) for e in d["entries"]),
+            settings=ComparisonSettings(
+                springs=tuple(int(x) for x in d["settings"]["springs"]),
+                rates_hz=tuple(float(x) for x in d["settings"]["rates_hz"]),
+                amplitudes_nm=tuple(float(x) for x in d["settings"]["amplitudes_nm"]),
+                sine_points=int(d["settings"]["sine_points"]),
+                settle_s=float(d["settings"]["settle_s"]),
+                fit_periods=int(d["settings"]["fit_periods"]),
+                kinds=tuple(ControllerKind(k) for k in d["settings"]["kinds"]),
+                walking=bool(d["settings"]["walking"]),
+                z_check_s=float(d["settings"]["z_check_s"]),
+            ),
+            notes=tuple(str(n) for n in d.get("notes", ())),
+        )
+
+
+def _nan(x: Any) -> float:
+    """A float field of a JSON file: null (how NaN and inf are written) reads as NaN."""
+    return math.nan if x is None else float(x)
+
+
+def _opt(x: Any) -> float | None:
+    return None if x is None else float(x)
+
+
+def _entry_from_dict(e: Mapping[str, Any]) -> ComparedController:
+    zw, chk = e["z_width"], e["z_width"]["check"]
+    return ComparedController(
+        name=str(e["name"]),
+        kind=ControllerKind(e["kind"]),
+        spring=int(e["spring"]),
+        rate_hz=float(e["rate_hz"]),
+        variant=LoopVariant(e["variant"]),
+        rule=str(e["rule"]),
+        gains={str(k): _nan(v) for k, v in e["gains"].items()},
+        stable=bool(e["stable"]),
+        small_signal_bandwidth_hz=_opt(e["small_signal_bandwidth_hz"]),
+        gain_margin_db=_opt(e["gain_margin_db"]),
+        phase_margin_deg=_opt(e["phase_margin_deg"]),
+        peak_sensitivity_db=_nan(e["peak_sensitivity_db"]),
+        peak_tracking_db=_nan(e["peak_tracking_db"]),
+        bandwidth=tuple(
+            AmplitudeBandwidth(
+                amplitude_nm=float(b["amplitude_nm"]),
+                bandwidth_hz=_opt(b["bandwidth_hz"]),
+                reason=str(b["reason"]),
+                envelope=LargeSignalEnvelope(**{k: _nan(v) for k, v in b["envelope"].items()}),
+                peak_current_fraction=_nan(b["peak_current_fraction"]),
+                gains=tuple(_nan(g) for g in b["gains"]),
+            )
+            for b in e["bandwidth"]
+        ),
+        intrinsic_damping_nm_s_per_rad=_nan(e["intrinsic_damping_nm_s_per_rad"]),
+        z_width=ZWidth(
+            strict_nm_per_rad=_nan(zw["strict_nm_per_rad"]),
+            with_wearer_nm_per_rad=_nan(zw["with_wearer_nm_per_rad"]),
+            wearer_damping_nm_s_per_rad=_nan(zw["wearer_damping_nm_s_per_rad"]),
+            min_real_part_nm_s_per_rad=_nan(zw["min_real_part_nm_s_per_rad"]),
+            min_real_part_hz=_nan(zw["min_real_part_hz"]),
+            check=None
+            if chk is None
+            else ZWidthCheck(
+                stiffnesses_nm_per_rad=tuple(_nan(x) for x in chk["stiffnesses_nm_per_rad"]),
+                decay_ratios=tuple(_nan(x) for x in chk["decay_ratios"]),
+                simulated_nm_per_rad=_nan(chk["simulated_nm_per_rad"]),
+            ),
+        ),
+        walking={str(k): _opt(v) for k, v in e.get("walking", {}).items()},
+    )
+
 
 # --------------------------------------------------------------------------------------------
 # The controllers
