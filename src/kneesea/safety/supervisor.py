@@ -65,6 +65,13 @@ __all__ = [
 ]
 
 _IDLE = Command(CommandKind.IDLE, 0.0)
+# The enum members the cycle compares with, as module names (one lookup, not two).
+_K_IDLE = CommandKind.IDLE
+_K_MOTOR_VELOCITY = CommandKind.MOTOR_VELOCITY
+_V_OK = Verdict.OK
+# A NamedTuple built from all its fields at once, in C (what its ``_make`` does): the cycle's
+# OK decisions without the Python ``__new__`` frame.
+_tuple_new = tuple.__new__
 _OK = (Reason.OK,)
 _ENABLED = DriveState.ENABLED
 _WARNING = FaultSeverity.WARNING
@@ -343,7 +350,7 @@ class Supervisor:
             found = self._monitor(fb)
             s.last_time_s = fb.time_s
             kind = cmd.kind if type(cmd) is Command else None
-            if found is None and kind is not CommandKind.IDLE:
+            if found is None and kind is not _K_IDLE:
                 if type(kind) is not CommandKind:
                     found = ([Reason.COMMAND_NOT_UNDERSTOOD], [f"command {cmd!r}"], 0)
                 elif not (((tc := type(cmd.value)) is float or tc is int) and _isfinite(cmd.value)):
@@ -363,11 +370,11 @@ class Supervisor:
                 if type(kind) is not CommandKind:
                     reasons.append(Reason.COMMAND_NOT_UNDERSTOOD)
                     details.append(f"command {cmd!r}")
-                elif kind is not CommandKind.IDLE and not _finite(cmd.value):
+                elif kind is not _K_IDLE and not _finite(cmd.value):
                     reasons.append(Reason.SETPOINT_NOT_FINITE)
                     details.append(f"{kind.value} set-point {cmd.value!r} rejected")
                 elif (
-                    kind is not CommandKind.IDLE
+                    kind is not _K_IDLE
                     and fb.drive_state is not _ENABLED
                     and Reason.DRIVE_FAULT not in reasons
                 ):
@@ -379,11 +386,11 @@ class Supervisor:
 
             limit = lim.torque_limit_nm
             lo, hi = -limit, limit
-            if kind is CommandKind.IDLE:
+            if kind is _K_IDLE:
                 s.prev_torque_nm = 0.0
                 return Decision(Verdict.OK, _OK, _IDLE, lo, hi)
 
-            if kind is CommandKind.MOTOR_VELOCITY:
+            if kind is _K_MOTOR_VELOCITY:
                 vmax = lim.max_direct_motor_velocity_rad_s
                 v = min(max(cmd.value, -vmax), vmax)
                 s.prev_torque_nm = 0.0
@@ -395,7 +402,7 @@ class Supervisor:
                         lo,
                         hi,
                     )
-                return Decision(Verdict.OK, _OK, cmd, lo, hi)
+                return _tuple_new(Decision, (_V_OK, _OK, cmd, lo, hi, False, 0, ""))
 
             tau = cmd.value
             if abs(tau) > lim.max_plausible_torque_request_nm:
@@ -424,7 +431,7 @@ class Supervisor:
             bounded = hi if hi < bounded else bounded  # min(max(slewed, lo), hi)
             s.prev_torque_nm = bounded
             if bounded == tau:
-                return Decision(Verdict.OK, _OK, cmd, lo, hi)
+                return _tuple_new(Decision, (_V_OK, _OK, cmd, lo, hi, False, 0, ""))
             clamps: list[Reason] = []
             if mag != tau:
                 clamps.append(Reason.TORQUE_LIMIT)
@@ -469,7 +476,10 @@ class Supervisor:
             return Decision(
                 Verdict.CLAMP, (Reason.VELOCITY_LIMIT,), Command(CommandKind.MOTOR_VELOCITY, v)
             )
-        return Decision(Verdict.OK, _OK, Command(CommandKind.MOTOR_VELOCITY, v))
+        return _tuple_new(
+            Decision,
+            (_V_OK, _OK, _tuple_new(Command, (_K_MOTOR_VELOCITY, v)), 0.0, 0.0, False, 0, ""),
+        )
 
     def restart(self, feedback: SafetyFeedback) -> RestartResult:
         """Clear the latch on an explicit restart command (see :func:`restart`)."""
@@ -557,40 +567,45 @@ class Supervisor:
             details.append("no feedback from the drive")
         missed = fb.missed_cycles
         period = fb.period_s
-        # A stall is a time (SafetyLimits.max_stall_s), the same at every rate: this cycle
-        # began (missed + 1) periods after the previous one.
-        gap = (missed + 1) * period if missed > 0 and _finite(period) else 0.0
-        if fb.watchdog_tripped:
-            reasons.append(Reason.LOOP_STALL)
-            details.append("host watchdog tripped")
-        elif gap > self._stall_s:  # lim.is_stall(gap)
-            reasons.append(Reason.LOOP_STALL)
-            details.append(
-                f"{missed} cycles missed in one stall: {gap * 1e3:.1f} ms since the previous "
-                f"cycle, beyond {lim.max_stall_s * 1e3:g} ms"
-            )
         overruns = s.overruns
-        if missed > 0:
-            overruns.append((t, missed))
-            s.overrun_sum += missed
-        window = lim.overrun_window_s
-        while overruns and t - overruns[0][0] >= window:
-            s.overrun_sum -= overruns.popleft()[1]
-        span = s.overrun_span_s + gap if missed > 0 else 0.0  # overrunning cycles in a row
-        s.overrun_span_s = span
-        if s.overrun_sum:
-            due = window / period if _finite(period) and period > 0 else 1.0
-            if s.overrun_sum > lim.max_skipped_fraction * due:
-                reasons.append(Reason.OVERRUNS)
+        if missed == 0 and not overruns and not fb.watchdog_tripped:
+            # The common case: no cycle missed now nor within the window, no watchdog: the
+            # rules below find no stall and no overrun and only reset the span.
+            s.overrun_span_s = 0.0
+        else:
+            # A stall is a time (SafetyLimits.max_stall_s), the same at every rate: this cycle
+            # began (missed + 1) periods after the previous one.
+            gap = (missed + 1) * period if missed > 0 and _finite(period) else 0.0
+            if fb.watchdog_tripped:
+                reasons.append(Reason.LOOP_STALL)
+                details.append("host watchdog tripped")
+            elif gap > self._stall_s:  # lim.is_stall(gap)
+                reasons.append(Reason.LOOP_STALL)
                 details.append(
-                    f"{s.overrun_sum} of {due:.0f} deadlines skipped within {window:g} s"
+                    f"{missed} cycles missed in one stall: {gap * 1e3:.1f} ms since the previous "
+                    f"cycle, beyond {lim.max_stall_s * 1e3:g} ms"
                 )
-            elif span >= lim.max_overrun_span_s - TIME_SLACK_S:
-                reasons.append(Reason.OVERRUNS)
-                details.append(
-                    f"overrunning cycles in a row for {span * 1e3:.1f} ms "
-                    f"(≥ {lim.max_overrun_span_s * 1e3:g} ms)"
-                )
+            if missed > 0:
+                overruns.append((t, missed))
+                s.overrun_sum += missed
+            window = lim.overrun_window_s
+            while overruns and t - overruns[0][0] >= window:
+                s.overrun_sum -= overruns.popleft()[1]
+            span = s.overrun_span_s + gap if missed > 0 else 0.0  # overrunning cycles in a row
+            s.overrun_span_s = span
+            if s.overrun_sum:
+                due = window / period if _finite(period) and period > 0 else 1.0
+                if s.overrun_sum > lim.max_skipped_fraction * due:
+                    reasons.append(Reason.OVERRUNS)
+                    details.append(
+                        f"{s.overrun_sum} of {due:.0f} deadlines skipped within {window:g} s"
+                    )
+                elif span >= lim.max_overrun_span_s - TIME_SLACK_S:
+                    reasons.append(Reason.OVERRUNS)
+                    details.append(
+                        f"overrunning cycles in a row for {span * 1e3:.1f} ms "
+                        f"(≥ {lim.max_overrun_span_s * 1e3:g} ms)"
+                    )
 
         for fault in fb.drive_faults:
             if not isinstance(fault, DriveFault) or fault.severity is not _WARNING:
