@@ -487,19 +487,10 @@ def calibrate(
                 cost, u_best, delay_best = cost2, u2, other
     fitted = point(u_best, delay_best)
     # round-trip through the ranges (clipping, whole delay) before reporting
-    fitted = {n: unpublished(n).check(v) for n, v in fitted.items()}
-    defaults = default_values(None, [unpublished(n) for n in fitted])
-    evaluator = full_model if full_model is not None else model
-    at_default, at_fit = _map(evaluator, [defaults, fitted], client)
+    fitted, defaults, rows = _rows_at(
+        fitted, model if full_model is None else full_model, client, train, held
+    )
     n_eval += 2
-    rows = []
-    for half, ids in ((Half.TRAINING, train), (Half.HELD_OUT, held)):
-        for rid in ids:
-            paper = result_spec(rid).paper
-            assert paper is not None
-            rows.append(
-                NumberRow(rid, half, paper, _clean(at_default.get(rid)), _clean(at_fit.get(rid)))
-            )
     return CalibrationResult(
         variant=variant,
         values=fitted,
@@ -525,6 +516,30 @@ def calibrate(
         },
         provenance=dict(provenance or {}),
     )
+
+
+def _rows_at(
+    point: Mapping[str, float],
+    evaluator: Any,
+    client: Any,
+    train: Sequence[str],
+    held: Sequence[str],
+) -> tuple[dict[str, float], dict[str, float], list[NumberRow]]:
+    """The fitted point round-tripped through its ranges (clipping, whole delay), the defaults
+    of the same parameters, and one row per training and held-out number at both (two
+    evaluations of ``evaluator``)."""
+    fitted = {n: unpublished(n).check(v) for n, v in point.items()}
+    defaults = default_values(None, [unpublished(n) for n in fitted])
+    at_default, at_fit = _map(evaluator, [defaults, fitted], client)
+    rows = []
+    for half, ids in ((Half.TRAINING, train), (Half.HELD_OUT, held)):
+        for rid in ids:
+            paper = result_spec(rid).paper
+            assert paper is not None
+            rows.append(
+                NumberRow(rid, half, paper, _clean(at_default.get(rid)), _clean(at_fit.get(rid)))
+            )
+    return fitted, defaults, rows
 
 
 def _clean(v: Any) -> float | None:
@@ -677,19 +692,10 @@ def calibrate_global(
         callback=record,
     )
     x_best = np.asarray(sol.x, dtype=float)
-    fitted = {n: unpublished(n).check(v) for n, v in point(x_best).items()}
-    defaults = default_values(None, [unpublished(n) for n in fitted])
-    evaluator = full_model if full_model is not None else model
-    at_default, at_fit = _map(evaluator, [defaults, fitted], client)
+    fitted, defaults, rows = _rows_at(
+        point(x_best), model if full_model is None else full_model, client, train, held
+    )
     n_eval += 2
-    rows = []
-    for half, ids in ((Half.TRAINING, train), (Half.HELD_OUT, held)):
-        for rid in ids:
-            paper = result_spec(rid).paper
-            assert paper is not None
-            rows.append(
-                NumberRow(rid, half, paper, _clean(at_default.get(rid)), _clean(at_fit.get(rid)))
-            )
     e = np.asarray(sol.population_energies, dtype=float)
     converged = bool(np.std(e) <= tol * abs(float(np.mean(e))))
     return CalibrationResult(
