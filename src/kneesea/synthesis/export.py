@@ -24,6 +24,8 @@ Examples
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from kneesea.control.filters import butterworth_lowpass
@@ -34,7 +36,13 @@ from kneesea.control.torque_estimation import (
     TorqueEstimator,
 )
 from kneesea.control.torque_loop import TorqueLoop
-from kneesea.model.params import ControlLoopParams, SEAParams, maxon_re40, paper_sea
+from kneesea.model.params import (
+    ControlLoopParams,
+    SEALinearParams,
+    SEAParams,
+    maxon_re40,
+    paper_sea,
+)
 from kneesea.model.validation import InputError
 from kneesea.synthesis.analysis import UnstableDesignError, require_stable_sampled
 from kneesea.synthesis.controllers import TorqueController
@@ -124,24 +132,37 @@ def build_torque_loop(
     lp = design.default_loop() if loop is None else loop
     if require_stable:
         require_stable_sampled(design, lp, method=method, prewarp_hz=prewarp_hz)
-    if sea is None and design.spring is not None:
-        sea = paper_sea(design.spring)
-    gear_ratio = sea.gear.ratio if sea is not None else design.plant_params.gear_ratio
-    vmax = sea.motor.max_speed_rad_s if sea is not None else maxon_re40().max_speed_rad_s
-    est = (
-        estimator
-        if estimator is not None
-        else LinearSpring(stiffness_nm_per_rad=design.plant_params.spring_stiffness_nm_per_rad)
-    )
     return TorqueLoop.from_error_controller(
         controller=controller_state_space(design, lp, method=method, prewarp_hz=prewarp_hz),
-        estimator=est,
-        gear_ratio=gear_ratio,
-        max_motor_velocity_rad_s=vmax,
-        torque_filter=butterworth_lowpass(
+        **_loop_parts(design.spring, design.plant_params, lp, sea, estimator),
+    )
+
+
+def _loop_parts(
+    spring: int | None,
+    plant: SEALinearParams,
+    lp: ControlLoopParams,
+    sea: SEAParams | None,
+    estimator: TorqueEstimator | None,
+) -> dict[str, Any]:
+    """What a torque loop takes besides its controller, for either form: the estimate (a
+    linear spring of the design's stiffness unless given), the gear ratio and motor speed
+    limit (of ``sea``, else of the paper's spring ``spring``, else of the design's plant and
+    the RE 40) and the loop's torque filter."""
+    if sea is None and spring is not None:
+        sea = paper_sea(spring)
+    return {
+        "estimator": estimator
+        if estimator is not None
+        else LinearSpring(stiffness_nm_per_rad=plant.spring_stiffness_nm_per_rad),
+        "gear_ratio": sea.gear.ratio if sea is not None else plant.gear_ratio,
+        "max_motor_velocity_rad_s": sea.motor.max_speed_rad_s
+        if sea is not None
+        else maxon_re40().max_speed_rad_s,
+        "torque_filter": butterworth_lowpass(
             lp.torque_filter_cutoff_hz, lp.rate_hz, lp.torque_filter_order
         ),
-    )
+    }
 
 
 def _four_input_loop(
@@ -168,21 +189,6 @@ def _four_input_loop(
             raise UnstableDesignError(
                 tc.name, res.variant, lp.rate_hz, float(res.max_pole_magnitude or np.inf)
             )
-    if sea is None and tc.spring is not None:
-        sea = paper_sea(tc.spring)
-    gear_ratio = sea.gear.ratio if sea is not None else tc.plant_params.gear_ratio
-    vmax = sea.motor.max_speed_rad_s if sea is not None else maxon_re40().max_speed_rad_s
-    est = (
-        estimator
-        if estimator is not None
-        else LinearSpring(stiffness_nm_per_rad=tc.plant_params.spring_stiffness_nm_per_rad)
-    )
     return TorqueLoop(
-        controller=tc.controller,
-        estimator=est,
-        gear_ratio=gear_ratio,
-        max_motor_velocity_rad_s=vmax,
-        torque_filter=butterworth_lowpass(
-            lp.torque_filter_cutoff_hz, lp.rate_hz, lp.torque_filter_order
-        ),
+        controller=tc.controller, **_loop_parts(tc.spring, tc.plant_params, lp, sea, estimator)
     )
