@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import feedback
 import pytest
+from feedback import DT
 
 from kneesea.hal import DriveState
 from kneesea.model.params import paper_sea
@@ -13,7 +15,6 @@ from kneesea.model.validation import ParameterError
 from kneesea.safety import Command, CommandKind, SafetyFeedback, SafetyLimits, check, initial_state
 from kneesea.safety.drivetrain import DrivetrainBounds
 
-DT = 0.005
 LIM = SafetyLimits()
 B = LIM.drivetrain
 TORQUE0 = Command(CommandKind.TORQUE, 0.0)
@@ -21,19 +22,8 @@ WARMUP = 5  # fault-free cycles before the scripted event (the rule needs two ea
 
 
 def fb(k: int, **kw) -> SafetyFeedback:
-    base = dict(
-        time_s=k * DT,
-        sample_time_s=k * DT,
-        period_s=DT,
-        drive_state=DriveState.ENABLED,
-        motor_angle_rad=0.0,
-        knee_angle_rad=math.radians(30.0),
-        deflection_rad=0.0,
-        current_a=0.0,
-        motor_velocity_rad_s=0.0,
-    )
-    base.update(kw)
-    return SafetyFeedback(**base)
+    """The supervisor tests' feedback of cycle k, with the drive's velocity reading 0."""
+    return feedback.fb(k, **{"motor_velocity_rad_s": 0.0, **kw})
 
 
 def first_stop(feedbacks, limits=LIM) -> int | None:
