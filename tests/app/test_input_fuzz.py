@@ -257,10 +257,9 @@ JSON_VALUE = st.recursive(
 )
 
 
-@FUZZ
-@given(data=st.data())
-def test_mutated_design_files_load_or_fail_in_one_line(data: st.DataObject) -> None:
-    doc = json.loads(json.dumps(_design_dict()))
+def _mutated(document: dict[str, Any], data: st.DataObject) -> dict[str, Any]:
+    """A copy of a JSON document with one or two drawn keys removed or given a drawn value."""
+    doc = json.loads(json.dumps(document))
     for _ in range(data.draw(st.integers(1, 2))):
         path = data.draw(st.sampled_from(_paths(doc) or [("name",)]))
         parent: Any = doc
@@ -270,6 +269,13 @@ def test_mutated_design_files_load_or_fail_in_one_line(data: st.DataObject) -> N
             parent.pop(path[-1], None)
         else:
             parent[path[-1]] = data.draw(JSON_VALUE)
+    return doc
+
+
+@FUZZ
+@given(data=st.data())
+def test_mutated_design_files_load_or_fail_in_one_line(data: st.DataObject) -> None:
+    doc = _mutated(_design_dict(), data)
     try:
         design = design_from_dict(doc, "fuzz.json")
     except DesignFileError as err:
@@ -331,16 +337,7 @@ def _four_input_dict() -> dict[str, Any]:
 def test_mutated_four_input_design_files_load_or_fail_in_one_line(data: st.DataObject) -> None:
     """Version 2 (DOB, cascade): a mutation is refused in one line, or the file loads and the
     runtime's gate either builds its torque loop or refuses it in one line."""
-    doc = json.loads(json.dumps(_four_input_dict()))
-    for _ in range(data.draw(st.integers(1, 2))):
-        path = data.draw(st.sampled_from(_paths(doc)))
-        parent: Any = doc
-        for k in path[:-1]:
-            parent = parent[k]
-        if data.draw(st.booleans()) and isinstance(parent, dict):
-            parent.pop(path[-1], None)
-        else:
-            parent[path[-1]] = data.draw(JSON_VALUE)
+    doc = _mutated(_four_input_dict(), data)
     try:
         tc = design_file_from_dict(doc, "fuzz.json")
     except DesignFileError as err:
