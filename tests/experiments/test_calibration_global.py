@@ -9,6 +9,7 @@ import math
 from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from kneesea.experiments.calibration import (
@@ -113,3 +114,98 @@ def test_a_start_point_enters_the_population_and_a_short_run_says_not_converged(
     assert first[0] == pytest.approx(start)
     assert res.settings["converged"] is False
     assert res.n_evaluations == 12 + 12 + 2  # initial population, one generation, both halves
+
+
+def _bowl(values: Mapping[str, float]) -> dict[str, float | None]:
+    """Training numbers = paper × a smooth bowl in the unit coordinates of the efficiency and
+    the peak current (minimum at 0.4 and 0.7, at delay 0); held out: paper × 1.3."""
+    e = EFF.to_unit(values["gear_efficiency"]) - 0.4
+    p = PEAK.to_unit(values["peak_current"]) - 0.7
+    f = math.exp(e * e + 0.5 * p * p) * (1 + 0.05 * values.get("delay", 1.0))
+    out: dict[str, float | None] = {rid: paper * f for rid, paper in _TRAIN.items()}
+    out.update({rid: paper * 1.3 for rid, paper in _HELD.items()})
+    return out
+
+
+_BOWL = {"parameters": ("gear_efficiency", "peak_current"), "population": 6, "tol": 0.01}
+
+
+def test_a_run_resumed_in_two_segments_continues_its_trace_and_converges(
+    tmp_path: Path,
+) -> None:
+    one = calibrate_global(_bowl, V, generations=60, **_BOWL)  # type: ignore[arg-type]
+    first = calibrate_global(_bowl, V, generations=8, **_BOWL)  # type: ignore[arg-type]
+    assert first.settings["converged"] is False
+    ran: list[dict[str, float]] = []
+
+    def counted(values: Mapping[str, float]) -> dict[str, float | None]:
+        ran.append(dict(values))
+        return _bowl(values)
+
+    # through the file, as `kneesea calibrate --resume` does
+    saved = load_calibration(first.save(tmp_path / "first.json"))
+    rest = calibrate_global(counted, V, generations=52, resume=saved, **_BOWL)  # type: ignore[arg-type]
+    s, npop = rest.settings, first.settings["population"]
+    trace = s["trace"]
+    # the trace goes on: same first segment, generation numbers and evaluations continue
+    assert trace[:8] == first.settings["trace"]
+    assert [t["generation"] for t in trace] == list(range(1, len(trace) + 1))
+    assert (
+        len(trace) == s["generations_run"] == 8 + rest.provenance["segments"][-1]["generations_run"]
+    )
+    # the resumed population is not run again: the first new generation costs one population
+    assert trace[8]["evaluations"] == first.n_evaluations + npop
+    assert rest.n_evaluations == first.n_evaluations + len(ran)
+    assert len(rest.provenance["segments"]) == 2
+    best = [t["best"] for t in trace]
+    assert all(b2 <= b1 + 1e-15 for b1, b2 in itertools.pairwise(best))
+    # the criterion is met, says so, and the point is the one of a single run
+    assert one.settings["converged"] is True
+    assert s["converged"] is True and trace[-1]["spread"] <= _BOWL["tol"]
+    e = np.asarray(s["final_energies"])
+    assert s["converged"] == bool(np.std(e) <= 0.01 * abs(float(np.mean(e))))
+    assert rest.cost <= first.cost
+    assert rest.cost == pytest.approx(one.cost, rel=0.02)
+    assert EFF.to_unit(rest.values["gear_efficiency"]) == pytest.approx(0.4, abs=0.05)
+    assert PEAK.to_unit(rest.values["peak_current"]) == pytest.approx(0.7, abs=0.07)
+    assert rest.values["delay"] == one.values["delay"] == 0.0
+    assert s["stall"]["window"] == 10
+
+
+def test_resuming_for_no_generation_evaluates_the_saved_result_again() -> None:
+    first = calibrate_global(_bowl, V, generations=3, **_BOWL)  # type: ignore[arg-type]
+    again = calibrate_global(_bowl, V, generations=0, resume=first, **_BOWL)  # type: ignore[arg-type]
+    assert again.values == first.values and again.cost == first.cost
+    assert again.settings["trace"] == first.settings["trace"]
+    assert again.n_evaluations == first.n_evaluations + 2  # both halves at the point only
+
+
+def test_a_mismatched_or_old_resume_file_is_refused_in_one_line(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from kneesea.app.cli import build_app
+    from kneesea.experiments.calibration import check_resumable
+    from kneesea.model.validation import InputError
+
+    first = calibrate_global(_bowl, V, generations=1, **_BOWL)  # type: ignore[arg-type]
+    with pytest.raises(InputError, match="variant = 'as_built' is not allowed"):
+        check_resumable(first, LoopVariant.AS_DESIGNED, ("gear_efficiency", "peak_current"))
+    with pytest.raises(InputError, match="parameters = 'gear_efficiency,peak_current'"):
+        calibrate_global(_bowl, V, resume=first)
+    path = first.save(tmp_path / "toy.json")
+    shipped_old = tmp_path / "old.json"
+    doc = __import__("json").loads(path.read_text(encoding="utf-8"))
+    del doc["settings"]["final_population"]
+    shipped_old.write_text(__import__("json").dumps(doc), encoding="utf-8")
+    for args, where in [
+        (["--resume", str(path), "--variant", "as-designed"], "resumed calibration variant"),
+        (["--resume", str(path)], "resumed calibration parameters"),
+        (["--resume", str(shipped_old)], "resumed calibration: has no saved final population"),
+        (["--resume", str(tmp_path / "missing.json")], ""),
+        (["--resume", str(path), "--start", str(path)], "--start/--resume"),
+        (["--generations", "0"], "--generations = 0"),
+    ]:
+        result = CliRunner().invoke(build_app(), ["calibrate", "--paper", *args])
+        assert result.exit_code == 2, (args, result.output, result.exception)
+        assert result.stderr.startswith("error: "), result.stderr
+        assert where in result.stderr and result.stderr.count("\n") == 1, result.stderr

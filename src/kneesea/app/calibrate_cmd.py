@@ -5,7 +5,9 @@
     kneesea calibrate --recordings DIR [--parameters a,b,...] [--json] [--out config.toml]
     kneesea calibrate --paper [--variant as-built|as-designed] [--method de|local]
                       [--generations G] [--population P] [--iterations N] [--search M]
-                      [--reach] [--workers N | --scheduler ADDRESS] [--json]
+                      [--start FILE.json | --resume FILE.json]
+                      [--reach [--reach-search M] [--reach-runs N]]
+                      [--workers N | --scheduler ADDRESS] [--json]
                       [--out config.toml] [--result FILE.json]
 
 ``--recordings DIR``: a digital twin (:mod:`kneesea.experiments.twin`) — the device's
@@ -21,9 +23,16 @@ differential evolution (``--population P`` × variables per generation, at most
 ``--generations G``, every generation run at once on the Dask workers) and records the cost
 trace and whether the population converged; ``--method local`` is the bounded least-squares
 fit from the best of ``--search`` Latin-hypercube points, ``--iterations`` Jacobians.
+``--start FILE.json`` puts the values of an earlier result into the first population;
+``--resume FILE.json`` continues an earlier differential evolution from its saved final
+population, random state and trace for ``--generations`` more (0: only evaluate it again,
+e.g. to run ``--reach`` on it); the file must be of the same ``--variant`` and parameters
+(otherwise one line, exit code 2) and its population size is kept. The result records every
+segment (commit, command line, generations, runs, time) in ``provenance.segments``.
 ``--reach`` then bounds every held-out number that misses the paper by more than 20 % over
-the admissible box and says why it misses (:mod:`kneesea.experiments.reach`; written beside
-the result as ``reach.VARIANT.json``). ``--result`` (default
+the admissible box and says why it misses (:mod:`kneesea.experiments.reach`: ``--reach-search``
+Latin-hypercube points and ``--reach-runs`` Powell runs a number; written beside the result as
+``reach.VARIANT.json``). ``--result`` (default
 ``out/calibration/calibration.VARIANT.json``) is what ``kneesea reproduce`` puts in its report.
 
 ``--out config.toml`` writes the fitted values as a TOML file of overrides of the experiment
@@ -98,6 +107,32 @@ def _twin(recordings: Path, parameters: str | None, json_out: bool, out: Path | 
         typer.echo(f"wrote {out}")
 
 
+def _source_state() -> str:
+    """Whether the installed package's source differs from its commit (``git diff HEAD``)."""
+    import subprocess
+
+    try:
+        r = subprocess.run(
+            ["git", "diff", "--quiet", "HEAD", "--", "."],
+            capture_output=True,
+            timeout=10,
+            cwd=Path(__file__).resolve().parents[1],
+            check=False,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown (no git)"
+    return {0: "the commit's, unmodified", 1: "MODIFIED (uncommitted changes)"}.get(
+        r.returncode, "unknown (not a git checkout)"
+    )
+
+
+def _command_line() -> str:
+    import shlex
+    import sys
+
+    return shlex.join(["kneesea", *sys.argv[1:]])
+
+
 def _paper(
     variant: str,
     iterations: int,
@@ -111,16 +146,33 @@ def _paper(
     generations: int = 10,
     population: int = 2,
     with_reach: bool = False,
+    start: Path | None = None,
+    resume: Path | None = None,
+    reach_search: int = 16,
+    reach_runs: int = 60,
 ) -> None:
     from kneesea.app.options import choose
     from kneesea.app.sensitivity_cmd import _provenance
     from kneesea.cluster import dask_client
-    from kneesea.experiments.calibration import Half, calibrate, calibrate_global
+    from kneesea.experiments.calibration import (
+        Half,
+        calibrate,
+        calibrate_global,
+        check_resumable,
+        load_calibration,
+    )
     from kneesea.experiments.registry import LoopVariant
     from kneesea.experiments.sensitivity import MorrisSettings, bound_model, section_45_tasks
     from kneesea.model.files import dumps_json
 
     v = choose(LoopVariant, "--variant", variant.replace("-", "_"))
+    # the files are read and checked before any worker starts
+    resumed = None if resume is None else load_calibration(resume)
+    if resumed is not None:
+        check_resumable(resumed, v, source=str(resume))
+    start_values = None
+    if start is not None:
+        start_values = dict(load_calibration(start).values)
     settings = MorrisSettings(variants=(v,))
     full = bound_model(settings)
     train = _TrainingModel(full, v)
@@ -128,29 +180,57 @@ def _paper(
     path.parent.mkdir(parents=True, exist_ok=True)
     with dask_client(workers=workers, scheduler=scheduler) as client:
         n = len(client.scheduler_info().get("workers", {}))
+        extra: dict[str, Any] = {}
+        if start is not None:
+            extra["start_from"] = f"the values of {start} in the first population"
         common: dict[str, Any] = {
             "client": client,
             "full_model": full,
-            "settings": {"quick": True, "tasks": [t.key for t in section_45_tasks((v,))]},
-            "provenance": _provenance(n, scheduler) | {"command": "kneesea calibrate --paper"},
+            "settings": {"quick": True, "tasks": [t.key for t in section_45_tasks((v,))]} | extra,
+            "provenance": _provenance(n, scheduler)
+            | {"command": _command_line(), "source": _source_state()},
         }
         if method == "de":
             res = calibrate_global(
-                train, v, generations=generations, population=population, **common
+                train,
+                v,
+                generations=generations,
+                population=population,
+                start=start_values,
+                resume=resumed,
+                **common,
             )
         else:
             res = calibrate(train, v, max_iterations=iterations, search=search, **common)
         res.save(path)
         if with_reach:
+            import time
+
             from kneesea.app.report_calibration import shipped
             from kneesea.experiments.reach import held_out_reach, save_reach
             from kneesea.experiments.sensitivity import load_result
 
-            reports = held_out_reach(res, load_result(shipped("sensitivity.json")), client=client)
+            t0 = time.perf_counter()
+            reports = held_out_reach(
+                res,
+                load_result(shipped("sensitivity.json")),
+                client=client,
+                search=reach_search,
+                local_runs=reach_runs,
+            )
             save_reach(
                 reports,
                 path.parent / f"reach.{v.value}.json",
-                {"variant": v.value, "provenance": common["provenance"]},
+                {
+                    "variant": v.value,
+                    "search": reach_search,
+                    "local_runs": reach_runs,
+                    "tolerance": 0.2,
+                    "calibration_commit": res.provenance.get("commit"),
+                    "calibration": str(path),
+                    "elapsed_s": time.perf_counter() - t0,
+                    "provenance": common["provenance"],
+                },
             )
             for r in reports:
                 typer.echo(f"  held out {r.reach.id}: {r.why.value}")
@@ -159,7 +239,10 @@ def _paper(
             out,
             res.values,
             f"kneesea calibrate --paper --variant {v.value}: fitted on the training half "
-            "(Figs. 14, 16) only",
+            "(Figs. 14, 16) only\n"
+            f"{res.provenance.get('command')} (commit {res.provenance.get('commit')}, "
+            f"{res.settings.get('generations_run', '?')} generations, converged: "
+            f"{res.settings.get('converged', '?')})",
         )
     if json_out:
         typer.echo(dumps_json(res.to_dict(), indent=1))
@@ -228,6 +311,29 @@ def register(app: typer.Typer) -> None:
             bool,
             typer.Option("--reach", help="--paper: bound and explain each missed held-out number."),
         ] = False,
+        reach_search: Annotated[
+            int,
+            typer.Option("--reach-search", help="--reach: Latin-hypercube points a number."),
+        ] = 16,
+        reach_runs: Annotated[
+            int, typer.Option("--reach-runs", help="--reach: Powell runs a number.")
+        ] = 60,
+        start: Annotated[
+            Path | None,
+            typer.Option(
+                "--start",
+                help="--paper --method de: a calibration JSON whose values enter the first "
+                "population.",
+            ),
+        ] = None,
+        resume: Annotated[
+            Path | None,
+            typer.Option(
+                "--resume",
+                help="--paper --method de: continue this calibration JSON's population for "
+                "--generations more (0: evaluate it again).",
+            ),
+        ] = None,
         iterations: Annotated[
             int,
             typer.Option("--iterations", help="Most fit iterations per delay (--method local)."),
@@ -276,9 +382,23 @@ def register(app: typer.Typer) -> None:
                 raise InputError("--search", search, "must be a whole number in [0, 10000]")
             if method not in ("de", "local"):
                 raise InputError("--method", method, "must be de or local")
-            if generations < 1 or generations > 1000:
+            if start is not None and resume is not None:
+                raise InputError("--start/--resume", NO_VALUE, "give at most one of them")
+            if (start is not None or resume is not None) and method != "de":
+                raise InputError("--method", method, "must be de with --start or --resume")
+            least = 0 if resume is not None else 1
+            if generations < least or generations > 1000:
                 raise InputError(
-                    "--generations", generations, "must be a whole number in [1, 1000]"
+                    "--generations",
+                    generations,
+                    f"must be a whole number in [{least}, 1000]"
+                    + ("" if least == 0 else " (0 only with --resume)"),
+                )
+            if not 0 <= reach_search <= 10_000 or not 1 <= reach_runs <= 10_000:
+                raise InputError(
+                    "--reach-search/--reach-runs",
+                    f"{reach_search}/{reach_runs}",
+                    "must be whole numbers in [0, 10000] and [1, 10000]",
                 )
             if population < 1 or population > 100:
                 raise InputError("--population", population, "must be a whole number in [1, 100]")
@@ -295,4 +415,8 @@ def register(app: typer.Typer) -> None:
                 generations,
                 population,
                 with_reach,
+                start,
+                resume,
+                reach_search,
+                reach_runs,
             )

@@ -70,10 +70,12 @@ __all__ = [
     "NumberRow",
     "calibrate",
     "calibrate_global",
+    "check_resumable",
     "half_of",
     "ids_of",
     "load_calibration",
     "preset_toml",
+    "stall",
 ]
 
 
@@ -561,6 +563,7 @@ def calibrate_global(
     tol: float = 0.02,
     seed: int = 2015,
     start: Mapping[str, float] | None = None,
+    resume: CalibrationResult | None = None,
     full_model: Model | None = None,
     settings: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
@@ -603,8 +606,22 @@ def calibrate_global(
         Seed of the initial Latin hypercube and of the mutations.
     start
         A point put into the initial population (e.g. a previous calibration), ``None``: none.
+    resume
+        A result of this function to continue (:func:`check_resumable`): its final population
+        (``settings["final_population"]``, unit-cube coordinates and the delay) is the initial
+        one, with its energies (the model is not run again on it), and the mutations continue
+        from its saved random state (``settings["rng_state"]``); the trace, the generation
+        numbers, the evaluations, the wall time and the segments of
+        ``provenance["segments"]`` continue from it. ``generations`` is this segment's budget
+        (0: no new generation, the result evaluated again). ``seed``, ``population`` and
+        ``start`` are the resumed run's.
     full_model
         Computes both halves at the default and the fitted point (default: ``model``).
+
+    Notes
+    -----
+    ``settings["stall"]`` records, beside (not instead of) the criterion, how much the best cost
+    fell over the last 10 generations (:func:`stall`).
 
     Examples
     --------
@@ -625,7 +642,19 @@ def calibrate_global(
     held = ids_of(Half.HELD_OUT, variant)
     u0 = to_unit(default_values(None, ps), ps)
     k = len(ps)
-    n_eval = 0
+    before: dict[str, Any] = {}
+    if resume is not None:
+        check_resumable(resume, variant, parameters, delays)
+        before = resume.settings
+        seed, population, start = before["seed"], before["popsize"], before["start"]
+    n_eval = resume.n_evaluations if resume is not None else 0
+    # energies already known (the resumed population's): looked up, not run again
+    known: list[tuple[np.ndarray, float]] = [
+        (np.asarray(x, dtype=float), float(e))
+        for x, e in zip(
+            before.get("final_population", ()), before.get("final_energies", ()), strict=True
+        )
+    ]
 
     def point(x: np.ndarray) -> dict[str, float]:
         vals = from_unit(x[:k], ps)
@@ -637,12 +666,23 @@ def calibrate_global(
         r = np.concatenate([_residuals(values, train), PRIOR_WEIGHT * (x[:k] - u0)])
         return 0.5 * float(np.sum(r**2))
 
+    def lookup(x: np.ndarray) -> float | None:
+        for y, e in known:
+            if y.shape == x.shape and float(np.max(np.abs(y - x))) <= 1e-9:
+                return e
+        return None
+
     def costs(xs: np.ndarray) -> np.ndarray:  # xs: (variables, S), SciPy's vectorised form
         nonlocal n_eval
         cols = [np.asarray(xs[:, j], dtype=float) for j in range(xs.shape[1])]
-        vals = _map(model, [point(x) for x in cols], client)
-        n_eval += len(cols)
-        return np.array([cost_of(v, x) for v, x in zip(vals, cols, strict=True)])
+        out = [lookup(x) for x in cols]
+        todo = [j for j, e in enumerate(out) if e is None]
+        vals = _map(model, [point(cols[j]) for j in todo], client)
+        n_eval += len(todo)
+        for j, v in zip(todo, vals, strict=True):
+            out[j] = cost_of(v, cols[j])
+        known.clear()  # only the resumed population is known; every trial is run
+        return np.array(out, dtype=float)
 
     lo = np.zeros(k + (delays is not None))
     hi = np.ones(k + (delays is not None))
@@ -653,15 +693,20 @@ def calibrate_global(
     npop = population * len(lo)
     from scipy.stats import qmc
 
-    init = qmc.LatinHypercube(d=len(lo), seed=seed).random(npop) * (hi - lo) + lo
-    if delays is not None:
-        init[:, k] = np.round(init[:, k])
-    if start is not None:
-        x_start = to_unit(start, ps)
-        init[0, :k] = x_start
+    rng = np.random.default_rng(seed)
+    if resume is not None:
+        init = np.asarray(before["final_population"], dtype=float)
+        rng.bit_generator.state = before["rng_state"]
+    else:
+        init = qmc.LatinHypercube(d=len(lo), seed=seed).random(npop) * (hi - lo) + lo
         if delays is not None:
-            init[0, k] = float(start.get("delay", unpublished("delay").default()))
-    trace: list[dict[str, float]] = []
+            init[:, k] = np.round(init[:, k])
+        if start is not None:
+            x_start = to_unit(start, ps)
+            init[0, :k] = x_start
+            if delays is not None:
+                init[0, k] = float(start.get("delay", unpublished("delay").default()))
+    trace: list[dict[str, float]] = [dict(t) for t in before.get("trace", ())]
 
     def record(intermediate_result: Any) -> None:
         e = np.asarray(intermediate_result.population_energies, dtype=float)
@@ -684,7 +729,7 @@ def calibrate_global(
         tol=tol,
         atol=0.0,
         init=init,
-        seed=seed,
+        rng=rng,
         polish=False,
         integrality=integrality,
         vectorized=True,
@@ -698,6 +743,17 @@ def calibrate_global(
     n_eval += 2
     e = np.asarray(sol.population_energies, dtype=float)
     converged = bool(np.std(e) <= tol * abs(float(np.mean(e))))
+    elapsed = time.perf_counter() - t0
+    n_before = resume.n_evaluations if resume is not None else 0
+    segment = {
+        **dict(provenance or {}),
+        "generations": generations,
+        "generations_run": int(sol.nit),
+        "evaluations": n_eval - n_before,
+        "elapsed_s": elapsed,
+        "resumed": resume is not None,
+    }
+    segments = [*(resume.provenance.get("segments", ()) if resume is not None else ()), segment]
     return CalibrationResult(
         variant=variant,
         values=fitted,
@@ -705,27 +761,120 @@ def calibrate_global(
         rows=tuple(rows),
         cost=float(sol.fun),
         n_evaluations=n_eval,
-        elapsed_s=time.perf_counter() - t0,
+        elapsed_s=elapsed + (resume.elapsed_s if resume is not None else 0.0),
         settings={
+            **dict(before),
+            **dict(settings or {}),
             "method": "differential evolution (scipy), deferred updating, no polish",
             "parameters": list(parameters),
             "delays": None if delays is None else list(delays),
             "population": npop,
             "popsize": population,
-            "generations": generations,
-            "generations_run": int(sol.nit),
+            "generations": generations + int(before.get("generations", 0)),
+            "generations_run": int(sol.nit) + int(before.get("generations_run", 0)),
             "tol": tol,
             "convergence_criterion": "std(population costs) <= tol * |mean(population costs)|",
             "converged": converged,
             "message": str(sol.message),
             "start": None if start is None else dict(start),
             "trace": trace,
+            "stall": stall(trace),
             "seed": seed,
             "prior_weight": PRIOR_WEIGHT,
             "missing_residual": MISSING_RESIDUAL,
             "training": list(train),
             "held_out": list(held),
-            **dict(settings or {}),
+            "final_population": np.asarray(sol.population, dtype=float).tolist(),
+            "final_energies": e.tolist(),
+            "rng_state": rng.bit_generator.state,
         },
-        provenance=dict(provenance or {}),
+        provenance={**dict(provenance or {}), "segments": segments},
     )
+
+
+STALL_WINDOW = 10
+"""Generations over which :func:`stall` measures the fall of the best cost."""
+
+
+def stall(trace: Sequence[Mapping[str, float]], window: int = STALL_WINDOW) -> dict[str, Any]:
+    """How much the best cost fell over the last ``window`` generations of a trace: a record
+    beside SciPy's criterion (which is the convergence statement), not a replacement.
+
+    Returns
+    -------
+    dict
+        ``window`` (generations actually compared, fewer when the trace is shorter),
+        ``best_before``, ``best_now`` and ``relative_fall`` = (before − now)/before
+        (``None`` with fewer than two generations).
+
+    Examples
+    --------
+    >>> stall([{"best": 2.0}, {"best": 1.5}, {"best": 1.0}])["relative_fall"]
+    0.5
+    """
+    best = [float(t["best"]) for t in trace]
+    if len(best) < 2:
+        return {"window": 0, "best_before": None, "best_now": None, "relative_fall": None}
+    w = min(window, len(best) - 1)
+    b0, b1 = best[-1 - w], best[-1]
+    return {
+        "window": w,
+        "best_before": b0,
+        "best_now": b1,
+        "relative_fall": (b0 - b1) / max(abs(b0), 1e-300),
+    }
+
+
+def check_resumable(
+    result: CalibrationResult,
+    variant: LoopVariant,
+    parameters: Sequence[str] = TRAINING_PARAMETERS,
+    delays: tuple[int, int] | None = (0, 2),
+    *,
+    source: str = "",
+) -> None:
+    """Refuse to continue ``result`` unless it is a differential evolution of :func:`calibrate_global`
+    for the same ``variant``, ``parameters`` and ``delays``, with its final population saved.
+
+    Raises
+    ------
+    InputError
+        One line naming what does not match.
+    """
+    s = result.settings
+    where = "resumed calibration"
+    if result.variant is not variant:
+        raise InputError(
+            f"{where} variant", result.variant.value, f"must be {variant.value}", source=source
+        )
+    if "final_population" not in s or "rng_state" not in s:
+        raise InputError(
+            where,
+            allowed="has no saved final population (a run made before --resume existed, or "
+            "not a differential evolution); start from its values instead",
+            source=source,
+        )
+    if list(s.get("parameters", ())) != list(parameters):
+        raise InputError(
+            f"{where} parameters",
+            ",".join(s.get("parameters", ())),
+            f"must be {','.join(parameters)}",
+            source=source,
+        )
+    want = None if delays is None else list(delays)
+    if s.get("delays") != want:
+        raise InputError(f"{where} delays", s.get("delays"), f"must be {want}", source=source)
+    pop = np.asarray(s["final_population"], dtype=float)
+    n_var = len(parameters) + (delays is not None)
+    if (
+        pop.ndim != 2
+        or pop.shape != (int(s.get("population", -1)), n_var)
+        or len(s.get("final_energies", ())) != pop.shape[0]
+        or not np.all(np.isfinite(pop))
+    ):
+        raise InputError(
+            f"{where} final population",
+            f"shape {pop.shape}",
+            f"must be {s.get('population')} × {n_var} finite values with one energy each",
+            source=source,
+        )
