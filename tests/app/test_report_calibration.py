@@ -82,8 +82,24 @@ def test_convergence_reach_and_sobol_sections_from_the_output_directory(tmp_path
         77,
         ("delay", "gear_friction"),
     )
+    knee = Reach(
+        "torque_tracking.compliant.rms_error.as_built",
+        1.06,
+        0.82,
+        1.02,
+        {"knee_compliant_stiffness": 1.0},
+        (),
+        0.5,
+        1.02,
+        40,
+        ("knee_compliant_stiffness",),
+    )
+    profile = ((1.0, 1.02), (1.33, 0.95), (1.76, 0.9), (2.3, 0.84), (30.0, 0.5))
     save_reach(
-        [ReachReport(box, None, Why.UNREACHABLE, 2.25, {}, "the torque loop's lag")],
+        [
+            ReachReport(box, None, Why.UNREACHABLE, 2.25, {}, "the torque loop's lag"),
+            ReachReport(knee, knee, Why.UNSEEN, 0.82, {}, "the wearer", profile=profile),
+        ],
         tmp_path / "calibration" / "reach.as_built.json",
         {"variant": "as_built"},
     )
@@ -116,6 +132,10 @@ def test_convergence_reach_and_sobol_sections_from_the_output_directory(tmp_path
     assert row[0] == "as_built" and row[7] == "unreachable"
     assert row[4] == "1.95 (+30 %)" and row[6] == "delay"
     assert any("torque loop's lag" in p for p in reach.paragraphs)
+    # what the unseen number needs of the knee: the profile's values within 20 % (≥ 0.848)
+    need = next(p for p in reach.paragraphs if p.startswith("as_built, torque_tracking"))
+    assert "only for knee_compliant_stiffness between 1 and 1.76 N m/rad" in need
+    assert "cannot test it" in need and "m g d = " in need
     sob = next(s for s in rep.sections if s.title.startswith("Sobol"))
     assert sob.table[1][0] == "torque_bandwidth.spring1.as_built" and "±" in sob.table[1][2]
     assert "this output directory" in sob.paragraphs[0]

@@ -126,5 +126,13 @@ def test_held_out_reach_end_to_end_on_a_stand_in(tmp_path: Path) -> None:
     t = by_id[_TRACK]
     assert t.why is Why.UNSEEN and t.unseen is not None and t.unseen.reachable
     assert t.unseen.parameters == ("knee_resisting_stiffness",)
+    # what the unseen number needs of the knee: u ≤ 0.2 of its log range, 50 × 10^0.2 = 79
+    # N m/rad at most; on the 13-point grid the softest two, 50 and 50 × 10^(1/12)
+    assert len(t.profile) == 13 and t.profile[0][0] == pytest.approx(KNEE.low)
+    needed = t.needed()
+    assert needed is not None
+    assert needed[0] == pytest.approx(KNEE.low)
+    assert needed[1] == pytest.approx(KNEE.low * 10 ** (2 / 12))
+    assert not k.profile and not g.profile  # only an unseen number gets a profile
     back, meta = load_reach(save_reach(reports, tmp_path / "r.json", {"variant": "as_built"}))
     assert back == reports and meta["variant"] == "as_built"

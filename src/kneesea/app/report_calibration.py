@@ -230,17 +230,25 @@ def _convergence_text(variant: str, settings: dict[str, Any]) -> str:
             f"{variant}: a local fit (no convergence record): "
             f"{settings.get('method', 'least squares from a Latin-hypercube start')}."
         )
+    from kneesea.experiments.calibration import stall
+
     best = [t["best"] for t in trace]
-    tail = best[-min(4, len(best)) :]
-    plateau = (tail[0] - tail[-1]) / max(abs(tail[0]), 1e-300)
+    st = stall(trace)
+    fall = (
+        ""
+        if st["relative_fall"] is None
+        else f"; over the last {st['window']} generations it fell by "
+        f"{100 * st['relative_fall']:.1f} % (a stall record beside the criterion, not a "
+        "convergence test)"
+    )
     return (
         f"{variant}: {settings.get('method')}, population {settings.get('population')}, "
         f"{settings.get('generations_run')} of at most {settings.get('generations')} "
         f"generations; criterion {settings.get('convergence_criterion')} with tol "
         f"{settings.get('tol')}: {'met' if settings.get('converged') else 'not met'} "
         f"(final spread {trace[-1]['spread']:.3g}). Best cost {best[0]:.4g} after the first "
-        f"generation → {best[-1]:.4g}; over the last {len(tail)} generations it fell by "
-        f"{100 * plateau:.1f} %. Started from: {settings.get('start_from', 'a Latin hypercube')}."
+        f"generation → {best[-1]:.4g}{fall}. Started from: "
+        f"{settings.get('start_from', 'a Latin hypercube')}."
     )
 
 
@@ -269,6 +277,44 @@ def _trace_figure(results: Sequence[tuple[Any, str]]) -> ReportFigure | None:
     )
 
 
+def _needed_text(variant: str, r: Any) -> str:
+    """What value an 'unseen' number needs of its one unseen parameter (from the run's
+    profile), and why the held-out check cannot test it."""
+    from kneesea.experiments.config import ExperimentConfig
+    from kneesea.experiments.unpublished import unpublished
+
+    name = r.unseen.parameters[0]
+    p = unpublished(name)
+    grid = ", ".join(f"{x:.3g}: {_fmt(v)}" for x, v in r.profile)
+    need = r.needed()
+    span = (
+        "at no grid value"
+        if need is None
+        else f"only for {name} between {need[0]:.3g} and {need[1]:.3g} {p.unit}"
+    )
+    text = (
+        f"{variant}, {r.reach.id} (unseen): within 20 % of the paper's {r.reach.paper:g} "
+        f"{span} (grid of {len(r.profile)} values over its admissible range "
+        f"[{p.low:g}, {p.high:g}] {p.unit}, everything else at the calibrated set; default "
+        f"{p.default():g}). The number at each value — {grid}. No training experiment has a "
+        "wearer, so the training half says nothing about this value and the held-out check "
+        "cannot test it; kneesea does not fit it on the held-out number (that would be "
+        "fitting on the held-out half): the preset keeps the default."
+    )
+    if name.startswith("knee_"):
+        # small-angle gravity stiffness of the hanging shank: m g d (N m/rad)
+        mgd = ExperimentConfig().people.leg.max_gravity_torque_nm
+        text += (
+            f" In the model the hanging shank's gravity adds m g d = {mgd:.1f} N m/rad "
+            "(Winter's anthropometry) to the knee's own stiffness, so the leg stays within "
+            "its range of motion at every admissible value; whether a relaxed subject's own "
+            "knee is that soft is not published for the paper's subject — the value lies "
+            "inside the admissible range argued from Zhang et al. (1998), and pendulum tests "
+            "of the relaxed knee (Wartenberg's test) are the measurement that would decide it."
+        )
+    return text
+
+
 def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
     from kneesea.experiments.reach import MECHANISMS, TOLERANCE, Why
 
@@ -287,6 +333,7 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
     ]
     counts: dict[str, dict[str, int]] = {}
     mechanisms: dict[str, str] = {}
+    needs: list[str] = []
     sources: list[str] = []
     for rep_list, variant, where in reports:
         sources.append(f"{variant}: {where}")
@@ -322,6 +369,8 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
             exp = result_spec(b.id).experiment.value
             # the documented text of the current code; the run's own if it has none
             mechanisms[exp] = MECHANISMS.get(exp, r.mechanism)
+            if r.why is Why.UNSEEN and r.profile:
+                needs.append(_needed_text(variant, r))
     paragraphs = [
         f"Every held-out number more than {100 * TOLERANCE:.0f} % from the paper at the "
         "calibrated set, with its reachable range: the value closest to the paper over the "
@@ -343,6 +392,7 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
         )
     for exp, text in mechanisms.items():
         paragraphs.append(f"Mechanism, {exp}: {text}.")
+    paragraphs.extend(needs)
     paragraphs.append("Source: " + "; ".join(sources) + " (`kneesea calibrate --paper --reach`).")
     return ReportSection(
         "Why each missed held-out number misses: its reach over the admissible box",

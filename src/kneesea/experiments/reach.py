@@ -43,7 +43,7 @@ import enum
 import json
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +60,7 @@ from kneesea.model.validation import InputError
 __all__ = [
     "MECHANISMS",
     "MISSING_OBJECTIVE",
+    "PROFILE_POINTS",
     "TOLERANCE",
     "Reach",
     "ReachReport",
@@ -298,6 +299,11 @@ class ReachReport:
         point of ``reach`` (for a :attr:`Why.TRADE_OFF`): id → relative error there.
     mechanism
         The physical mechanism, in words (from the experiment; documented).
+    profile
+        For a :attr:`Why.UNSEEN` number moved by one unseen parameter: the number on a grid
+        of :data:`PROFILE_POINTS` values of that parameter over its range, everything else at
+        the calibrated set, as (parameter value, number) pairs — what value the number needs
+        (:meth:`needed`). A description, not a fit: nothing of it is shipped as a preset.
     """
 
     reach: Reach
@@ -306,6 +312,25 @@ class ReachReport:
     calibrated: float | None
     broken: dict[str, float | None] = field(default_factory=dict)
     mechanism: str = ""
+    profile: tuple[tuple[float, float | None], ...] = ()
+
+    def needed(self, tolerance: float = TOLERANCE) -> tuple[float, float] | None:
+        """The lowest and highest profile value of the unseen parameter at which the number
+        lies within ``tolerance`` of the paper (``None``: none, or no profile); the grid's
+        resolution, not an interpolation.
+
+        Examples
+        --------
+        >>> box = Reach("y", 1.0, 2.0, 1.0, {}, (), 1.0, 2.0, 3, ("knee_compliant_stiffness",))
+        >>> ReachReport(box, box, Why.UNSEEN, 2.0, profile=((1.0, 1.1), (3.0, 1.5), (9.0, 2.0))).needed()
+        (1.0, 1.0)
+        """
+        ok = [
+            x
+            for x, v in self.profile
+            if v is not None and abs((v - self.reach.paper) / abs(self.reach.paper)) <= tolerance
+        ]
+        return (min(ok), max(ok)) if ok else None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -317,6 +342,7 @@ class ReachReport:
             "unseen": None if self.unseen is None else self.unseen.to_dict(),
             "broken": self.broken,
             "mechanism": self.mechanism,
+            "profile": [list(p) for p in self.profile],
         }
 
     @staticmethod
@@ -329,6 +355,7 @@ class ReachReport:
             d["calibrated"],
             dict(d["broken"]),
             str(d["mechanism"]),
+            tuple((float(x), None if v is None else float(v)) for x, v in d.get("profile", ())),
         )
 
 
@@ -474,6 +501,30 @@ class _ReachJob:
         )
 
 
+PROFILE_POINTS = 13
+"""Grid points of the profile of an unseen number over its one unseen parameter."""
+
+
+@dataclass(frozen=True)
+class _ProfileJob:
+    """The number over a grid of one parameter's range, the rest at ``start`` (picklable)."""
+
+    result_id: str
+    parameter: str
+    start: dict[str, float]
+    model_for: Callable[[Sequence[str]], Model]
+
+    def __call__(self) -> tuple[tuple[float, float | None], ...]:
+        model = self.model_for([self.result_id])
+        p = unpublished(self.parameter)
+        out: list[tuple[float, float | None]] = []
+        for u in np.linspace(0.0, 1.0, PROFILE_POINTS):
+            x = from_unit(np.array([u]), [p])[self.parameter]
+            v = model({**self.start, self.parameter: x}).get(self.result_id)
+            out.append((float(x), None if v is None or not math.isfinite(v) else float(v)))
+        return tuple(out)
+
+
 def held_out_reach(
     calibration: Any,
     screening: Any,
@@ -547,7 +598,21 @@ def held_out_reach(
         why, broken = classify(r.calibrated, r.paper, box, unseen, t_cal, at, t_paper)
         exp = result_spec(r.id).experiment.value
         reports.append(ReachReport(box, unseen, why, r.calibrated, broken, MECHANISMS.get(exp, "")))
-    return tuple(reports)
+    # what value an unseen number needs of its one unseen parameter (described, not fitted)
+    profiles = [
+        _ProfileJob(rep.reach.id, rep.unseen.parameters[0], start, make)
+        for rep in reports
+        if rep.why is Why.UNSEEN and rep.unseen is not None and len(rep.unseen.parameters) == 1
+    ]
+    if client is None:
+        got = [j() for j in profiles]
+    else:
+        got = list(client.gather([client.submit(j, pure=False) for j in profiles]))
+    by_id = {j.result_id: g for j, g in zip(profiles, got, strict=True)}
+    return tuple(
+        replace(rep, profile=by_id[rep.reach.id]) if rep.reach.id in by_id else rep
+        for rep in reports
+    )
 
 
 def _is_box(job: _ReachJob, jobs: Sequence[_ReachJob]) -> bool:
