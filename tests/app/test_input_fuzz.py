@@ -522,6 +522,10 @@ CLI_OPTIONS = (
         (["sensitivity"], opt, ["--levels", "5"])
         for opt in ["--samples", "--levels", "--seed", "--workers", "--scheduler", "--out"]
     ]
+    + [
+        (["sensitivity", "--sobol", "4"], opt, ["--sobol-n", "torque_bandwidth=3"])
+        for opt in ["--sobol", "--sobol-n", "--variant", "--experiments"]
+    ]
     + [(["run", "--console"], opt, ["--duration", "-1"]) for opt in ["--host", "--port"]]
     + [
         (["log", "export", "missing-log", "--format", "csv"], "--out", ["--format", "xlsx"]),

@@ -375,6 +375,50 @@ def reach_markdown(reports: Sequence[tuple[str, Sequence[Any]]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _sobol_row(o: Any) -> tuple[str, ...]:
+    """One row of the Sobol table: the number, its runs, its indices or why it has none."""
+    from kneesea.experiments.sensitivity import SobolBasis
+
+    rng = "n.d." if o.low is None else f"{_fmt(o.low)} – {_fmt(o.high)}"
+    if o.basis is SobolBasis.NOTHING_ENTERS:
+        return (
+            o.id,
+            "0",
+            "S1 = ST = 0 for every parameter, by construction: the Morris screening finds "
+            "that no unpublished parameter enters it",
+            "0",
+            rng,
+        )
+    count = f"determined at {o.n_runs - o.n_missing} of {o.n_runs} runs" if o.n_missing else ""
+    decides = ""
+    if o.determined_st:
+        idx = {n: i for i, n in enumerate(o.names)}
+        top = [n for n in o.ranked_determined() if o.determined_st[idx[n]] >= 0.05][:3]
+        decides = ", ".join(
+            f"{n} {o.determined_st[idx[n]]:.2f} ± {o.determined_st_conf[idx[n]]:.2f}" for n in top
+        )
+        decides = f"; whether it is determined: ST {decides}" if decides else ""
+    if o.basis is SobolBasis.CONSTANT:
+        return (o.id, str(o.n_runs), "constant over every run: no index", "—", rng)
+    if o.basis is SobolBasis.NOT_DETERMINED:
+        share = o.determined_share or 0.0
+        lost = f"; an index lost {o.n_dropped} of its N base samples" if o.n_dropped else ""
+        why = f"no index: {count or 'never determined'} ({100 * share:.0f} %){lost}{decides}"
+        return (o.id, str(o.n_runs), why, "—", rng)
+    idx = {n: i for i, n in enumerate(o.names)}
+    top = [n for n in o.ranked() if o.st[idx[n]] >= 0.05][:4] or list(o.ranked()[:1])
+    left_out = f" (≤ {o.n_dropped} base samples of an index left out: n.d.)" if o.n_dropped else ""
+    return (
+        o.id,
+        str(o.n_runs) + left_out,
+        ", ".join(f"{n} {o.st[idx[n]]:.2f} ± {o.st_conf[idx[n]]:.2f}" for n in top)
+        + (f"; {count}" if count else "")
+        + decides,
+        ", ".join(f"{o.s1[idx[n]]:.2f} ± {o.s1_conf[idx[n]]:.2f}" for n in top),
+        rng,
+    )
+
+
 def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure | None]:
     from kneesea.experiments.sensitivity import SobolOutput
 
@@ -382,45 +426,42 @@ def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure
     rows: list[tuple[str, ...]] = [
         ("number", "N × (k + 2) runs", "largest total indices ST ± 95 %", "S1 of those", "range")
     ]
-    for o in outs:
-        rng = "n.d." if o.low is None else f"{_fmt(o.low)} – {_fmt(o.high)}"
-        if not o.st:
-            why = (
-                f"not determined at {o.n_missing} of {o.n_runs} runs"
-                if o.n_missing
-                else "constant: no index"
-            )
-            rows.append((o.id, str(o.n_runs), why, "—", rng))
-            continue
-        idx = {n: i for i, n in enumerate(o.names)}
-        top = [n for n in o.ranked() if o.st[idx[n]] >= 0.05][:4] or list(o.ranked()[:1])
-        left_out = f" ({o.n_dropped} base samples left out: n.d.)" if o.n_dropped else ""
-        rows.append(
-            (
-                o.id,
-                str(o.n_runs) + left_out,
-                ", ".join(f"{n} {o.st[idx[n]]:.2f} ± {o.st_conf[idx[n]]:.2f}" for n in top),
-                ", ".join(f"{o.s1[idx[n]]:.2f} ± {o.s1_conf[idx[n]]:.2f}" for n in top),
-                rng,
-            )
-        )
+    rows += [_sobol_row(o) for o in outs]
     s = doc["settings"]
-    exps = "; ".join(
-        f"{e['experiment']}: N = {e['N']}, k = {len(e['parameters'])}, {e['runs']} runs"
-        for e in doc["experiments"]
-    )
+    parts = []
+    for e in doc["experiments"]:
+        label = e["experiment"] + (f" {e['variant']}" if e.get("variant") else "")
+        if not e.get("runs"):
+            parts.append(f"{label}: nothing enters, no runs")
+            continue
+        p = e.get("provenance", {})
+        at = f", commit {p['commit']}" if "commit" in p else ""
+        load = p.get("load_average_1_5_15min")
+        at += f", load {load[1]:.1f}" if load else ""
+        parts.append(
+            f"{label}: N = {e['N']}, k = {len(e['parameters'])}, {e['runs']} runs, "
+            f"{float(e.get('elapsed_s', 0.0)) / 60:.0f} min{at}"
+        )
     prov = doc.get("provenance", {})
+    commands = prov.get("commands") or ([prov["command"]] if "command" in prov else [])
+    made = f" Made by {'; '.join(f'`{c}`' for c in commands)}." if commands else ""
+    workers = {e.get("provenance", {}).get("workers") for e in doc["experiments"] if e.get("runs")}
+    workers.discard(None)
+    w = ", ".join(str(x) for x in sorted(workers)) or str(prov.get("workers", "?"))
     paragraphs = (
         f"Sobol indices (SALib: Saltelli's sampling on a scrambled Sobol' sequence, first-order "
         f"S1 and total ST with {s['resamples']}-resample bootstrap 95 % intervals) of the "
-        f"{', '.join(s['variants'])} section-4–5 numbers; one analysis per experiment over the "
-        "parameters that enter it according to the Morris screening (the others have index 0 "
-        f"by construction). {exps}. {doc['elapsed_s'] / 60:.0f} min on "
-        f"{prov.get('workers', '?')} Dask workers of a shared 2-core machine, commit "
-        f"{prov.get('commit', '?')}; source: {where}. With N this small the intervals are "
-        "wide: read the ranking, not the second digit. A base sample with a run where the number is not determined is left "
-        "out of that number's indices (at most 10 % of them; otherwise no index, the range "
-        "only).",
+        f"{', '.join(s['variants'])} section-4–5 numbers; one analysis per experiment and loop "
+        "variant over the parameters that enter it according to the Morris screening (the "
+        f"others have index 0 by construction). {'; '.join(parts)}. "
+        f"{doc['elapsed_s'] / 60:.0f} min in all on {w} Dask worker(s) of a shared 2-core "
+        f"machine (load: the 5-min average at the end of each analysis).{made} Source: {where}. "
+        "With N this small the intervals are wide: read the ranking, not the second digit.",
+        "A run where a number is not determined costs the base sample of the one index it "
+        "belongs to (all of them if it is run A or B); an index that loses more than 10 % of "
+        "its base samples leaves the number without indices: its range is given, the share of "
+        'runs that determine it, and the total indices of the indicator "determined or not" '
+        "(which parameters decide whether the number can be read at all).",
     )
     return (
         ReportSection(
@@ -435,26 +476,41 @@ def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure
 def _sobol_figure(outs: Sequence[Any]) -> ReportFigure | None:
     from kneesea.app.figures import new_figure, png_base64
 
-    with_idx = [o for o in outs if o.st]
-    if not with_idx:
+    panels = []
+    for v in LoopVariant:
+        rows = [o for o in outs if o.st and any(o.st) and o.id.endswith("." + v.value)]
+        if rows:
+            panels.append((v.value.replace("_", " "), rows))
+    if not panels:
         return None
-    names = sorted({n for o in with_idx for n in o.names})
-    m = np.full((len(with_idx), len(names)), np.nan)
-    for i, o in enumerate(with_idx):
-        for n, st in zip(o.names, o.st, strict=True):
-            m[i, names.index(n)] = st
-    fig = new_figure(8.0, max(3.5, 0.2 * len(with_idx) + 1.8))
-    ax = fig.add_subplot(1, 1, 1)
-    im = ax.imshow(np.clip(m, 0.0, 1.0), aspect="auto", cmap="magma_r", vmin=0.0, vmax=1.0)
-    ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=7)
-    ax.set_yticks(range(len(with_idx)), [o.id for o in with_idx], fontsize=6)
-    cb = fig.colorbar(im, ax=ax)
+    names = sorted({n for _, rows in panels for o in rows for n in o.names})
+    height = max(3.5, 0.2 * max(len(rows) for _, rows in panels) + 2.2)
+    fig = new_figure(6.0 * len(panels) + 1.0, height)
+    im = None
+    for k, (title, rows) in enumerate(panels):
+        m = np.full((len(rows), len(names)), np.nan)
+        for i, o in enumerate(rows):
+            for n, st in zip(o.names, o.st, strict=True):
+                m[i, names.index(n)] = st
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        im = ax.imshow(np.clip(m, 0.0, 1.0), aspect="auto", cmap="magma_r", vmin=0.0, vmax=1.0)
+        ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=7)
+        ax.set_yticks(
+            range(len(rows)),
+            [o.id.removesuffix("." + title.replace(" ", "_")) for o in rows],
+            fontsize=6,
+        )
+        ax.set_title(title, fontsize=9)
+    assert im is not None
+    cb = fig.colorbar(im, ax=fig.axes)
     cb.set_label("total Sobol index ST (−)")
     return ReportFigure(
         "sobol",
-        "Total Sobol indices of the section-4–5 numbers (blank: the parameter does not enter)",
+        "Total Sobol indices of the section-4–5 numbers, as built and as designed (blank: "
+        "the parameter does not enter, or the number has no index)",
         "Each cell: the share of the number's variance over the admissible box due to the "
-        "parameter, with all its interactions; intervals in the table.",
+        "parameter, with all its interactions; intervals in the table. γ is not shown: "
+        "nothing enters it (all indices 0 by construction).",
         png_base64(fig),
     )
 

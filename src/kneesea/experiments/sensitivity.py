@@ -40,11 +40,12 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import enum
 import functools
 import json
 import math
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Container, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -79,17 +80,25 @@ __all__ = [
     "MorrisSettings",
     "OutputSensitivity",
     "SensitivityResult",
+    "SobolBasis",
+    "SobolKey",
     "SobolOutput",
     "SobolRun",
     "SobolSettings",
+    "check_base_samples",
     "entering_parameters",
     "evaluate",
     "load_result",
+    "merge_sobol",
     "run_morris",
     "run_sobol",
+    "saltelli_indices",
     "section_45_specs",
     "section_45_tasks",
     "sobol_by_experiment",
+    "sobol_groups",
+    "sobol_key",
+    "sobol_output",
     "task_model",
 ]
 
@@ -653,6 +662,22 @@ def bound_model(settings: MorrisSettings) -> Model:
 # --------------------------------------------------------------------------------------------
 
 
+class SobolBasis(enum.Enum):
+    """What a number's Sobol indices rest on."""
+
+    ESTIMATED = "estimated"
+    """Saltelli's estimators over the parameters that enter it, each index over the base
+    samples whose three runs (A, B, AB_i) determine the number."""
+    NOTHING_ENTERS = "nothing enters"
+    """No unpublished parameter enters it (Morris screening: μ* = 0 for every one):
+    S1 = ST = 0 by construction, without runs."""
+    NOT_DETERMINED = "not determined"
+    """For some index more than :data:`MAX_DROPPED` of the base samples lack a determined run:
+    no index of the value; the indices of *whether* it is determined instead."""
+    CONSTANT = "constant"
+    """One value over every run: nothing to apportion."""
+
+
 @dataclass(frozen=True)
 class SobolSettings:
     """Settings of a Sobol analysis.
@@ -676,12 +701,10 @@ class SobolSettings:
     seed: int = 2015
     resamples: int = 200
     quick: bool = True
-    variants: tuple[LoopVariant, ...] = (LoopVariant.AS_BUILT,)
+    variants: tuple[LoopVariant, ...] = tuple(LoopVariant)
 
     def __post_init__(self) -> None:
-        n = self.base_samples
-        if isinstance(n, bool) or not 4 <= int(n) <= 2**16 or int(n) & (int(n) - 1):
-            raise InputError("--sobol", n, "must be a power of two in [4, 65536]")
+        check_base_samples("--sobol", self.base_samples)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -693,6 +716,14 @@ class SobolSettings:
             "quick": self.quick,
             "variants": [v.value for v in self.variants],
         }
+
+
+def check_base_samples(option: str, n: Any) -> int:
+    """``n`` if it is a base sample size Saltelli's scheme accepts (a power of two in
+    [4, 65536]), else an :class:`InputError` naming ``option``."""
+    if isinstance(n, bool) or not isinstance(n, int) or not 4 <= n <= 2**16 or n & (n - 1):
+        raise InputError(option, n, "must be a power of two in [4, 65536]")
+    return n
 
 
 @dataclass(frozen=True)
@@ -707,7 +738,7 @@ class SobolOutput:
         The parameters of its analysis, in index order.
     s1, s1_conf, st, st_conf
         First-order and total indices and the half-widths of their bootstrap 95 % intervals
-        (empty when the number was not determined at every run, or did not vary).
+        (empty unless ``basis`` is ESTIMATED or NOTHING_ENTERS).
     low, high
         Smallest and largest value over the runs (``None`` if never determined).
     n_missing
@@ -715,8 +746,14 @@ class SobolOutput:
     n_runs
         Runs of the analysis.
     n_dropped
-        Base samples left out of the indices because one of their runs was not determined
-        (at most :data:`MAX_DROPPED` of them).
+        The most base samples left out of one index because one of its runs (A, B or AB_i)
+        did not determine the number (at most :data:`MAX_DROPPED` of N when estimated).
+    basis
+        :class:`SobolBasis`.
+    determined_s1, determined_s1_conf, determined_st, determined_st_conf
+        When the number is not determined at some runs: the indices of the indicator
+        "determined (1) or not (0)" — which parameters decide *whether* the number can be
+        read — and their intervals (empty otherwise).
     """
 
     id: str
@@ -730,16 +767,32 @@ class SobolOutput:
     n_missing: int
     n_runs: int
     n_dropped: int = 0
+    basis: SobolBasis = SobolBasis.ESTIMATED
+    determined_s1: tuple[float, ...] = ()
+    determined_s1_conf: tuple[float, ...] = ()
+    determined_st: tuple[float, ...] = ()
+    determined_st_conf: tuple[float, ...] = ()
+
+    @property
+    def determined_share(self) -> float | None:
+        """Share of the runs that determine the number (``None`` without runs)."""
+        return None if self.n_runs == 0 else 1.0 - self.n_missing / self.n_runs
 
     def ranked(self) -> tuple[str, ...]:
         """The parameters by total index, largest first."""
         order = sorted(range(len(self.st)), key=lambda i: -self.st[i])
         return tuple(self.names[i] for i in order)
 
+    def ranked_determined(self) -> tuple[str, ...]:
+        """The parameters by total index of "determined or not", largest first."""
+        order = sorted(range(len(self.determined_st)), key=lambda i: -self.determined_st[i])
+        return tuple(self.names[i] for i in order)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {
             "id": self.id,
+            "basis": self.basis.value,
             "names": list(self.names),
             "S1": list(self.s1),
             "S1_conf": list(self.s1_conf),
@@ -750,23 +803,46 @@ class SobolOutput:
             "n_missing": self.n_missing,
             "n_runs": self.n_runs,
             "n_dropped": self.n_dropped,
+            "determined_share": self.determined_share,
+            "determined_S1": list(self.determined_s1),
+            "determined_S1_conf": list(self.determined_s1_conf),
+            "determined_ST": list(self.determined_st),
+            "determined_ST_conf": list(self.determined_st_conf),
         }
 
     @staticmethod
     def from_dict(d: Mapping[str, Any]) -> SobolOutput:
         """Inverse of :meth:`to_dict`."""
+
+        def floats(key: str) -> tuple[float, ...]:
+            return tuple(float(x) for x in d.get(key, ()))
+
+        st = floats("ST")
+        missing = int(d["n_missing"])
+        default_basis = (
+            SobolBasis.ESTIMATED
+            if st
+            else SobolBasis.NOT_DETERMINED
+            if missing
+            else SobolBasis.CONSTANT
+        )
         return SobolOutput(
             str(d["id"]),
             tuple(d["names"]),
-            tuple(float(x) for x in d["S1"]),
-            tuple(float(x) for x in d["S1_conf"]),
-            tuple(float(x) for x in d["ST"]),
-            tuple(float(x) for x in d["ST_conf"]),
+            floats("S1"),
+            floats("S1_conf"),
+            st,
+            floats("ST_conf"),
             d["low"],
             d["high"],
-            int(d["n_missing"]),
+            missing,
             int(d["n_runs"]),
             int(d.get("n_dropped", 0)),
+            SobolBasis(d.get("basis", default_basis.value)),
+            floats("determined_S1"),
+            floats("determined_S1_conf"),
+            floats("determined_ST"),
+            floats("determined_ST_conf"),
         )
 
 
@@ -794,6 +870,108 @@ def sobol_points(settings: SobolSettings, parameters: Sequence[UnpublishedParame
     )
 
 
+@dataclass(frozen=True)
+class _Indices:
+    s1: tuple[float, ...]
+    s1_conf: tuple[float, ...]
+    st: tuple[float, ...]
+    st_conf: tuple[float, ...]
+    dropped: tuple[int, ...]
+    """Per index: base samples left out (a run of A, B or AB_i not determined)."""
+
+
+def saltelli_indices(y: np.ndarray, k: int, *, resamples: int, seed: int) -> _Indices:
+    """S1 and ST of ``k`` parameters from the values ``y`` (NaN: not determined) at Saltelli's
+    ``N (k + 2)`` points (SALib's order: per base sample A, AB_1 … AB_k, B).
+
+    SALib's estimators (Saltelli 2010 for S1, Jansen for ST, on the standardised values), each
+    index over only the base samples whose runs A, B and AB_i are all determined: a run that
+    is not determined costs the one index it belongs to (or, for A or B, that base sample of
+    every index), not the base sample of all of them. Intervals: half-width of the bootstrap
+    95 % interval over those base samples (``resamples`` resamples)."""
+    from SALib.analyze.sobol import first_order, separate_output_values, total_order
+    from scipy.stats import norm
+
+    y = np.asarray(y, dtype=float)
+    n = y.size // (k + 2)
+    finite = np.isfinite(y)
+    z = (y - np.mean(y[finite])) / (np.std(y[finite]) or 1.0)
+    A, B, AB, _ = separate_output_values(z, k, n, False)
+    rng = np.random.default_rng(seed)
+    zq = float(norm.ppf(0.975))
+    out: dict[str, list[Any]] = {"s1": [], "s1_conf": [], "st": [], "st_conf": [], "dropped": []}
+    for j in range(k):
+        keep = np.isfinite(A) & np.isfinite(B) & np.isfinite(AB[:, j])
+        a, b, ab = A[keep], B[keep], AB[keep, j]
+        m = a.size
+        out["dropped"].append(n - m)
+        if m < 2:
+            out["s1"].append(math.nan)
+            out["st"].append(math.nan)
+            out["s1_conf"].append(math.nan)
+            out["st_conf"].append(math.nan)
+            continue
+        r = rng.integers(m, size=(m, resamples))
+        out["s1"].append(float(first_order(a, ab, b)))
+        out["st"].append(float(total_order(a, ab, b)))
+        out["s1_conf"].append(zq * float(np.std(first_order(a[r], ab[r], b[r]), ddof=1)))
+        out["st_conf"].append(zq * float(np.std(total_order(a[r], ab[r], b[r]), ddof=1)))
+    return _Indices(**{key: tuple(v) for key, v in out.items()})
+
+
+def _varies(y: np.ndarray) -> bool:
+    return y.size > 0 and float(np.ptp(y)) > 1e-12 * max(1.0, abs(float(np.mean(y))))
+
+
+def sobol_output(
+    rid: str,
+    y: np.ndarray,
+    names: Sequence[str],
+    settings: SobolSettings,
+) -> SobolOutput:
+    """The :class:`SobolOutput` of one number from its values ``y`` (NaN: not determined) at
+    :func:`sobol_points`' runs over the parameters ``names``.
+
+    Indices of the value when, for every parameter, at most :data:`MAX_DROPPED` of the base
+    samples lack a determined run and the determined values vary. Where the number is not
+    determined at some runs, also the indices of the indicator "determined or not" (a
+    function of the parameters like any other, so the same estimators apply without loss):
+    which parameters decide whether it can be read."""
+    k = len(names)
+    y = np.asarray(y, dtype=float)
+    finite = np.isfinite(y)
+    n_missing = int((~finite).sum())
+    lo = float(np.min(y[finite])) if finite.any() else None
+    hi = float(np.max(y[finite])) if finite.any() else None
+    kw = {"resamples": settings.resamples, "seed": settings.seed}
+    det: dict[str, tuple[float, ...]] = {}
+    if n_missing and finite.any():
+        d = saltelli_indices(finite.astype(float), k, **kw)
+        det = {
+            "determined_s1": d.s1,
+            "determined_s1_conf": d.s1_conf,
+            "determined_st": d.st,
+            "determined_st_conf": d.st_conf,
+        }
+    n = y.size // (k + 2)
+    if not _varies(y[finite]):
+        basis = SobolBasis.NOT_DETERMINED if n_missing else SobolBasis.CONSTANT
+        return SobolOutput(
+            rid, tuple(names), (), (), (), (), lo, hi, n_missing, y.size, 0, basis, **det
+        )
+    idx = saltelli_indices(y, k, **kw)
+    worst = max(idx.dropped)
+    if worst > MAX_DROPPED * n:
+        return SobolOutput(
+            rid, tuple(names), (), (), (), (), lo, hi, n_missing, y.size, worst,
+            SobolBasis.NOT_DETERMINED, **det,
+        )  # fmt: skip
+    return SobolOutput(
+        rid, tuple(names), idx.s1, idx.s1_conf, idx.st, idx.st_conf, lo, hi, n_missing,
+        y.size, worst, SobolBasis.ESTIMATED, **det,
+    )  # fmt: skip
+
+
 def run_sobol(
     model: Model,
     settings: SobolSettings,
@@ -804,10 +982,11 @@ def run_sobol(
 ) -> tuple[tuple[SobolOutput, ...], SobolRun]:
     """First- and total-order Sobol indices of ``model``'s numbers over ``parameters``' box.
 
-    The other unpublished parameters keep their defaults. A base sample (its k + 2 runs) with
-    a run where the number is not determined is left out of that number's indices; if more
-    than :data:`MAX_DROPPED` of them are, or the number is constant, it gets no indices (its
-    range only).
+    The other unpublished parameters keep their defaults. Each number's indices by
+    :func:`sobol_output`: a run where the number is not determined costs the base sample of
+    the index it belongs to; past :data:`MAX_DROPPED` of them for some index, or for a
+    constant number, no index (its range, and which parameters decide whether it is
+    determined).
 
     Parameters
     ----------
@@ -832,8 +1011,6 @@ def run_sobol(
     >>> [round(s, 1) for s in out.st], run.unit_points.shape
     ([0.8, 0.2], (4096, 2))
     """
-    from SALib.analyze import sobol as sobol_analyze
-
     X = sobol_points(settings, parameters)
     points = [from_unit(row, parameters) for row in X]
     if client is None:
@@ -842,51 +1019,11 @@ def run_sobol(
         values = [dict(v) for v in client.gather(client.map(model, points, pure=False))]
     names = tuple(p.name for p in parameters)
     todo = tuple(ids) if ids is not None else tuple(values[0])
-    outputs = []
-    for rid in todo:
-        y = np.array([_num(v.get(rid)) for v in values])
-        finite = np.isfinite(y)
-        lo = float(np.min(y[finite])) if finite.any() else None
-        hi = float(np.max(y[finite])) if finite.any() else None
-        idx: dict[str, tuple[float, ...]] = {"s1": (), "s1_conf": (), "st": (), "st_conf": ()}
-        # Saltelli's runs come in blocks of k + 2 per base sample (A, AB_1..AB_k, B): a block
-        # with a run where the number is not determined is dropped whole, up to MAX_DROPPED
-        blocks = finite.reshape(-1, len(parameters) + 2).all(axis=1)
-        kept = np.repeat(blocks, len(parameters) + 2)
-        yk = y[kept]
-        dropped = int((~blocks).sum())
-        if (
-            dropped <= MAX_DROPPED * len(blocks)
-            and yk.size
-            and float(np.ptp(yk)) > 1e-12 * max(1.0, abs(float(np.mean(yk))))
-        ):
-            res = sobol_analyze.analyze(
-                _problem(parameters),
-                yk,
-                calc_second_order=False,
-                num_resamples=settings.resamples,
-                seed=settings.seed,
-            )
-            idx = {
-                k.lower(): tuple(float(x) for x in res[k])
-                for k in ("S1", "S1_conf", "ST", "ST_conf")
-            }
-        outputs.append(
-            SobolOutput(
-                rid,
-                names,
-                idx["s1"],
-                idx["s1_conf"],
-                idx["st"],
-                idx["st_conf"],
-                lo,
-                hi,
-                int((~finite).sum()),
-                len(points),
-                dropped if idx["st"] else 0,
-            )
-        )
-    return tuple(outputs), SobolRun(names, X, tuple(values))
+    outputs = tuple(
+        sobol_output(rid, np.array([_num(v.get(rid)) for v in values]), names, settings)
+        for rid in todo
+    )
+    return outputs, SobolRun(names, X, tuple(values))
 
 
 def entering_parameters(screening: SensitivityResult, ids: Sequence[str]) -> tuple[str, ...]:
@@ -913,49 +1050,165 @@ def entering_parameters(screening: SensitivityResult, ids: Sequence[str]) -> tup
     return tuple(n for n in names if n in entered)
 
 
+SobolKey = tuple[str, str | None]
+"""An analysis of :func:`sobol_by_experiment`: (experiment, loop variant or ``None``)."""
+
+
+def sobol_groups(
+    variants: Sequence[LoopVariant] = tuple(LoopVariant),
+    experiments: Sequence[ExperimentId] = SECTION_45,
+) -> dict[SobolKey, tuple[str, ...]]:
+    """The analyses of :func:`sobol_by_experiment`, in registry order: one per experiment and
+    loop variant (γ has none), each with the ids of its numbers."""
+    groups: dict[SobolKey, list[str]] = {}
+    for s in section_45_specs(variants):
+        if s.experiment in experiments:
+            key = (s.experiment.value, None if s.variant is None else s.variant.value)
+            groups.setdefault(key, []).append(s.id)
+    return {k: tuple(v) for k, v in groups.items()}
+
+
+def sobol_key(entry: Mapping[str, Any]) -> SobolKey:
+    """The :data:`SobolKey` of an analysis entry of a Sobol document."""
+    return (str(entry["experiment"]), entry.get("variant"))
+
+
+def _nothing_enters(screening: SensitivityResult, rid: str) -> SobolOutput:
+    o = screening.output(rid)
+    zeros = (0.0,) * len(screening.parameters)
+    return SobolOutput(
+        rid, screening.parameters, zeros, zeros, zeros, zeros, o.low, o.high, 0, 0, 0,
+        SobolBasis.NOTHING_ENTERS,
+    )  # fmt: skip
+
+
 def sobol_by_experiment(
     screening: SensitivityResult,
     settings: SobolSettings,
     *,
     base_samples: Mapping[ExperimentId, int] | None = None,
+    experiments: Sequence[ExperimentId] = SECTION_45,
+    skip: Container[SobolKey] = (),
     client: Any = None,
     progress: Callable[[str], None] | None = None,
+    on_entry: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, Any]:
     """Sobol indices of every section-4–5 number of ``settings.variants``, one analysis per
-    experiment over the parameters that enter it (:func:`entering_parameters`).
+    experiment and loop variant (:func:`sobol_groups`) over the parameters that enter it
+    (:func:`entering_parameters`).
 
-    Returns the JSON-ready document (settings, per experiment its parameters, N and runs,
-    every number's indices, wall time).
+    Parameters
+    ----------
+    screening
+        The Morris screening that says which parameters enter which number.
+    settings
+        Default base sample size, seed, bootstrap, records, variants.
+    base_samples
+        N per experiment where it differs from ``settings.base_samples``.
+    experiments
+        The experiments analysed (default: all of sections 4–5).
+    skip
+        Analyses left out (e.g. done already).
+    client
+        A ``distributed.Client`` (``None``: in this process).
+    progress
+        Called with a line after each analysis.
+    on_entry
+        Called after each analysis with a document of that analysis alone (the form
+        :func:`merge_sobol` merges), e.g. to save it at once.
+
+    Returns
+    -------
+    dict
+        The JSON-ready document: settings; per analysis its experiment, variant, parameters,
+        N, seed, runs, wall time and every run's values; every number's indices
+        (:meth:`SobolOutput.to_dict`; a number nothing enters has S1 = ST = 0 by
+        construction, without runs); total wall time.
     """
     t0 = time.perf_counter()
-    groups: dict[ExperimentId, list[str]] = {}
-    for s in section_45_specs(settings.variants):
-        groups.setdefault(s.experiment, []).append(s.id)
     doc: dict[str, Any] = {"settings": settings.to_dict(), "experiments": [], "outputs": []}
-    for exp, ids in groups.items():
+    for key, ids in sobol_groups(settings.variants, experiments).items():
+        if key in skip:
+            continue
+        exp = ExperimentId(key[0])
         names = entering_parameters(screening, ids)
         n = (base_samples or {}).get(exp, settings.base_samples)
-        entry: dict[str, Any] = {"experiment": exp.value, "parameters": list(names), "N": n}
-        if not names:
-            entry.update(runs=0, elapsed_s=0.0, note="no unpublished parameter enters")
-            doc["experiments"].append(entry)
-            continue
+        entry: dict[str, Any] = {
+            "experiment": key[0],
+            "variant": key[1],
+            "parameters": list(names),
+            "N": n,
+            "seed": settings.seed,
+            "resamples": settings.resamples,
+            "quick": settings.quick,
+        }
         t1 = time.perf_counter()
-        outs, run = run_sobol(
-            task_model(ids, settings.quick),
-            dataclasses.replace(settings, base_samples=n),
-            parameters=[unpublished(x) for x in names],
-            ids=ids,
-            client=client,
-        )
-        entry.update(
-            runs=len(run.values),
-            elapsed_s=time.perf_counter() - t1,
-            values={rid: [v.get(rid) for v in run.values] for rid in ids},
-        )
+        if not names:
+            entry.update(
+                runs=0,
+                elapsed_s=0.0,
+                note=(
+                    "no unpublished parameter enters (Morris screening over "
+                    f"{screening.n_points} runs: μ* = 0 for every parameter): "
+                    "S1 = ST = 0 by construction"
+                ),
+            )
+            outs: tuple[SobolOutput, ...] = tuple(_nothing_enters(screening, r) for r in ids)
+        else:
+            outs, run = run_sobol(
+                task_model(ids, settings.quick),
+                dataclasses.replace(settings, base_samples=n),
+                parameters=[unpublished(x) for x in names],
+                ids=ids,
+                client=client,
+            )
+            entry.update(
+                runs=len(run.values),
+                elapsed_s=time.perf_counter() - t1,
+                values={rid: [v.get(rid) for v in run.values] for rid in ids},
+            )
+        one = {"settings": settings.to_dict(), "experiments": [entry], "outputs": []}
+        one["outputs"] = [o.to_dict() for o in outs]
         doc["experiments"].append(entry)
-        doc["outputs"] += [o.to_dict() for o in outs]
+        doc["outputs"] += one["outputs"]
+        if on_entry is not None:
+            on_entry(one)
         if progress is not None:
-            progress(f"sobol {exp.value}: {len(run.values)} runs in {entry['elapsed_s']:.0f} s")
+            label = key[0] if key[1] is None else f"{key[0]} {key[1]}"
+            progress(f"sobol {label}: N = {n}, {entry['runs']} runs in {entry['elapsed_s']:.0f} s")
     doc["elapsed_s"] = time.perf_counter() - t0
     return doc
+
+
+def merge_sobol(base: Mapping[str, Any] | None, new: Mapping[str, Any]) -> dict[str, Any]:
+    """One Sobol document from ``base`` and ``new`` (documents of :func:`sobol_by_experiment`):
+    every analysis of either, ``new``'s where both have one (same experiment and variant),
+    in registry order; so a run made in pieces loses nothing.
+
+    Raises
+    ------
+    InputError
+        The two were made on different records (quick and full): their numbers differ.
+    """
+    if base is not None and bool(base["settings"]["quick"]) != bool(new["settings"]["quick"]):
+        raise InputError(
+            "--full", new["settings"]["quick"], "must match the records of the file merged into"
+        )
+    order = {k: i for i, k in enumerate(sobol_groups())}
+    rank = {s.id: i for i, s in enumerate(RESULTS)}
+    entries = {sobol_key(e): e for e in (base or {}).get("experiments", ())}
+    entries |= {sobol_key(e): e for e in new["experiments"]}
+    outputs = {o["id"]: o for o in (base or {}).get("outputs", ())}
+    outputs |= {o["id"]: o for o in new["outputs"]}
+    kept = sorted(entries.values(), key=lambda e: order.get(sobol_key(e), len(order)))
+    variants = {e["variant"] for e in kept if e.get("variant") is not None}
+    settings = dict(new["settings"]) | {
+        "variants": [v.value for v in LoopVariant if v.value in variants],
+        "base_samples": sorted({int(e["N"]) for e in kept if e.get("runs")}),
+    }
+    return {
+        "settings": settings,
+        "experiments": kept,
+        "outputs": sorted(outputs.values(), key=lambda o: rank.get(o["id"], len(rank))),
+        "elapsed_s": float(sum(float(e.get("elapsed_s", 0.0)) for e in kept)),
+    }
