@@ -209,3 +209,29 @@ def test_a_mismatched_or_old_resume_file_is_refused_in_one_line(tmp_path: Path) 
         assert result.exit_code == 2, (args, result.output, result.exception)
         assert result.stderr.startswith("error: "), result.stderr
         assert where in result.stderr and result.stderr.count("\n") == 1, result.stderr
+
+
+def test_a_run_stopped_midway_resumes_from_its_last_checkpoint(tmp_path: Path) -> None:
+    saved: list[Path] = []
+
+    def keep(r: object) -> None:
+        from kneesea.experiments.calibration import CalibrationResult
+
+        assert isinstance(r, CalibrationResult)
+        saved.append(r.save(tmp_path / f"ckpt{len(saved) + 1}.json"))
+
+    whole = calibrate_global(_bowl, V, generations=6, checkpoint=keep, **_BOWL)  # type: ignore[arg-type]
+    assert len(saved) == 6  # one per generation
+    ckpt = load_calibration(saved[2])  # as if stopped during generation 4
+    assert ckpt.settings["checkpoint"] is True and ckpt.rows == ()
+    assert ckpt.settings["generations_run"] == 3
+    assert ckpt.settings["trace"] == whole.settings["trace"][:3]
+    assert ckpt.cost == ckpt.settings["trace"][-1]["best"]
+    rest = calibrate_global(_bowl, V, generations=3, resume=ckpt, **_BOWL)  # type: ignore[arg-type]
+    assert rest.settings["checkpoint"] is False and rest.rows
+    assert [t["generation"] for t in rest.settings["trace"]] == [1, 2, 3, 4, 5, 6]
+    assert rest.settings["trace"][:3] == whole.settings["trace"][:3]
+    assert rest.cost <= ckpt.cost
+    segs = rest.provenance["segments"]
+    assert [s.get("checkpoint", False) for s in segs] == [True, False]
+    assert [s["generations_run"] for s in segs] == [3, 3]

@@ -27,7 +27,10 @@ fit from the best of ``--search`` Latin-hypercube points, ``--iterations`` Jacob
 ``--resume FILE.json`` continues an earlier differential evolution from its saved final
 population, random state and trace for ``--generations`` more (0: only evaluate it again,
 e.g. to run ``--reach`` on it); the file must be of the same ``--variant`` and parameters
-(otherwise one line, exit code 2) and its population size is kept. The result records every
+(otherwise one line, exit code 2) and its population size is kept. While it runs, the
+differential evolution writes a resumable checkpoint after every generation beside the
+result (``calibration.VARIANT.checkpoint.json``, removed when the run ends): a run stopped
+midway is resumed from it. The result records every
 segment (commit, command line, generations, runs, time) in ``provenance.segments``.
 ``--reach`` then bounds every held-out number that misses the paper by more than 20 % over
 the admissible box and says why it misses (:mod:`kneesea.experiments.reach`: ``--reach-search``
@@ -191,6 +194,9 @@ def _paper(
             | {"command": _command_line(), "source": _source_state()},
         }
         if method == "de":
+            # after every generation a resumable checkpoint: a run stopped midway loses at
+            # most one generation (kneesea calibrate --paper --resume CHECKPOINT)
+            ckpt = path.with_name(path.name.removesuffix(".json") + ".checkpoint.json")
             res = calibrate_global(
                 train,
                 v,
@@ -198,8 +204,10 @@ def _paper(
                 population=population,
                 start=start_values,
                 resume=resumed,
+                checkpoint=lambda r: r.save(ckpt),
                 **common,
             )
+            ckpt.unlink(missing_ok=True)
         else:
             res = calibrate(train, v, max_iterations=iterations, search=search, **common)
         res.save(path)

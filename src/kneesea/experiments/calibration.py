@@ -41,7 +41,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -564,6 +564,7 @@ def calibrate_global(
     seed: int = 2015,
     start: Mapping[str, float] | None = None,
     resume: CalibrationResult | None = None,
+    checkpoint: Callable[[CalibrationResult], Any] | None = None,
     full_model: Model | None = None,
     settings: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
@@ -615,6 +616,11 @@ def calibrate_global(
         ``provenance["segments"]`` continue from it. ``generations`` is this segment's budget
         (0: no new generation, the result evaluated again). ``seed``, ``population`` and
         ``start`` are the resumed run's.
+    checkpoint
+        Called after every generation with a resumable result of the run so far (its best
+        point, trace, population and random state; no halves evaluated, ``rows`` empty,
+        ``settings["checkpoint"]`` true): e.g. saved, so that a run stopped midway is resumed
+        from its last generation.
     full_model
         Computes both halves at the default and the fitted point (default: ``model``).
 
@@ -708,6 +714,76 @@ def calibrate_global(
                 init[0, k] = float(start.get("delay", unpublished("delay").default()))
     trace: list[dict[str, float]] = [dict(t) for t in before.get("trace", ())]
 
+    n_before = resume.n_evaluations if resume is not None else 0
+
+    def result_of(
+        x: np.ndarray,
+        fun: float,
+        population_: np.ndarray,
+        energies: np.ndarray,
+        nit: int,
+        message: str,
+        rows: Sequence[NumberRow] | None,
+    ) -> CalibrationResult:
+        """The result (``rows`` ``None``: a checkpoint after generation ``nit``, no halves)."""
+        if rows is None:
+            fitted = {n: unpublished(n).check(v) for n, v in point(x).items()}
+            defaults = default_values(None, [unpublished(n) for n in fitted])
+        else:
+            fitted, defaults = dict(point(x)), {}
+        converged = bool(np.std(energies) <= tol * abs(float(np.mean(energies))))
+        elapsed = time.perf_counter() - t0
+        segment = {
+            **dict(provenance or {}),
+            "generations": generations,
+            "generations_run": nit,
+            "evaluations": n_eval - n_before,
+            "elapsed_s": elapsed,
+            "resumed": resume is not None,
+        }
+        if rows is None:
+            segment["checkpoint"] = True
+        segments = [*(resume.provenance.get("segments", ()) if resume is not None else ())]
+        return CalibrationResult(
+            variant=variant,
+            values=fitted,
+            defaults=defaults,
+            rows=tuple(rows or ()),
+            cost=float(fun),
+            n_evaluations=n_eval,
+            elapsed_s=elapsed + (resume.elapsed_s if resume is not None else 0.0),
+            settings={
+                **dict(before),
+                **dict(settings or {}),
+                "method": "differential evolution (scipy), deferred updating, no polish",
+                "parameters": list(parameters),
+                "delays": None if delays is None else list(delays),
+                "population": npop,
+                "popsize": population,
+                "generations": generations + int(before.get("generations", 0)),
+                "generations_run": nit + int(before.get("generations_run", 0)),
+                "tol": tol,
+                "convergence_criterion": (
+                    "std(population costs) <= tol * |mean(population costs)|"
+                ),
+                "converged": converged,
+                "message": message,
+                "checkpoint": rows is None,
+                "start": None if start is None else dict(start),
+                "trace": list(trace),
+                "stall": stall(trace),
+                "seed": seed,
+                "prior_weight": PRIOR_WEIGHT,
+                "missing_residual": MISSING_RESIDUAL,
+                "training": list(train),
+                "held_out": list(held),
+                "final_population": np.asarray(population_, dtype=float).tolist(),
+                "final_energies": np.asarray(energies, dtype=float).tolist(),
+                "rng_state": rng.bit_generator.state,
+            },
+            provenance={**dict(provenance or {}), "segments": [*segments, segment]},
+        )
+
     def record(intermediate_result: Any) -> None:
         e = np.asarray(intermediate_result.population_energies, dtype=float)
         trace.append(
@@ -720,6 +796,19 @@ def calibrate_global(
                 "evaluations": n_eval,
             }
         )
+        if checkpoint is not None:
+            done = len(trace) - len(before.get("trace", ()))
+            checkpoint(
+                result_of(
+                    np.asarray(intermediate_result.x, dtype=float),
+                    float(intermediate_result.fun),
+                    np.asarray(intermediate_result.population, dtype=float),
+                    e,
+                    done,
+                    f"in progress: checkpoint after generation {len(trace)}",
+                    None,
+                )
+            )
 
     sol = differential_evolution(
         costs,
@@ -741,55 +830,16 @@ def calibrate_global(
         point(x_best), model if full_model is None else full_model, client, train, held
     )
     n_eval += 2
-    e = np.asarray(sol.population_energies, dtype=float)
-    converged = bool(np.std(e) <= tol * abs(float(np.mean(e))))
-    elapsed = time.perf_counter() - t0
-    n_before = resume.n_evaluations if resume is not None else 0
-    segment = {
-        **dict(provenance or {}),
-        "generations": generations,
-        "generations_run": int(sol.nit),
-        "evaluations": n_eval - n_before,
-        "elapsed_s": elapsed,
-        "resumed": resume is not None,
-    }
-    segments = [*(resume.provenance.get("segments", ()) if resume is not None else ()), segment]
-    return CalibrationResult(
-        variant=variant,
-        values=fitted,
-        defaults=defaults,
-        rows=tuple(rows),
-        cost=float(sol.fun),
-        n_evaluations=n_eval,
-        elapsed_s=elapsed + (resume.elapsed_s if resume is not None else 0.0),
-        settings={
-            **dict(before),
-            **dict(settings or {}),
-            "method": "differential evolution (scipy), deferred updating, no polish",
-            "parameters": list(parameters),
-            "delays": None if delays is None else list(delays),
-            "population": npop,
-            "popsize": population,
-            "generations": generations + int(before.get("generations", 0)),
-            "generations_run": int(sol.nit) + int(before.get("generations_run", 0)),
-            "tol": tol,
-            "convergence_criterion": "std(population costs) <= tol * |mean(population costs)|",
-            "converged": converged,
-            "message": str(sol.message),
-            "start": None if start is None else dict(start),
-            "trace": trace,
-            "stall": stall(trace),
-            "seed": seed,
-            "prior_weight": PRIOR_WEIGHT,
-            "missing_residual": MISSING_RESIDUAL,
-            "training": list(train),
-            "held_out": list(held),
-            "final_population": np.asarray(sol.population, dtype=float).tolist(),
-            "final_energies": e.tolist(),
-            "rng_state": rng.bit_generator.state,
-        },
-        provenance={**dict(provenance or {}), "segments": segments},
+    res = result_of(
+        x_best,
+        float(sol.fun),
+        np.asarray(sol.population, dtype=float),
+        np.asarray(sol.population_energies, dtype=float),
+        int(sol.nit),
+        str(sol.message),
+        rows,
     )
+    return replace(res, values=fitted, defaults=defaults)
 
 
 STALL_WINDOW = 10
