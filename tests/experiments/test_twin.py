@@ -187,10 +187,49 @@ def test_run_reads_the_config_the_twin_writes(tmp_path: Path) -> None:
     from kneesea.runtime import read_log
 
     cfg = tmp_path / "weak.toml"
-    cfg.write_text("[sea.drive]\ncontinuous_current_a = 0.5\npeak_current_a = 0.5\n")
+    cfg.write_text(
+        "[sea.drive]\ncontinuous_current_a = 0.5\npeak_current_a = 0.5\n[loop]\ndelay_samples = 2\n"
+    )
     log = tmp_path / "log"
     opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=6.0, log=log, config=cfg)
-    execute_run(opts, lock_step=True, echo=lambda _: None)
+    said: list[str] = []
+    execute_run(opts, lock_step=True, echo=said.append)
+    # the drive's delay is its own one period: the file's 2 is said not to be applied
+    assert [s for s in said if "not applied" in s] == [
+        f"note: {cfg}: loop.delay_samples = 2 is not applied: the drive acts one period "
+        "after the set-point"
+    ]
     current = read_log(log)["current_a"].to_numpy()
     assert np.nanmax(np.abs(current)) <= 0.5 + 1e-6
     assert np.nanmax(np.abs(current)) > 0.45  # it is at the limit, not idle
+
+
+def test_calibrate_fits_a_log_of_kneesea_run_itself(tmp_path: Path) -> None:
+    """A log `kneesea run` writes (lock-step sim backend, simulated clock): the calibration
+    and the stop's idle rows around the torque session are left out, and the fit, replayed on
+    the kernel, recovers the gear efficiency hidden in the run's ``--config`` — a parameter
+    the torque loop rejects (it moves the torque by 0.002 N m rms over its whole range), which
+    a fit from the default alone does not leave."""
+    from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
+    from kneesea.runtime import read_log
+
+    hidden = tmp_path / "hidden.toml"
+    hidden.write_text("[sea.gear]\nefficiency = 0.7\n")
+    log = tmp_path / "recordings" / "sine"
+    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=8.0, log=log, config=hidden)
+    execute_run(opts, lock_step=True, echo=lambda _: None)
+    modes = read_log(log)["mode"]
+    assert {"calibration", "torque"} <= set(modes)
+    (session,) = read_sessions(log.parent)
+    assert session.kind is SessionKind.TORQUE
+    assert len(session.torque_measured_nm) == int((modes == "torque").sum())
+    result = CliRunner().invoke(
+        build_app(),
+        ["calibrate", "--recordings", str(log.parent), "--parameters", "gear_efficiency", "--json"],
+    )
+    assert result.exit_code == 0, result.output
+    fit = json.loads(result.stdout)
+    assert fit["values"]["delay"] == 1.0  # the sim node's one period
+    assert fit["values"]["gear_efficiency"] == pytest.approx(0.7, abs=0.02)
+    start_only = fit_twin([session], parameters=("gear_efficiency",), delays=(1,), search=0)
+    assert start_only.values["gear_efficiency"] < 0.6  # stuck near the default 0.56

@@ -74,6 +74,7 @@ __all__ = [
     "open_sim_session",
     "parse_injection",
     "run_exit_code",
+    "unapplied_overrides",
 ]
 
 
@@ -175,6 +176,32 @@ def _console_summary(result: Any) -> dict[str, Any]:
     }
 
 
+def unapplied_overrides(config: Any) -> list[str]:
+    """What of an experiment configuration ``kneesea run --config`` cannot apply, one line each.
+
+    The run takes the simulated actuator (``sea``: drive limits, gear, spring) from the file.
+    The sample-to-actuation delay of the EPOS node (and of a real drive) is one period
+    whatever ``loop.delay_samples`` says, and the runtime differentiates the knee angle with
+    its own filter (:class:`kneesea.runtime.sensors.SensorModel`), not the impedance
+    experiments' ``impedance_velocity_filter_hz``.
+    """
+    from kneesea.experiments.config import ExperimentConfig
+
+    default = ExperimentConfig()
+    lines = []
+    if config.loop.delay_samples != 1:
+        lines.append(
+            f"loop.delay_samples = {config.loop.delay_samples} is not applied: the drive acts "
+            "one period after the set-point"
+        )
+    if config.impedance_velocity_filter_hz != default.impedance_velocity_filter_hz:
+        lines.append(
+            f"impedance_velocity_filter_hz = {config.impedance_velocity_filter_hz:g} is not "
+            "applied: the runtime filters the knee velocity at its own corner"
+        )
+    return lines
+
+
 def execute_run(
     opts: RunOptions,
     *,
@@ -237,6 +264,8 @@ def execute_run(
         overridden = apply_overrides(ExperimentConfig(), overrides_file(opts.config))
         sea = overridden.sea_with(sea_spring)
         lp = dataclasses.replace(overridden.loop, velocity_unit=opts.variant, rate_hz=opts.rate_hz)
+        for line in unapplied_overrides(overridden):
+            echo(f"note: {opts.config}: {line}")
     torque_loop, design_name = make_torque_loop(
         spring=sea_spring, rate_hz=opts.rate_hz, variant=opts.variant, design_file=opts.design
     )

@@ -89,8 +89,8 @@ def _run(
     config: Annotated[
         Path | None,
         typer.Option(
-            help="TOML of overrides (e.g. kneesea calibrate --out): the simulated actuator and "
-            "the loop's delay"
+            help="TOML of overrides (e.g. kneesea calibrate --out): the simulated actuator "
+            "(drive limits, gear); a delay other than one period is not applied (said)"
         ),
     ] = None,
     variant: Annotated[

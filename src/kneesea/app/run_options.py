@@ -94,7 +94,9 @@ class RunOptions:
     (docs/canopen.md, "Cycle modes")."""
     config: Path | None = None
     """TOML of overrides of the experiment configuration (e.g. ``kneesea calibrate --out``):
-    the simulated actuator (drive limits, gear) and the loop's delay (sim backend)."""
+    the simulated actuator (drive limits, gear; sim backend). A delay other than one period
+    and the impedance velocity filter are not applied, and said
+    (:func:`kneesea.app.run_backend.unapplied_overrides`)."""
 
     def __post_init__(self) -> None:
         from kneesea.app import options as K

@@ -157,6 +157,40 @@ def _variant(value: object) -> LoopVariant:
     return LoopVariant.AS_DESIGNED
 
 
+_FRAME_MODES = frozenset({"calibration", "idle"})
+"""Modes a ``kneesea run`` log holds around its session: the calibration before it, the stop
+sequence after it. Their rows are not part of the session."""
+
+
+def _working_rows(path: Path, df: Any) -> Any:
+    """The rows of the session's one mode (torque, zero-torque or impedance), without the
+    calibration before it and the idle stop sequence after it, as ``kneesea run`` logs them.
+
+    Raises
+    ------
+    RecordingSetError
+        Another mode, more than one session mode, or the mode in more than one stretch.
+    """
+    modes = [str(m) for m in df["mode"].unique()]
+    other = sorted(m for m in modes if m not in _MODES and m not in _FRAME_MODES)
+    working = sorted(m for m in modes if m in _MODES)
+    if other or len(working) != 1:
+        raise RecordingSetError(
+            str(path),
+            ", ".join(sorted(modes)),
+            "must be one mode of torque, zero-torque or impedance for the whole session "
+            "(calibration and idle rows around it are left out)",
+        )
+    rows = np.flatnonzero(np.asarray(df["mode"] == working[0]))
+    if rows[-1] - rows[0] + 1 != rows.size:
+        raise RecordingSetError(
+            str(path),
+            working[0],
+            "must run in one stretch of cycles (the log leaves and re-enters it)",
+        )
+    return df.iloc[rows[0] : rows[-1] + 1].reset_index(drop=True)
+
+
 def read_session(path: Path) -> Session:
     """Read one telemetry log directory as a :class:`Session`.
 
@@ -171,18 +205,12 @@ def read_session(path: Path) -> Session:
     info = read_run_info(path)
     cfg = info.get("config", info)
     opts = cfg.get("options", {}) if isinstance(cfg, Mapping) else {}
+    df = _working_rows(path, df)
     if len(df) < 400:
-        raise RecordingSetError(str(path), len(df), "must hold at least 400 cycles (2 s at 200 Hz)")
-    modes = {str(m) for m in df["mode"].unique()}
-    kinds = {_MODES.get(m) for m in modes}
-    if len(kinds) != 1 or None in kinds:
         raise RecordingSetError(
-            str(path),
-            ", ".join(sorted(modes)),
-            "must be one mode of torque, zero-torque or impedance for the whole session",
+            str(path), len(df), "must hold at least 400 cycles (2 s at 200 Hz) of its mode"
         )
-    kind = kinds.pop()
-    assert kind is not None
+    kind = _MODES[str(df["mode"].iloc[0])]
     t = np.asarray(df["t_s"], dtype=float)
     rate = float(opts.get("rate_hz") or 1.0 / float(np.median(np.diff(t))))
     spring = int(opts.get("spring", 3))
@@ -471,6 +499,8 @@ def fit_twin(
     start: Mapping[str, float] | None = None,
     max_iterations: int = 30,
     diff_step: float = 0.02,
+    search: int | None = None,
+    seed: int = 0,
 ) -> TwinFit:
     """Fit ``parameters`` (and the delay) to ``sessions``; see the module's description.
 
@@ -487,6 +517,13 @@ def fit_twin(
         Admissible delays profiled, or ``None`` to keep ``base``'s.
     start
         Starting values (default: ``base``'s).
+    search
+        Points of a Latin hypercube of the unit cube (seeded by ``seed``) evaluated, beside
+        the start, before the local fit; the local fit starts from the lowest. The torque of a
+        closed loop changes with a parameter the loop rejects (the gear's efficiency and
+        friction) by a few thousandths of its rms, on a cost that is rough at the scale of the
+        finite-difference step, and a trust-region fit from the default stops there. Default
+        ``2 p + 2`` for p parameters; 0: the local fit alone.
     """
     from scipy.optimize import least_squares
 
@@ -515,11 +552,20 @@ def fit_twin(
             parts.append(_session_residual(s, tg, simulate_session(s, cfg, designs[key])))
         return np.concatenate(parts)
 
+    n_search = 2 * len(ps) + 2 if search is None else int(search)
+    if n_search < 0:
+        raise ValueError(f"fit_twin: search = {search} must be >= 0")
+    candidates = [u_start]
+    if n_search and ps:
+        from scipy.stats import qmc
+
+        candidates += list(qmc.LatinHypercube(d=len(ps), seed=seed).random(n_search))
     fits: dict[int | None, Any] = {}
     for delay in delays if delays is not None else (None,):
+        costs = [float(np.sum(np.square(residual(c, delay)))) for c in candidates]
         fits[delay] = least_squares(
             residual,
-            u_start,
+            candidates[int(np.argmin(costs))],
             args=(delay,),
             bounds=(np.zeros(len(ps)), np.ones(len(ps))),
             method="trf",
