@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from kneesea.app.report_calibration import reach_markdown, shipped
-from kneesea.experiments.calibration import Half, ids_of, load_calibration
-from kneesea.experiments.reach import TOLERANCE, Why, load_reach
+from kneesea.experiments.calibration import Half, ids_of, load_calibration, stall
+from kneesea.experiments.reach import PROFILE_POINTS, TOLERANCE, Why, load_reach
 from kneesea.experiments.registry import LoopVariant
 from kneesea.experiments.sensitivity import SobolOutput
 
@@ -29,6 +29,16 @@ def test_the_shipped_global_fit_records_its_trace_and_criterion(v: LoopVariant) 
         assert trace[-1]["best"] == pytest.approx(cal.cost)
         assert s["converged"] == (trace[-1]["spread"] <= s["tol"])
         assert cal.provenance["commit"] not in ("", "unknown")
+        # made by the real command from a commit, in resumable segments that add up
+        assert s["checkpoint"] is False and s["stall"] == stall(trace)
+        segments = cal.provenance["segments"]
+        assert sum(g["generations_run"] for g in segments) == s["generations_run"]
+        for g in segments:
+            assert g["command"].startswith(
+                f"kneesea calibrate --paper --variant {v.value}".replace("_", "-")
+            )
+            assert g["source"] == "the commit's, unmodified" and g["commit"] not in ("", "unknown")
+        assert "snapshot" not in shipped(f"calibration.{v.value}.json").read_text(encoding="utf-8")
 
 
 @pytest.mark.parametrize("v", VARIANTS, ids=lambda v: v.value)
@@ -62,6 +72,14 @@ def test_every_missed_held_out_number_has_a_reason_consistent_with_its_numbers(
             assert box.reachable and not r.broken
             assert not (unseen is not None and unseen.reachable)
         assert r.mechanism
+        # an unseen number says what value of its one unseen parameter it needs
+        if r.why is Why.UNSEEN and unseen is not None and len(unseen.parameters) == 1:
+            assert len(r.profile) == PROFILE_POINTS
+    _, meta = load_reach(shipped(f"reach.{v.value}.json"))
+    assert "snapshot" not in str(meta) and "reclassified" not in meta
+    assert meta["provenance"]["source"] == "the commit's, unmodified"
+    assert meta["provenance"]["command"].startswith("kneesea calibrate --paper")
+    assert meta["calibration_commit"] == cal.provenance["commit"]
 
 
 def test_the_docs_reach_table_is_the_one_made_from_the_shipped_runs() -> None:

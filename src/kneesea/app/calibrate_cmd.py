@@ -174,8 +174,11 @@ def _paper(
     if resumed is not None:
         check_resumable(resumed, v, source=str(resume))
     start_values = None
+    start_commit = None
     if start is not None:
-        start_values = dict(load_calibration(start).values)
+        started = load_calibration(start)
+        start_values = dict(started.values)
+        start_commit = started.provenance.get("commit", "unknown")
     settings = MorrisSettings(variants=(v,))
     full = bound_model(settings)
     train = _TrainingModel(full, v)
@@ -185,7 +188,10 @@ def _paper(
         n = len(client.scheduler_info().get("workers", {}))
         extra: dict[str, Any] = {}
         if start is not None:
-            extra["start_from"] = f"the values of {start} in the first population"
+            extra["start_from"] = (
+                f"the values of {start} (a calibration made at commit {start_commit}) in the "
+                "first population"
+            )
         common: dict[str, Any] = {
             "client": client,
             "full_model": full,
