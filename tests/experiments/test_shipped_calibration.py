@@ -1,6 +1,7 @@
 """The calibration, reach and Sobol runs shipped with kneesea are what their code says: the
 global fit records its convergence, every missed held-out number has a reason consistent
-with its numbers, the docs' table is the one made from the runs, the Sobol run has its N."""
+with its numbers, the docs' tables are the ones made from the runs, the Sobol run covers every
+section-4–5 number with its N and provenance."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from kneesea.app.report_calibration import reach_markdown, shipped
+from kneesea.app.report_calibration import reach_markdown, shipped, sobol_markdown
 from kneesea.experiments.calibration import Half, ids_of, load_calibration
 from kneesea.experiments.reach import TOLERANCE, Why, load_reach
 from kneesea.experiments.registry import LoopVariant
@@ -73,25 +74,61 @@ def test_the_docs_reach_table_is_the_one_made_from_the_shipped_runs() -> None:
     assert table in DOC.read_text(encoding="utf-8")
 
 
-def test_the_sobol_run_records_its_sample_size_and_intervals() -> None:
+def test_the_sobol_run_covers_every_section_4_5_number_with_its_provenance() -> None:
+    """Every section-4–5 number of both variants is in the shipped Sobol run: with indices of
+    its analysis's N, or with the reason it has none; each analysis made by the command at a
+    clean commit, its runs recorded."""
     import json
 
+    import numpy as np
+
+    from kneesea.experiments.sensitivity import (
+        MAX_DROPPED,
+        SobolBasis,
+        SobolSettings,
+        entering_parameters,
+        load_result,
+        section_45_specs,
+        sobol_groups,
+        sobol_key,
+        sobol_output,
+    )
+
     path = shipped("sobol.json")
-    if not path.is_file():
-        pytest.skip("no Sobol run shipped")
     doc = json.loads(path.read_text(encoding="utf-8"))
-    by_exp = {e["experiment"]: e for e in doc["experiments"]}
-    outs = [SobolOutput.from_dict(o) for o in doc["outputs"]]
-    assert outs
-    for o in outs:
-        k = len(o.names)
-        n = next(e["N"] for e in by_exp.values() if list(o.names) == e["parameters"])
-        assert o.n_runs == n * (k + 2)
-        if o.st:
-            assert len(o.st) == len(o.st_conf) == len(o.s1) == k
-            assert all(c >= 0 for c in o.st_conf)
-        else:
-            assert o.n_missing > 0 or o.low == o.high
+    screening = load_result(shipped("sensitivity.json"))
+    entries = {sobol_key(e): e for e in doc["experiments"]}
+    outs = {o["id"]: SobolOutput.from_dict(o) for o in doc["outputs"]}
+    assert set(outs) == {s.id for s in section_45_specs()}
+    assert set(entries) == set(sobol_groups())
+    for key, ids in sobol_groups().items():
+        e = entries[key]
+        p = e["provenance"]
+        assert p["command"].startswith("kneesea sensitivity --sobol ")
+        assert p["clean_tree"] is True and p["commit"] not in ("", "unknown")
+        names = entering_parameters(screening, ids)
+        assert tuple(e["parameters"]) == names
+        for rid in ids:
+            o = outs[rid]
+            if not names:  # γ: nothing enters
+                assert o.basis is SobolBasis.NOTHING_ENTERS and e["runs"] == 0
+                assert o.st == o.s1 == (0.0,) * len(screening.parameters)
+                continue
+            k = len(names)
+            assert o.names == names and o.n_runs == e["runs"] == e["N"] * (k + 2)
+            y = np.array([np.nan if v is None else v for v in e["values"][rid]])
+            assert o.n_missing == int(np.isnan(y).sum())
+            settings = SobolSettings(base_samples=e["N"], seed=e["seed"], resamples=e["resamples"])
+            assert sobol_output(rid, y, names, settings) == o  # the indices are the runs'
+            if o.basis is SobolBasis.ESTIMATED:
+                assert len(o.st) == len(o.st_conf) == len(o.s1) == k
+                assert all(c >= 0 for c in o.st_conf) and o.n_dropped <= MAX_DROPPED * e["N"]
+            elif o.basis is SobolBasis.NOT_DETERMINED:
+                assert o.n_missing > 0 and o.st == ()
+            else:
+                assert o.basis is SobolBasis.CONSTANT and o.low == o.high
+    # the docs' table is the one made from this run
+    assert sobol_markdown(doc) in DOC.read_text(encoding="utf-8")
 
 
 def test_the_independent_start_check_is_reported_beside_the_fit() -> None:

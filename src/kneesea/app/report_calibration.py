@@ -22,7 +22,7 @@ import numpy as np
 from kneesea.app.report import ReportFigure, ReportSection
 from kneesea.experiments.registry import LoopVariant, result_spec
 
-__all__ = ["CalibrationReport", "calibration_report", "reach_markdown", "shipped"]
+__all__ = ["CalibrationReport", "calibration_report", "reach_markdown", "shipped", "sobol_markdown"]
 
 
 def shipped(name: str) -> Path:
@@ -393,11 +393,22 @@ def _sobol_row(o: Any) -> tuple[str, ...]:
     decides = ""
     if o.determined_st:
         idx = {n: i for i, n in enumerate(o.names)}
-        top = [n for n in o.ranked_determined() if o.determined_st[idx[n]] >= 0.05][:3]
+        # only the indices whose 95 % interval excludes 0: at small N the indicator's
+        # estimates are mostly noise
+        top = [
+            n
+            for n in o.ranked_determined()
+            if o.determined_st[idx[n]] - o.determined_st_conf[idx[n]] > 0
+        ][:3]
         decides = ", ".join(
             f"{n} {o.determined_st[idx[n]]:.2f} ± {o.determined_st_conf[idx[n]]:.2f}" for n in top
         )
-        decides = f"; whether it is determined: ST {decides}" if decides else ""
+        decides = (
+            f"; whether it is determined: ST {decides}"
+            if decides
+            else "; what decides whether it is determined: not resolved at this N (every "
+            "interval includes 0)"
+        )
     if o.basis is SobolBasis.CONSTANT:
         return (o.id, str(o.n_runs), "constant over every run: no index", "—", rng)
     if o.basis is SobolBasis.NOT_DETERMINED:
@@ -417,6 +428,21 @@ def _sobol_row(o: Any) -> tuple[str, ...]:
         ", ".join(f"{o.s1[idx[n]]:.2f} ± {o.s1_conf[idx[n]]:.2f}" for n in top),
         rng,
     )
+
+
+def sobol_markdown(doc: dict[str, Any]) -> str:
+    """The Sobol table as Markdown, one row a number as in the report (docs/calibration.md
+    holds the one made from the shipped run; a test checks it is this text)."""
+    from kneesea.experiments.sensitivity import SobolOutput
+
+    lines = [
+        "| number | runs | largest total indices ST ± 95 % (or why none) | range |",
+        "|---|---|---|---|",
+    ]
+    for o in doc["outputs"]:
+        row = _sobol_row(SobolOutput.from_dict(o))
+        lines.append(f"| `{row[0]}` | {row[1]} | {row[2]} | {row[4]} |")
+    return "\n".join(lines) + "\n"
 
 
 def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure | None]:
@@ -440,7 +466,7 @@ def _sobol(doc: dict[str, Any], where: str) -> tuple[ReportSection, ReportFigure
         at += f", load {load[1]:.1f}" if load else ""
         parts.append(
             f"{label}: N = {e['N']}, k = {len(e['parameters'])}, {e['runs']} runs, "
-            f"{float(e.get('elapsed_s', 0.0)) / 60:.0f} min{at}"
+            f"{float(e.get('elapsed_s', 0.0)) / 60:.1f} min{at}"
         )
     prov = doc.get("provenance", {})
     commands = prov.get("commands") or ([prov["command"]] if "command" in prov else [])
