@@ -79,3 +79,16 @@ def remote_client(remote_scheduler: str) -> Iterator[Any]:
         yield client
     finally:
         cm.__exit__(None, None, None)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Run the modules that hold a test marked ``slow`` first (stable order otherwise).
+
+    ``pytest -n 2`` deals the first tests round robin to its two workers and feeds the rest as
+    they finish: with the long end-to-end tests at the front they run beside each other and
+    the short ones fill the gaps, instead of one of them starting last and running alone
+    while the other worker idles. Whole modules move, so a module's tests stay together and
+    its module-scoped fixtures are set up once per worker, as before.
+    """
+    heavy = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in heavy)

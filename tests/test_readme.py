@@ -133,6 +133,7 @@ def test_the_command_table_of_the_readme_names_real_commands() -> None:
                 assert named <= have, part
 
 
+@pytest.mark.slow
 def test_every_readme_line_runs_as_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import kneesea.app.run_backend as run_backend
 

@@ -188,6 +188,7 @@ def test_a_hostile_scenario_file_is_refused_in_one_line(pi, tmp_path, mutate, wh
     assert str(path) in str(err.value) and where in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.slow
 def test_robustness_runs_on_a_scheduler_in_a_separate_process(pi, remote_client):
     res = run_robustness(remote_client, [pi], samples=3, chunk=1)
     (c,) = res.controllers
@@ -198,6 +199,7 @@ def test_robustness_runs_on_a_scheduler_in_a_separate_process(pi, remote_client)
     assert here.controllers[0].bandwidth_hz == c.bandwidth_hz
 
 
+@pytest.mark.slow
 def test_cli_json_has_probabilities_and_distributions(tmp_path):
     r = CliRunner().invoke(
         build_app(),

@@ -3,7 +3,10 @@
 gmsh keeps global state and is not thread-safe. Every mesh is made inside
 :func:`gmsh_session`, which initialises gmsh (without its SIGINT handler, so that it also runs
 in a Dask worker thread), serialises use within the process with a lock, and finalises it
-afterwards even on error. A Dask sweep therefore runs one design at a time per worker process
+afterwards even on error. gmsh's initialisation also resets the process's signal dispositions
+(SIGPIPE, SIGTERM, SIGHUP, SIGSEGV, … to their defaults): with SIGPIPE no longer ignored, the
+next write to a closed pipe or socket would kill the process instead of raising
+``BrokenPipeError``. The session puts every disposition back as it found it. A Dask sweep therefore runs one design at a time per worker process
 (``threads_per_worker=1``).
 
 The mesh is graded: size ``h`` inside the flexible elements, ``h · corner_refinement`` on the
@@ -20,7 +23,9 @@ Examples
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
+import signal
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -43,19 +48,57 @@ __all__ = [
 _LOCK = threading.Lock()
 
 
+_SIGACTION_BYTES = 512
+"""Room for the C library's ``struct sigaction`` (152 bytes on Linux x86-64 and arm64)."""
+
+
+def _signal_dispositions() -> dict[int, ctypes.Array[ctypes.c_char]]:
+    """Every signal's disposition now, whole, as ``sigaction(2)`` reports it (POSIX only).
+
+    Restored by :func:`_restore_signal_dispositions`, a handler that Python installed (SIGINT's,
+    ``kneesea run``'s SIGTERM and SIGHUP) and an ignored signal (SIGPIPE, SIGXFSZ) come back
+    exactly, from any thread: ``signal.signal`` could not do this from a Dask worker thread.
+    """
+    sigaction = getattr(ctypes.CDLL(None, use_errno=True), "sigaction", None)
+    if sigaction is None:  # pragma: no cover - not a POSIX C library
+        return {}
+    kept: dict[int, ctypes.Array[ctypes.c_char]] = {}
+    for sig in signal.valid_signals():
+        n = int(sig)
+        if n in (signal.SIGKILL, signal.SIGSTOP):
+            continue
+        buf = ctypes.create_string_buffer(_SIGACTION_BYTES)
+        if sigaction(n, None, buf) == 0:
+            kept[n] = buf
+    return kept
+
+
+def _restore_signal_dispositions(kept: dict[int, ctypes.Array[ctypes.c_char]]) -> None:
+    """Put back what :func:`_signal_dispositions` saved."""
+    if kept:
+        sigaction = ctypes.CDLL(None, use_errno=True).sigaction
+        for n, buf in kept.items():
+            sigaction(n, buf, None)
+
+
 @contextlib.contextmanager
 def gmsh_session() -> Iterator[object]:
-    """Initialise gmsh for one job and finalise it afterwards (one job per process at a time)."""
+    """Initialise gmsh for one job and finalise it afterwards (one job per process at a time);
+    the process's signal dispositions are put back right after gmsh's initialisation changed
+    them, and again after its finalisation."""
     import gmsh
 
     with _LOCK:
+        kept = _signal_dispositions()
         gmsh.initialize(readConfigFiles=False, interruptible=False)
+        _restore_signal_dispositions(kept)
         try:
             gmsh.option.setNumber("General.Terminal", 0)
             gmsh.option.setNumber("General.Verbosity", 0)
             yield gmsh
         finally:
             gmsh.finalize()
+            _restore_signal_dispositions(kept)
 
 
 @dataclass(frozen=True, kw_only=True)
