@@ -208,3 +208,87 @@ def test_identify_reads_a_telemetry_log_directory(torque: TaskOutcome, tmp_path:
         build_app(), ["identify", str(tmp_path), "--input", "a", "--output", "b"]
     )
     assert r.exit_code == 2 and "without telemetry parts" in r.stderr
+
+
+def test_identify_takes_its_defaults_from_the_run_that_wrote_the_data(
+    config: ExperimentConfig, torque: TaskOutcome, tmp_path: Path
+) -> None:
+    """Raw data inside a reproduction's output (``OUT/data``) is identified with that run's
+    ``OUT/config.json`` — here 512-sample segments, as a ``--set torque_frf.segment_length``
+    run would have them — and the preset comes from the run's name; the same file elsewhere
+    gets the default configuration's 1024."""
+    from kneesea.app.reproduce_cmd import write_run_configuration
+
+    run = torque.runs[0]
+    short = apply_overrides(config, {"torque_frf.segment_length": 512})
+    out = tmp_path / "out"
+    (out / "data").mkdir(parents=True)
+    write_run_configuration(out, short)
+    path = run.write(out / "data")
+    x, y = run.columns["torque_reference_nm"], run.columns["torque_measured_nm"]
+    want = identify(x, y, run.rate_hz, torque_identification(short)).bandwidth.record((RID,))
+    assert want.frf.segment_length == 512
+    args = ["--input", "torque_reference_nm", "--output", "torque_measured_nm"]
+    got = _identify_json(str(path), *args)
+    _assert_same_record(got["record"], want.to_dict(), rel=1e-4)
+    assert got["preset"] == "torque"
+    assert f"settings of the reproduce run of {(out / 'config.json').resolve()}" in got["notes"]
+    elsewhere = tmp_path / path.name
+    elsewhere.write_bytes(path.read_bytes())
+    assert _identify_json(str(elsewhere), *args)["record"]["segment_length"] == 1024
+    # a config.json that is not a reproduction's: one line, exit 2
+    (out / "config.json").write_text('{"parameters": {"torque_frf.segment_length": "long"}}')
+    r = CliRunner().invoke(build_app(), ["identify", str(path), *args])
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
+    assert "config.json: not the configuration of a kneesea reproduce run" in r.stderr
+
+
+def test_identify_leaves_out_a_logs_calibration_and_stop_sequence(
+    torque: TaskOutcome, tmp_path: Path
+) -> None:
+    """A log as ``kneesea run`` and the runtime engine of reproduce write it: calibration
+    rows before the session, the stop sequence's idle rows after it (their times repeat,
+    which a time column must not). The session alone is identified, the preset taken from
+    the run's name in ``_run.json``, and the record is the one of ``results.json``."""
+    from kneesea.runtime.telemetry import TelemetryWriter
+
+    run = torque.runs[0]
+    log = tmp_path / RID
+    w = TelemetryWriter(log, config={"run": RID, "rate_hz": run.rate_hz}, flush_interval_s=20.0)
+    w.open()
+    ref, meas = run.columns["torque_reference_nm"], run.columns["torque_measured_nm"]
+    n, dt = len(ref), 1.0 / run.rate_hz
+    for k in range(50):
+        w.append({"t_s": k * dt, "cycle": k, "mode": "calibration", "torque_measured_nm": 0.1})
+    for k in range(n):
+        w.append(
+            {
+                "t_s": (50 + k) * dt,
+                "cycle": 50 + k,
+                "mode": "torque",
+                "torque_setpoint_nm": ref[k],
+                "torque_measured_nm": meas[k],
+                "knee_angle_rad": 0.0,
+            }
+        )
+    end = (50 + n) * dt
+    for k, t in enumerate((end, end + dt, end + dt)):
+        w.append({"t_s": t, "cycle": 50 + n + k, "mode": "idle", "torque_setpoint_nm": 0.0})
+    w.close()
+    got = _identify_json(
+        str(log), "--input", "torque_setpoint_nm", "--output", "torque_measured_nm"
+    )
+    assert _without_sources(got["record"]) == _without_sources(torque.estimates[RID].to_dict())
+    assert got["n_samples"] == n
+    assert any("'torque' session, rows 50-" in note for note in got["notes"]), got["notes"]
+    # a stiffness run's name in _run.json gives the stiffness preset (±3 dB departure)
+    import json as _json
+
+    info = _json.loads((log / "_run.json").read_text())
+    info["config"]["run"] = "stiffness_control.spring3.kv30.as_built"
+    (log / "_run.json").write_text(_json.dumps(info))
+    got = _identify_json(
+        str(log), "--input", "torque_setpoint_nm", "--output", "torque_measured_nm"
+    )
+    assert got["preset"] == "stiffness" and got["record"]["definition"] == "departure"
+    assert got["record"]["segment_length"] == 4096

@@ -13,7 +13,11 @@ The same estimators *and the same defaults* the reproduction uses, on a lab's ow
 Without options the settings are those ``kneesea reproduce`` identifies the torque chirp with
 (``--preset torque``: :func:`kneesea.experiments.common.torque_identification` of the default
 configuration); ``--preset stiffness`` / ``damping`` take those of the impedance experiments;
-every option overrides one field. The printed record — settings, value, confidence interval,
+every option overrides one field. Without ``--preset``, a recording named after a reproduce
+run (``stiffness_control.spring3.kv30.as_built``, the file's stem or its log's ``_run.json``)
+takes that experiment's preset; raw data inside a reproduction's output (``OUT/data/``) is
+identified with that run's configuration (``OUT/config.json``: e.g. ``--quick``'s shorter
+impedance segments), so the defaults are the settings ``results.json`` was made with. The printed record — settings, value, confidence interval,
 coherence at the crossing, or why the bandwidth is not determined — is the ``identification``
 record of ``results.json``.
 
@@ -44,6 +48,7 @@ from kneesea.model.validation import NO_VALUE, InputError, one_line
 if TYPE_CHECKING:
     from numpy.typing import NDArray
 
+    from kneesea.experiments.config import ExperimentConfig
     from kneesea.identification import (
         BandwidthResult,
         EstimateRecord,
@@ -51,7 +56,14 @@ if TYPE_CHECKING:
         IdentificationSettings,
     )
 
-__all__ = ["IdentifyPreset", "IdentifyReport", "identify_file", "load_columns", "register"]
+__all__ = [
+    "IdentifyPreset",
+    "IdentifyReport",
+    "identify_file",
+    "load_columns",
+    "register",
+    "run_configuration",
+]
 
 TIME_COLUMN_CANDIDATES: tuple[str, ...] = (
     "time_s",
@@ -79,12 +91,13 @@ class IdentifyPreset(enum.Enum):
     DAMPING = "damping"
     """T_b = τ_l/θ̇_l from θ_l of the damping loop (Fig. 16): ±3 dB departure."""
 
-    def settings(self) -> IdentificationSettings:
-        """The settings ``kneesea reproduce`` uses for this experiment (default config)."""
+    def settings(self, config: ExperimentConfig | None = None) -> IdentificationSettings:
+        """The settings ``kneesea reproduce`` uses for this experiment, with ``config`` (the
+        default configuration if ``None``)."""
         from kneesea.experiments.common import impedance_identification, torque_identification
         from kneesea.experiments.config import ExperimentConfig
 
-        config = ExperimentConfig()
+        config = config if config is not None else ExperimentConfig()
         if self is IdentifyPreset.TORQUE:
             return torque_identification(config)
         return impedance_identification(config, damping=self is IdentifyPreset.DAMPING)
@@ -164,13 +177,16 @@ class IdentifyReport:
 
 
 def load_columns(
-    path: Path, names: list[str], *, raw: Collection[str] = ()
+    path: Path, names: list[str], *, raw: Collection[str] = (), notes: list[str] | None = None
 ) -> tuple[dict[str, NDArray[Any]], list[str]]:
     """Read the named columns of a CSV or Parquet file (or a telemetry log) as float arrays.
 
     Returns the columns found and the list of every column in the file. Missing requested
     columns are simply absent from the dict (the caller names them in its error). Columns in
     ``raw`` (time columns) keep their type (datetimes as UTC ``datetime64``, text as text).
+    Of a telemetry log only its session's rows are read (the calibration before it and the
+    stop sequence after it left out, :func:`kneesea.runtime.telemetry.session_rows`); what
+    was left out is appended to ``notes``.
     """
     import numpy as np
     import pandas as pd
@@ -183,7 +199,9 @@ def load_columns(
     suffix = path.suffix.lower()
     try:
         if path.is_dir():
-            frame = _read_log_dir(path)
+            frame, session_note = _session_of_log(_read_log_dir(path))
+            if session_note is not None and notes is not None:
+                notes.append(session_note)
         elif suffix in (".parquet", ".pq"):
             frame = pd.read_parquet(path)
         elif suffix in (".csv", ".txt"):
@@ -233,6 +251,83 @@ def _read_log_dir(path: Path) -> Any:
     return read_log(path)
 
 
+def _session_of_log(frame: Any) -> tuple[Any, str | None]:
+    """A log's session rows (:func:`kneesea.runtime.telemetry.session_rows`) and the note
+    saying what was left out; the whole log if it is not one session."""
+    from kneesea.runtime.telemetry import session_rows
+
+    found = session_rows(frame) if "mode" in frame.columns else None
+    if found is None or (found[1].start == 0 and found[1].stop == len(frame)):
+        return frame, None
+    mode, rows = found
+    left = ", ".join(
+        sorted(
+            {str(m) for m in frame["mode"].iloc[: rows.start]}
+            | {str(m) for m in frame["mode"].iloc[rows.stop :]}
+        )
+    )
+    note = (
+        f"the {mode!r} session, rows {rows.start}-{rows.stop - 1}, is analysed; the log's "
+        f"{left} rows around it are left out"
+    )
+    return frame.iloc[rows].reset_index(drop=True), note
+
+
+_PRESET_OF_EXPERIMENT = {
+    "torque_bandwidth": IdentifyPreset.TORQUE,
+    "stiffness_control": IdentifyPreset.STIFFNESS,
+    "damping_control": IdentifyPreset.DAMPING,
+}
+"""The preset of each FRF experiment of ``kneesea reproduce``, by the first part of its run's
+name (``stiffness_control.spring3.kv30.as_built``)."""
+
+
+def _run_name(path: Path) -> str:
+    """The name of the reproduce run a recording holds: its log's ``_run.json`` ``run``, or the
+    file's stem ("" when there is none)."""
+    from kneesea.runtime.telemetry import RUN_FILE, read_run_info
+
+    if path.is_dir():
+        if not (path / RUN_FILE).is_file():
+            return ""
+        info = read_run_info(path).get("config", {})
+        return str(info.get("run", "")) if isinstance(info, dict) else ""
+    return path.stem
+
+
+def run_configuration(path: Path) -> tuple[ExperimentConfig | None, Path | None]:
+    """The configuration of the ``kneesea reproduce`` run whose raw data ``path`` is.
+
+    A reproduction writes its raw data to ``OUT/data/`` and every parameter it used to
+    ``OUT/config.json`` (its ``parameters``, as dotted paths); a recording there is identified
+    by that run's settings (``--quick`` ones: 2048-sample impedance FRFs). ``(None, None)``
+    for a recording elsewhere.
+
+    Raises
+    ------
+    RecordingError
+        ``OUT/config.json`` exists but is not a reproduce configuration.
+    """
+    import json
+
+    from kneesea.experiments.config import ExperimentConfig, apply_overrides
+    from kneesea.identification.recording import RecordingError
+    from kneesea.model.files import read_text
+
+    data = path.resolve().parent
+    cfg = data.parent / "config.json"
+    if data.name != "data" or not cfg.is_file():
+        return None, None
+    try:
+        parameters = json.loads(read_text(cfg, what="reproduce configuration, JSON"))["parameters"]
+        return apply_overrides(ExperimentConfig(), parameters), cfg
+    except (ValueError, KeyError, TypeError) as exc:
+        raise RecordingError(
+            f"{cfg}: not the configuration of a kneesea reproduce run ({one_line(str(exc))}); "
+            "move the recording out of its data/ directory to identify it with the defaults"
+        ) from None
+
+
 def identify_file(
     path: Path,
     input_column: str,
@@ -247,7 +342,7 @@ def identify_file(
     max_frequency_hz: float | None = None,
     min_coherence: float | None = None,
     reference_gain: float | None = None,
-    preset: str = IdentifyPreset.TORQUE.value,
+    preset: str | None = None,
     estimator: str | None = None,
     reference_band_hz: tuple[float, float] | None = None,
     confidence: float | None = None,
@@ -255,7 +350,10 @@ def identify_file(
     """Load a recording and identify input → output (the core of ``kneesea identify``).
 
     The settings are those of ``preset`` (:class:`IdentifyPreset`, the reproduction's), each
-    argument that is not ``None`` replacing one field.
+    argument that is not ``None`` replacing one field. Without ``preset``, the one of the
+    reproduce experiment the recording's run name says (``stiffness_control.…``), else
+    torque. For raw data of a reproduction (``OUT/data/``), the configuration is that run's
+    (:func:`run_configuration`), else the default one.
 
     Raises
     ------
@@ -285,7 +383,8 @@ def identify_file(
         wanted.append(time_column)
     else:
         wanted.extend(TIME_COLUMN_CANDIDATES)
-    cols, available = load_columns(path, wanted, raw=wanted[2:])
+    notes: list[str] = []
+    cols, available = load_columns(path, wanted, raw=wanted[2:], notes=notes)
     for role, name in (("input", input_column), ("output", output_column)):
         if name not in cols:
             raise RecordingError(
@@ -297,7 +396,6 @@ def identify_file(
         )
     time_name = time_column or next((c for c in TIME_COLUMN_CANDIDATES if c in cols), None)
     x, y = cols[input_column], cols[output_column]
-    notes: list[str] = []
     # Rows where the signals are not defined yet (a log's calibration, a filter's warm-up) or
     # any more, at the two ends of the record, are left out and said; a gap inside is refused.
     both = np.isfinite(x) & np.isfinite(y)
@@ -342,8 +440,16 @@ def identify_file(
                 f"{path}: no time column ({', '.join(TIME_COLUMN_CANDIDATES)}) and no --fs; "
                 "give the sampling rate with --fs HZ or name the time column with --time"
             )
+        config, config_file = run_configuration(path)
+        if config_file is not None:
+            notes.append(f"settings of the reproduce run of {config_file}")
+        if preset is None:
+            preset = _PRESET_OF_EXPERIMENT.get(
+                _run_name(path).split(".")[0], IdentifyPreset.TORQUE
+            ).value
         chosen = _settings(
             preset,
+            config,
             segment_length=segment_length,
             overlap=overlap,
             window=window,
@@ -375,6 +481,7 @@ def identify_file(
 
 def _settings(
     preset: str,
+    config: ExperimentConfig | None,
     *,
     segment_length: int | None,
     overlap: float | None,
@@ -395,7 +502,7 @@ def _settings(
     choose(IdentifyPreset, "--preset", preset)
     if estimator is not None and estimator.lower() not in ("h1", "h2"):
         raise InputError("--estimator", estimator, "must be h1 or h2")
-    base = IdentifyPreset(preset).settings()
+    base = IdentifyPreset(preset).settings(config)
     frf: dict[str, Any] = {
         "segment_length": segment_length,
         "overlap_fraction": overlap,
@@ -545,12 +652,13 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         preset: Annotated[
-            str,
+            str | None,
             typer.Option(
                 "--preset",
-                help="Defaults of which reproduce experiment: torque, stiffness or damping.",
+                help="Defaults of which reproduce experiment: torque, stiffness or damping "
+                "(default: the one of the recording's run name, else torque).",
             ),
-        ] = "torque",
+        ] = None,
         estimator: Annotated[
             str | None, typer.Option("--estimator", help="h1 or h2 (default: the preset's).")
         ] = None,

@@ -44,7 +44,7 @@ if TYPE_CHECKING:
     from kneesea.experiments.outcome import TaskOutcome
     from kneesea.experiments.records import ResultRecord
 
-__all__ = ["ReproduceSummary", "parse_set", "register", "reproduce"]
+__all__ = ["ReproduceSummary", "parse_set", "register", "reproduce", "write_run_configuration"]
 
 
 def parse_set(items: list[str]) -> dict[str, Any]:
@@ -94,6 +94,35 @@ def _json_default(obj: object) -> object:
     return repr(obj)
 
 
+def write_run_configuration(
+    out_dir: Path,
+    config: ExperimentConfig,
+    *,
+    quick: bool = False,
+    overrides: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``OUT/config.json``: every parameter of the run as dotted paths (``parameters``),
+    the ``--set``/``--config`` overrides and ``quick``. ``kneesea identify`` reads it back
+    for the raw data in ``OUT/data/`` (:func:`kneesea.app.identify_cmd.run_configuration`)."""
+    from kneesea.experiments.config import flatten
+    from kneesea.model.files import write_text_atomic
+
+    cfg = {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+        for k, v in flatten(config).items()
+    }
+    path = out_dir / "config.json"
+    write_text_atomic(
+        path,
+        json.dumps(
+            {"quick": quick, "overrides": overrides or {}, "parameters": cfg},
+            indent=1,
+            default=_json_default,
+        ),
+    )
+    return path
+
+
 def reproduce(
     out_dir: Path,
     config: ExperimentConfig,
@@ -114,12 +143,10 @@ def reproduce(
     from kneesea.app.report_figures import build_figures
     from kneesea.app.report_limits import limiting_factors
     from kneesea.app.report_text import report_preamble, report_sections
-    from kneesea.experiments.config import flatten
     from kneesea.experiments.designs import make_designs
     from kneesea.experiments.records import check_complete, write_records
     from kneesea.experiments.registry import tasks, tasks_for_prefixes
     from kneesea.experiments.runner import records_from_outcomes, run_tasks
-    from kneesea.model.files import write_text_atomic
 
     t0 = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -153,18 +180,7 @@ def reproduce(
         records = records_from_outcomes(outcomes)
         check_complete(records)
         write_records(records, out_dir / "results.json")
-        cfg = {
-            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-            for k, v in flatten(config).items()
-        }
-        write_text_atomic(
-            out_dir / "config.json",
-            json.dumps(
-                {"quick": quick, "overrides": overrides or {}, "parameters": cfg},
-                indent=1,
-                default=_json_default,
-            ),
-        )
+        write_run_configuration(out_dir, config, quick=quick, overrides=overrides)
         bar.update(rep, advance=1)
         figures = build_figures(outcomes)
         # issue 13: ranges, sensitivity and calibration of the unpublished parameters

@@ -157,38 +157,27 @@ def _variant(value: object) -> LoopVariant:
     return LoopVariant.AS_DESIGNED
 
 
-_FRAME_MODES = frozenset({"calibration", "idle"})
-"""Modes a ``kneesea run`` log holds around its session: the calibration before it, the stop
-sequence after it. Their rows are not part of the session."""
-
-
 def _working_rows(path: Path, df: Any) -> Any:
     """The rows of the session's one mode (torque, zero-torque or impedance), without the
-    calibration before it and the idle stop sequence after it, as ``kneesea run`` logs them.
+    calibration before it and the idle stop sequence after it, as ``kneesea run`` logs them
+    (:func:`kneesea.runtime.telemetry.session_rows`).
 
     Raises
     ------
     RecordingSetError
-        Another mode, more than one session mode, or the mode in more than one stretch.
+        Another mode, more than one, or the mode in more than one stretch of cycles.
     """
-    modes = [str(m) for m in df["mode"].unique()]
-    other = sorted(m for m in modes if m not in _MODES and m not in _FRAME_MODES)
-    working = sorted(m for m in modes if m in _MODES)
-    if other or len(working) != 1:
+    from kneesea.runtime.telemetry import session_rows
+
+    found = session_rows(df)
+    if found is None or found[0] not in _MODES:
         raise RecordingSetError(
             str(path),
-            ", ".join(sorted(modes)),
-            "must be one mode of torque, zero-torque or impedance for the whole session "
-            "(calibration and idle rows around it are left out)",
+            ", ".join(sorted(str(m) for m in df["mode"].unique())),
+            "must be one mode of torque, zero-torque or impedance for the whole session, in "
+            "one stretch (calibration and idle rows around it are left out)",
         )
-    rows = np.flatnonzero(np.asarray(df["mode"] == working[0]))
-    if rows[-1] - rows[0] + 1 != rows.size:
-        raise RecordingSetError(
-            str(path),
-            working[0],
-            "must run in one stretch of cycles (the log leaves and re-enters it)",
-        )
-    return df.iloc[rows[0] : rows[-1] + 1].reset_index(drop=True)
+    return df.iloc[found[1]].reset_index(drop=True)
 
 
 def read_session(path: Path) -> Session:

@@ -50,6 +50,7 @@ from kneesea.model.validation import NO_VALUE, InputError, one_line
 
 __all__ = [
     "COLUMNS",
+    "FRAME_MODES",
     "LOCK_FILE",
     "PART_GLOB",
     "RUN_FILE",
@@ -60,6 +61,7 @@ __all__ = [
     "holds_log",
     "read_log",
     "read_run_info",
+    "session_rows",
     "write_compact_parquet",
     "write_log",
 ]
@@ -524,6 +526,39 @@ def read_log(path: str | os.PathLike[str]) -> Any:
     if len(frames) > 1:  # a crash during the compaction at close leaves rows twice
         df = df.drop_duplicates(subset=["cycle", "t_s", "events"], keep="last")
     return df.sort_values("cycle", kind="stable").reset_index(drop=True)
+
+
+FRAME_MODES = frozenset({"calibration", "idle"})
+"""Modes around a run's session in its log: the calibration before it, the stop sequence
+(zero set-point, quick stop, disable) after it."""
+
+
+def session_rows(frame: Any) -> tuple[str, slice] | None:
+    """The session of a log read by :func:`read_log`: its mode and the slice of its rows.
+
+    A log of ``kneesea run`` (and a run of ``kneesea reproduce``) holds the calibration, then
+    the session's one mode, then the stop sequence's ``idle`` rows, whose times may repeat.
+    ``None`` when the log holds no mode outside :data:`FRAME_MODES`, more than one, or the
+    one in more than one stretch of rows (a console switched modes): then the log is not one
+    session.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> session_rows(pd.DataFrame({"mode": ["calibration", "torque", "torque", "idle"]}))
+    ('torque', slice(1, 3, None))
+    >>> session_rows(pd.DataFrame({"mode": ["torque", "idle", "torque"]})) is None
+    True
+    """
+    import numpy as np
+
+    modes = [str(m) for m in frame["mode"].unique() if str(m) not in FRAME_MODES]
+    if len(modes) != 1:
+        return None
+    rows = np.flatnonzero(np.asarray(frame["mode"] == modes[0]))
+    if rows[-1] - rows[0] + 1 != rows.size:
+        return None
+    return modes[0], slice(int(rows[0]), int(rows[-1]) + 1)
 
 
 def read_run_info(path: str | os.PathLike[str]) -> dict[str, Any]:
