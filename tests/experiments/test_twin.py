@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -233,3 +234,49 @@ def test_calibrate_fits_a_log_of_kneesea_run_itself(tmp_path: Path) -> None:
     assert fit["values"]["gear_efficiency"] == pytest.approx(0.7, abs=0.02)
     start_only = fit_twin([session], parameters=("gear_efficiency",), delays=(1,), search=0)
     assert start_only.values["gear_efficiency"] < 0.6  # stuck near the default 0.56
+
+
+def _run_json_set(log: Path, key: str, value: object) -> None:
+    p = log / "_run.json"
+    info = json.loads(p.read_text())
+    info["config"]["options"][key] = value
+    p.write_text(json.dumps(info))
+
+
+def _drop_column(log: Path, column: str) -> None:
+    import pandas as pd
+
+    for part in log.glob("part-*.parquet"):
+        pd.read_parquet(part).drop(columns=[column]).to_parquet(part)
+
+
+@pytest.mark.parametrize(
+    ("spoil", "where"),
+    [
+        (lambda log: _run_json_set(log, "spring", "three"), "_run.json options.spring = 'three'"),
+        (lambda log: _run_json_set(log, "rate_hz", -200), "loop rate = -200.0"),
+        (lambda log: _run_json_set(log, "variant", "sideways"), "options.variant = 'sideways'"),
+        (lambda log: _drop_column(log, "knee_angle_rad"), "needs the columns knee_angle_rad"),
+        (lambda log: _drop_column(log, "mode"), "must hold rows with a 'mode' column"),
+    ],
+)
+def test_a_spoilt_recording_is_one_line_exit_2(
+    recordings: Path, tmp_path: Path, spoil: Callable[[Path], None], where: str
+) -> None:
+    import shutil
+
+    log = tmp_path / "recs" / "chirp"
+    shutil.copytree(recordings / "chirp", log)
+    spoil(log)
+    result = CliRunner().invoke(build_app(), ["calibrate", "--recordings", str(log.parent)])
+    assert result.exit_code == 2, (result.output, result.exception)
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
+    assert where in result.stderr, result.stderr
+
+
+def test_a_parameter_named_twice_is_refused(recordings: Path) -> None:
+    result = CliRunner().invoke(
+        build_app(),
+        ["calibrate", "--recordings", str(recordings), "--parameters", "peak_current,peak_current"],
+    )
+    assert result.exit_code == 2 and "must name each parameter once" in result.stderr

@@ -63,6 +63,12 @@ def test_a_corrupt_cache_is_refused_in_one_line(tmp_path: Path) -> None:
     r = CliRunner().invoke(build_app(), ["spring", "inverse", "--cache", str(bad), "--quiet"])
     assert r.exit_code == 2 and "is not a FEM cache" in r.output
     assert len(r.output.strip().splitlines()) == 1
+    # well-formed JSON whose entry is no FEM result (NaN, a negative stiffness)
+    for entry in ("[NaN, 1.0]", "[-5.0, 1.0]"):
+        bad.write_text(f'{{"geometry": {entry}}}', encoding="utf-8")
+        r = CliRunner().invoke(build_app(), ["spring", "inverse", "--cache", str(bad), "--quiet"])
+        assert r.exit_code == 2 and "is not a FEM result" in r.output, r.output
+        assert len(r.output.strip().splitlines()) == 1
 
 
 def test_best_bore_solves_the_area_and_stays_in_range() -> None:

@@ -150,11 +150,26 @@ class Session:
         return len(self.torque_measured_nm) / self.rate_hz
 
 
-def _variant(value: object) -> LoopVariant:
+def _variant(path: Path, value: object) -> LoopVariant:
+    """The loop variant a log's options name (``as-designed`` when they name none)."""
+    if value is None:
+        return LoopVariant.AS_DESIGNED
     for v in LoopVariant:
         if value in (v.value, v.velocity_unit.value):
             return v
-    return LoopVariant.AS_DESIGNED
+    raise RecordingSetError(
+        f"{path}: _run.json options.variant", value, "must be as-designed or as-built"
+    )
+
+
+def _option_number(path: Path, opts: Mapping[str, Any], key: str, default: float) -> float:
+    """A number of the log's ``_run.json`` options, or ``default`` when it is absent."""
+    value = opts.get(key)
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise RecordingSetError(f"{path}: _run.json options.{key}", value, "must be a number")
+    return float(value)
 
 
 def _working_rows(path: Path, df: Any) -> Any:
@@ -169,6 +184,8 @@ def _working_rows(path: Path, df: Any) -> Any:
     """
     from kneesea.runtime.telemetry import session_rows
 
+    if "mode" not in df.columns or df.empty:
+        raise RecordingSetError(str(path), NO_VALUE, "must hold rows with a 'mode' column")
     found = session_rows(df)
     if found is None or found[0] not in _MODES:
         raise RecordingSetError(
@@ -200,18 +217,34 @@ def read_session(path: Path) -> Session:
             str(path), len(df), "must hold at least 400 cycles (2 s at 200 Hz) of its mode"
         )
     kind = _MODES[str(df["mode"].iloc[0])]
+    needed = ["t_s", "torque_measured_nm", "knee_angle_rad"]
+    needed += (
+        ["stiffness_nm_per_rad", "damping_nm_s_per_rad"]
+        if kind is SessionKind.IMPEDANCE
+        else ["torque_setpoint_nm"]
+    )
+    missing = [c for c in needed if c not in df.columns]
+    if missing:
+        raise RecordingSetError(
+            str(path), NO_VALUE, f"a {kind.value} session needs the columns {', '.join(missing)}"
+        )
     t = np.asarray(df["t_s"], dtype=float)
-    rate = float(opts.get("rate_hz") or 1.0 / float(np.median(np.diff(t))))
-    spring = int(opts.get("spring", 3))
-    if spring not in (1, 2, 3):
-        raise RecordingSetError(str(path), spring, "the session's spring must be 1, 2 or 3")
-    cols = {
-        "torque_setpoint_nm": np.asarray(df["torque_setpoint_nm"], dtype=float),
-        "torque_measured_nm": np.asarray(df["torque_measured_nm"], dtype=float),
-        "knee_angle_rad": np.asarray(df["knee_angle_rad"], dtype=float),
-    }
-    if kind is SessionKind.IMPEDANCE:
-        del cols["torque_setpoint_nm"]
+    step = float(np.median(np.diff(t)))
+    rate = _option_number(path, opts, "rate_hz", 1.0 / step if step > 0 else math.nan)
+    if not (math.isfinite(rate) and rate > 0):
+        raise RecordingSetError(
+            f"{path}: loop rate", rate, "must be > 0 Hz (_run.json options.rate_hz or t_s)"
+        )
+    spring_value = _option_number(path, opts, "spring", 3)
+    if spring_value not in (1, 2, 3):
+        raise RecordingSetError(
+            str(path), opts.get("spring"), "the session's spring must be 1, 2 or 3"
+        )
+    spring = int(spring_value)
+    names = ["torque_measured_nm", "knee_angle_rad"]
+    if kind is SessionKind.TORQUE:
+        names.insert(0, "torque_setpoint_nm")
+    cols = {name: np.asarray(df[name], dtype=float) for name in names}
     for name, x in cols.items():
         if not np.all(np.isfinite(x)):
             raise RecordingSetError(
@@ -224,7 +257,7 @@ def read_session(path: Path) -> Session:
         kind=kind,
         rate_hz=rate,
         spring=spring,
-        variant=_variant(opts.get("variant")),
+        variant=_variant(path, opts.get("variant")),
         torque_reference_nm=cols.get("torque_setpoint_nm", np.zeros(len(df))),
         torque_measured_nm=cols["torque_measured_nm"],
         angle_rad=cols["knee_angle_rad"],
@@ -520,6 +553,10 @@ def fit_twin(
     if not sessions:
         raise RecordingSetError("--recordings", NO_VALUE, "must hold at least one session")
     cfg0 = base if base is not None else ExperimentConfig()
+    if len(set(parameters)) != len(parameters):
+        raise RecordingSetError(
+            "--parameters", ",".join(parameters), "must name each parameter once"
+        )
     ps = [unpublished(n) for n in parameters]
     targets = [_target(s) for s in sessions]
     u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)

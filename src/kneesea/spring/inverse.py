@@ -169,6 +169,20 @@ class FemCache:
                 raise CacheFileError(
                     str(self.path), NO_VALUE, "is not a FEM cache written by kneesea spring inverse"
                 ) from None
+            bad = next(
+                (
+                    k
+                    for k, v in self.entries.items()
+                    if not all(math.isfinite(x) and x > 0 for x in v)
+                ),
+                None,
+            )
+            if bad is not None:  # a stiffness and a stress are finite and positive
+                raise CacheFileError(
+                    str(self.path),
+                    list(self.entries[bad]),
+                    "is not a FEM result (stiffness and stress must be finite and > 0)",
+                )
 
     @staticmethod
     def key(geometry: SpringGeometry, mesh: MeshSettings, torque_nm: float) -> str:
