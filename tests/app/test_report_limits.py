@@ -67,3 +67,39 @@ def test_numbers_print_to_the_papers_precision() -> None:
     assert format_value(0.00521, 0.0044) == "0.0052"
     assert format_value(0.1052, 0.137) == "0.105"
     assert format_value(103.4, 82.0) == "103"
+
+
+def test_a_value_never_prints_outside_its_printed_interval() -> None:
+    """The interval may print finer than the paper (its ends would print alike); the value is
+    then printed as finely — 2.686 in [2.526, 2.847] against the paper's 3 once read
+    '3 [2.5, 2.8]'."""
+    from kneesea.app.report import format_interval, interval_precision
+
+    def num(text: str) -> float:
+        return float(text.replace("−", "-"))
+
+    assert format_interval(2.526, 2.847, 3.0) == "[2.5, 2.8]"
+    assert format_value(2.686, interval_precision(2.526, 2.847, 3.0)) == "2.7"
+    rng = np.random.default_rng(1)
+    for paper in (3.0, 0.137, 82.0, 9.6, 0.0044, 1.5):
+        for _ in range(300):
+            lo = paper * rng.uniform(-1.5, 2.0)
+            hi = lo + abs(paper) * rng.uniform(1e-3, 0.8)
+            x = rng.uniform(lo, hi)
+            ends = format_interval(lo, hi, paper)[1:-1].split(", ")
+            shown = num(format_value(x, interval_precision(lo, hi, paper)))
+            assert num(ends[0]) <= shown <= num(ends[1]), (paper, lo, x, hi, ends, shown)
+
+
+def test_the_report_cell_prints_the_value_as_finely_as_its_interval() -> None:
+    import dataclasses
+
+    from kneesea.app.report import _interval, _value
+
+    spec = result_spec("intrinsic_damping.spring2.as_built")
+    assert spec.paper == 3.0
+    est = dataclasses.replace(
+        _estimate(2.686, 0.9), kind=EstimateKind.INTRINSIC_DAMPING, interval=(2.526, 2.847)
+    )
+    rec = ResultRecord.from_spec(spec, 2.686, "", est)
+    assert ">2.7</span>" in _value(rec) and "[2.5, 2.8]" in _interval(rec)

@@ -72,6 +72,7 @@ def frf_figure(
     magnitude_label: str = "|H| (dB)",
     show_h2: bool = True,
     models: Sequence[tuple[str, np.ndarray, np.ndarray]] = (),
+    model_of: Sequence[int] = (),
 ) -> Figure:
     """Bode magnitude and phase of H1 (solid) and H2 (dashed), and the coherence.
 
@@ -85,6 +86,9 @@ def frf_figure(
         One bandwidth per curve (Hz, NaN for none), marked on the magnitude plot.
     models
         (label, frequency_hz, complex response) of computed curves to overlay (dotted).
+    model_of
+        For each model, the index of the curve it models: it is drawn in that curve's colour
+        (black without).
     """
     from kneesea.identification import Estimator
 
@@ -117,15 +121,16 @@ def frf_figure(
         ax_c.semilogx(f[keep], frf.coherence[keep], color=c)
         if bandwidths is not None and i < len(bandwidths) and np.isfinite(bandwidths[i]):
             ax_m.axvline(bandwidths[i], color=c, ls=":", lw=1.0)
-    for label, f, h in models:
+    for j, (label, f, h) in enumerate(models):
         keep = f > 0
+        mc = colours[model_of[j] % 10] if j < len(model_of) else "k"
         ax_m.semilogx(
-            f[keep], 20 * np.log10(np.abs(h[keep])), color="k", ls=":", lw=1.0, label=label
+            f[keep], 20 * np.log10(np.abs(h[keep])), color=mc, ls=":", lw=1.2, label=label
         )
         ph = unwrapped_phase_deg(h[keep])
         if branch is None and ph.size:
             branch = float(np.mean(ph))
-        ax_p.semilogx(f[keep], on_branch(ph, branch), color="k", ls=":", lw=1.0)
+        ax_p.semilogx(f[keep], on_branch(ph, branch), color=mc, ls=":", lw=1.2)
     ax_m.set_ylabel(magnitude_label)
     ax_p.set_ylabel("phase (deg)")
     ax_c.set_ylabel("coherence")

@@ -195,21 +195,38 @@ def format_interval(lo: float, hi: float, paper: float | None) -> str:
     >>> format_interval(0.5, math.inf, 0.4)
     '[0.5, ∞]'
     """
-    if hi == math.inf:
-        return f"[{format_value(lo, paper)}, ∞]"
+    p = interval_precision(lo, hi, paper)
+    return f"[{format_value(lo, p)}, {'∞' if hi == math.inf else format_value(hi, p)}]"
+
+
+def interval_precision(lo: float, hi: float, paper: float | None) -> float | None:
+    """The precision (a "paper value", as :func:`format_value` takes it) ``[lo, hi]`` prints
+    at: the paper's, or up to two digits finer where its ends would print alike. The value
+    inside the interval is printed at the same precision, so that it never prints outside.
+
+    >>> interval_precision(2.77, 3.10, 3.0), interval_precision(5.83, 6.61, 6.8)
+    (0.3, 6.8)
+    """
+    if paper is None or hi == math.inf:
+        return paper
+    p = paper
     for extra in range(3):
-        p = None if paper is None else paper / 10.0**extra
-        a, b = format_value(lo, p), format_value(hi, p)
-        if a != b:
+        p = paper / 10.0**extra
+        if format_value(lo, p) != format_value(hi, p):
             break
-    return f"[{a}, {b}]"
+    return p
 
 
 def _value(r: ResultRecord | None) -> str:
-    """The value to the paper's precision, its full precision in the tooltip."""
+    """The value to the paper's precision (to its interval's, when that is finer), its full
+    precision in the tooltip."""
     if r is None or r.kneesea is None:
         return "—"
-    return f'<span title="{r.kneesea:.6g}">{format_value(r.kneesea, r.paper)}</span>'
+    p = r.paper
+    ident = r.identification
+    if ident is not None and ident.determined and math.isfinite(ident.interval[0]):
+        p = interval_precision(ident.interval[0], ident.interval[1], r.paper)
+    return f'<span title="{r.kneesea:.6g}">{format_value(r.kneesea, p)}</span>'
 
 
 def _limits_html(factors: Sequence[Limit]) -> str:

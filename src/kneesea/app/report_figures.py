@@ -61,6 +61,7 @@ def _frf_fig(
             for c in curves
             if c.model_frequency_hz.size
         ],
+        model_of=[i for i, c in enumerate(curves) if c.model_frequency_hz.size],
     )
     return ReportFigure(key, title, caption, png_base64(fig))
 
