@@ -45,6 +45,7 @@ import functools
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable, Container, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -912,10 +913,13 @@ def saltelli_indices(y: np.ndarray, k: int, *, resamples: int, seed: int) -> _In
             out["st_conf"].append(math.nan)
             continue
         r = rng.integers(m, size=(m, resamples))
-        out["s1"].append(float(first_order(a, ab, b)))
-        out["st"].append(float(total_order(a, ab, b)))
-        out["s1_conf"].append(zq * float(np.std(first_order(a[r], ab[r], b[r]), ddof=1)))
-        out["st_conf"].append(zq * float(np.std(total_order(a[r], ab[r], b[r]), ddof=1)))
+        with warnings.catch_warnings():
+            # a constant subset (e.g. a resample of the indicator "determined"): SALib gives 0
+            warnings.filterwarnings("ignore", "Constant values encountered", UserWarning)
+            out["s1"].append(float(first_order(a, ab, b)))
+            out["st"].append(float(total_order(a, ab, b)))
+            out["s1_conf"].append(zq * float(np.std(first_order(a[r], ab[r], b[r]), ddof=1)))
+            out["st_conf"].append(zq * float(np.std(total_order(a[r], ab[r], b[r]), ddof=1)))
     return _Indices(**{key: tuple(v) for key, v in out.items()})
 
 
