@@ -141,3 +141,26 @@ def test_convergence_reach_and_sobol_sections_from_the_output_directory(tmp_path
     assert "this output directory" in sob.paragraphs[0]
     assert "N = 8" in sob.paragraphs[0]
     assert {f.key for f in rep.figures} >= {"calibration_trace", "sobol"}
+
+
+def test_the_shipped_sobol_section_shows_both_variants_and_why_a_number_has_no_index() -> None:
+    import json
+
+    from kneesea.experiments.sensitivity import SobolBasis, SobolOutput, section_45_specs
+
+    doc = json.loads(shipped("sobol.json").read_text(encoding="utf-8"))
+    outs = {o["id"]: SobolOutput.from_dict(o) for o in doc["outputs"]}
+    rep = calibration_report(None)
+    sob = next(s for s in rep.sections if s.title.startswith("Sobol"))
+    rows = {r[0]: r for r in sob.table[1:]}
+    assert set(rows) == {s.id for s in section_45_specs()}
+    for rid, o in outs.items():
+        if o.basis is SobolBasis.NOTHING_ENTERS:
+            assert "by construction" in rows[rid][2] and rows[rid][1] == "0"
+        elif o.basis is SobolBasis.NOT_DETERMINED:
+            assert rows[rid][2].startswith(f"no index: determined at {o.n_runs - o.n_missing} ")
+        elif o.basis is SobolBasis.ESTIMATED:
+            assert "±" in rows[rid][2] and rows[rid][1].startswith(str(o.n_runs))
+    for v in LoopVariant:
+        assert v.value in sob.paragraphs[0]
+    assert "sobol" in {f.key for f in rep.figures}
