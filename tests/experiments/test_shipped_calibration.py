@@ -5,6 +5,7 @@ section-4–5 number with its N and provenance."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -127,8 +128,12 @@ def test_the_sobol_run_covers_every_section_4_5_number_with_its_provenance() -> 
                 assert o.n_missing > 0 and o.st == ()
             else:
                 assert o.basis is SobolBasis.CONSTANT and o.low == o.high
-    # the docs' table is the one made from this run
-    assert sobol_markdown(doc) in DOC.read_text(encoding="utf-8")
+    # the docs' table is the one made from this run, and they show every command of it
+    text = DOC.read_text(encoding="utf-8")
+    assert sobol_markdown(doc) in text
+    out = re.compile(r"--out \S+")
+    for command in doc["provenance"]["commands"]:
+        assert out.sub("--out DIR", command) in out.sub("--out DIR", text), command
 
 
 def test_the_independent_start_check_is_reported_beside_the_fit() -> None:
