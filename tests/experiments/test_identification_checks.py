@@ -1,7 +1,8 @@
 """The identification of the shipped experiments on the simulator (issue 13).
 
 * The bandwidth is stable across Welch segment lengths: each one lies within the others'
-  95 % intervals, for the torque chirp (Fig. 14) and a stiffness run (Table 5).
+  95 % intervals, for the torque chirp (Fig. 14), a stiffness run (Table 5) and a damping
+  run (Fig. 16).
 * ``kneesea identify`` on the raw data a reproduction writes, with its default options, gives
   the record of ``results.json`` — from ``out/data`` Parquet and from a telemetry log.
 
@@ -110,6 +111,23 @@ def test_stiffness_bandwidth_is_stable_across_segment_lengths(
     assert default.frf.segment_length == 4096
     results = {
         seg: identify(theta, tau, stiffness.rate_hz, _with_segment(default, seg)).bandwidth
+        for seg in (2048, 4096, 8192)
+    }
+    _assert_mutually_within(results, 4096)
+
+
+def test_damping_bandwidth_is_stable_across_segment_lengths(config: ExperimentConfig) -> None:
+    """Fig. 16's b_v = 10 N m s/rad run, spring 3, as built: T_b = τ_l/θ̇_l per derivative of
+    the measured angle, over 2048–8192 samples."""
+    design = make_design(config, 3, LoopVariant.AS_BUILT)
+    law = ImpedanceLaw(stiffness_nm_per_rad=0.0, damping_nm_s_per_rad=10.0)
+    run = operator_run(config, 3, design, law, 1).result
+    theta = measured_output_angle(run, config.sea.output_encoder.counts_per_rev)
+    tau = run.column("torque_measured_nm")
+    default = impedance_identification(config, damping=True)
+    assert default.input_derivative and default.frf.segment_length == 4096
+    results = {
+        seg: identify(theta, tau, run.rate_hz, _with_segment(default, seg)).bandwidth
         for seg in (2048, 4096, 8192)
     }
     _assert_mutually_within(results, 4096)
