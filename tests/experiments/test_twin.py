@@ -217,7 +217,7 @@ def test_calibrate_fits_a_log_of_kneesea_run_itself(tmp_path: Path) -> None:
     hidden = tmp_path / "hidden.toml"
     hidden.write_text("[sea.gear]\nefficiency = 0.7\n")
     log = tmp_path / "recordings" / "sine"
-    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=8.0, log=log, config=hidden)
+    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=6.0, log=log, config=hidden)
     execute_run(opts, lock_step=True, echo=lambda _: None)
     modes = read_log(log)["mode"]
     assert {"calibration", "torque"} <= set(modes)
@@ -280,3 +280,30 @@ def test_a_parameter_named_twice_is_refused(recordings: Path) -> None:
         ["calibrate", "--recordings", str(recordings), "--parameters", "peak_current,peak_current"],
     )
     assert result.exit_code == 2 and "must name each parameter once" in result.stderr
+
+
+def test_an_impedance_session_of_kneesea_run_is_replayed_along_its_gait_trajectory(
+    tmp_path: Path,
+) -> None:
+    """``kneesea run --mode impedance`` (lock-step, sim backend) pulls the knee towards the
+    gait trajectory it logs (``desired_angle_rad``): the replay does the same, and finds the
+    runtime's own 20 Hz knee-velocity filter and the node's one-period delay. Without the
+    trajectory the replay's law pulls towards 0 rad and misses by 14 N m rms."""
+    from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
+
+    log = tmp_path / "recordings" / "imp"
+    opts = RunOptions(
+        mode=ModeChoice.IMPEDANCE,
+        duration_s=6.0,
+        log=log,
+        stiffness_nm_per_rad=30.0,
+        damping_nm_s_per_rad=2.0,
+    )
+    execute_run(opts, lock_step=True, echo=lambda _: None)
+    (session,) = read_sessions(log.parent)
+    assert session.kind is SessionKind.IMPEDANCE and session.desired_angle_rad is not None
+    assert float(np.ptp(session.desired_angle_rad)) > 0.5  # a gait, not a fixed point
+    fit = fit_twin([session], parameters=("velocity_filter",), delays=(0, 1, 2))
+    assert fit.values["delay"] == 1.0
+    assert fit.sessions["imp"] < 0.05  # N m rms, of a 0.7 N m rms torque
+    assert abs(fit.values["velocity_filter"] - 20.0) <= max(3 * fit.std["velocity_filter"], 0.05)

@@ -131,6 +131,9 @@ class Session:
         The output angle θ_l (rad).
     stiffness_nm_per_rad, damping_nm_s_per_rad
         k_v, b_v of an impedance session.
+    desired_angle_rad, desired_velocity_rad_s
+        θ_d (rad) and θ̇_d (rad/s) the impedance law pulls towards (``kneesea run``'s
+        impedance mode follows the gait trajectory); ``None``: 0.
     """
 
     name: str
@@ -143,6 +146,8 @@ class Session:
     angle_rad: NDArray[np.float64]
     stiffness_nm_per_rad: float = 0.0
     damping_nm_s_per_rad: float = 0.0
+    desired_angle_rad: NDArray[np.float64] | None = None
+    desired_velocity_rad_s: NDArray[np.float64] | None = None
 
     @property
     def duration_s(self) -> float:
@@ -250,6 +255,17 @@ def read_session(path: Path) -> Session:
             raise RecordingSetError(
                 str(path), NO_VALUE, f"column {name} must be finite in every cycle"
             )
+    desired: dict[str, NDArray[np.float64] | None] = {}
+    for name in ("desired_angle_rad", "desired_velocity_rad_s"):
+        ref = np.asarray(df[name], dtype=float) if name in df.columns else None
+        if kind is not SessionKind.IMPEDANCE or ref is None or not np.isfinite(ref).any():
+            desired[name] = None
+        elif not np.all(np.isfinite(ref)):
+            raise RecordingSetError(
+                str(path), NO_VALUE, f"column {name} must be finite in every cycle or in none"
+            )
+        else:
+            desired[name] = ref
     k = float(np.median(df["stiffness_nm_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
     b = float(np.median(df["damping_nm_s_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
     return Session(
@@ -263,6 +279,8 @@ def read_session(path: Path) -> Session:
         angle_rad=cols["knee_angle_rad"],
         stiffness_nm_per_rad=k if math.isfinite(k) else 0.0,
         damping_nm_s_per_rad=b if math.isfinite(b) else 0.0,
+        desired_angle_rad=desired["desired_angle_rad"],
+        desired_velocity_rad_s=desired["desired_velocity_rad_s"],
     )
 
 
@@ -322,12 +340,15 @@ def simulate_session(session: Session, config: ExperimentConfig, design: Any | N
             torque_reference=SampledSignal(session.torque_reference_nm, session.rate_hz),
         )
     else:
+        qd, wd = session.desired_angle_rad, session.desired_velocity_rad_s
         program = ImpedanceControl(
             torque_loop=d.torque_loop,
             law=ImpedanceLaw(
                 stiffness_nm_per_rad=session.stiffness_nm_per_rad,
                 damping_nm_s_per_rad=session.damping_nm_s_per_rad,
             ),
+            angle_reference=0.0 if qd is None else SampledSignal(qd, session.rate_hz),
+            velocity_reference=0.0 if wd is None else SampledSignal(wd, session.rate_hz),
             velocity_filter=velocity_filter(config.impedance_velocity_filter_hz, session.rate_hz),
         )
     sc = Scenario(
