@@ -310,3 +310,15 @@ def test_identify_leaves_out_a_logs_calibration_and_stop_sequence(
     )
     assert got["preset"] == "stiffness" and got["record"]["definition"] == "departure"
     assert got["record"]["segment_length"] == 4096
+
+
+def test_the_counterfactual_bandwidths_say_their_intervals(torque: TaskOutcome) -> None:
+    """The explanation's "same chirp with" bandwidths are FRF numbers too: each is printed
+    with its 95 % interval, identified like the number itself."""
+    bw = torque.frfs["no_current_limit"].bandwidth
+    assert bw is not None and bw.determined
+    lo, hi = bw.interval_hz
+    assert lo < bw.frequency_hz < hi
+    text = f"no current limit {bw.frequency_hz:.1f} Hz [{lo:.1f}, {hi:.1f}]"
+    assert text in torque.explanations[RID]
+    assert bw.frf_settings == torque.estimates[RID].frf

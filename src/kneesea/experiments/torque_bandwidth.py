@@ -120,8 +120,12 @@ def chirp_response(
 
 
 def _fmt_hz(bw: BandwidthResult, band: float) -> str:
+    """A counterfactual bandwidth with its 95 % interval (same identification as the number),
+    or why it is not determined."""
     if bw.determined:
-        return f"{bw.frequency_hz:.1f} Hz"
+        lo, hi = bw.interval_hz
+        iv = f" [{lo:.1f}, {hi:.1f}]" if math.isfinite(lo) and math.isfinite(hi) else ""
+        return f"{bw.frequency_hz:.1f} Hz{iv}"
     if bw.found:
         return f"not determined ({bw.status.value} near {bw.frequency_hz:.1f} Hz)"
     return f"above {band:g} Hz"
@@ -179,7 +183,7 @@ def run_torque_bandwidth(
             else "n/a"
         )
     )
-    parts.append("Same chirp with: " + "; ".join(diag) + ".")
+    parts.append("Same chirp with (identified alike, 95 % intervals): " + "; ".join(diag) + ".")
     lim_cont = large_torque_limit_hz(
         config.torque_chirp.amplitude,
         sea.spring.model_stiffness_nm_per_rad,
