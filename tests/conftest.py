@@ -81,6 +81,16 @@ def remote_client(remote_scheduler: str) -> Iterator[Any]:
         cm.__exit__(None, None, None)
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Under ``pytest -n N``, compile the simulator's numba kernels once, in the controlling
+    process, before the workers start: with a cold cache (a fresh clone) each worker and each
+    Dask worker a test starts would otherwise compile the same kernels at the same time."""
+    if not hasattr(config, "workerinput") and config.getoption("numprocesses", None):
+        from kneesea.sim.warm import compile_kernels
+
+        compile_kernels()
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Run the modules that hold a test marked ``slow`` first (stable order otherwise).
 

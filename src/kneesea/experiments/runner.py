@@ -169,6 +169,9 @@ def run_tasks(
             if on_done is not None:
                 on_done(out)
     else:
+        from kneesea.sim.warm import compile_kernels
+
+        compile_kernels()  # once here: the workers then load the kernels, none compiles them
         with cf.ProcessPoolExecutor(max_workers=workers) as pool:
             futures = {
                 pool.submit(run_task, tasks[i], config, design_of(tasks[i]), extra): i
