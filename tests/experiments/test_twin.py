@@ -307,3 +307,20 @@ def test_an_impedance_session_of_kneesea_run_is_replayed_along_its_gait_trajecto
     assert fit.values["delay"] == 1.0
     assert fit.sessions["imp"] < 0.05  # N m rms, of a 0.7 N m rms torque
     assert abs(fit.values["velocity_filter"] - 20.0) <= max(3 * fit.std["velocity_filter"], 0.05)
+
+
+def test_a_reproduce_log_gives_its_spring_and_variant_by_its_run_name(
+    recordings: Path, tmp_path: Path
+) -> None:
+    """The runtime engine of ``kneesea reproduce`` writes each run as a telemetry log whose
+    ``_run.json`` names the run (``torque_bandwidth.spring1.as_built``), not ``kneesea run``'s
+    options: its chirps are recordings of spring 1, as built, not of the default spring 3."""
+    import shutil
+
+    log = tmp_path / "torque_bandwidth.spring1.as_built"
+    shutil.copytree(recordings / "chirp", log)
+    info = json.loads((log / "_run.json").read_text())
+    info["config"] = {"run": log.name, "rate_hz": 200.0, "source": "kneesea reproduce"}
+    (log / "_run.json").write_text(json.dumps(info))
+    (session,) = read_sessions(log)
+    assert session.spring == 1 and session.variant is LoopVariant.AS_BUILT

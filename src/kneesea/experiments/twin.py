@@ -202,6 +202,22 @@ def _working_rows(path: Path, df: Any) -> Any:
     return df.iloc[found[1]].reset_index(drop=True)
 
 
+def _run_name_options(run: str) -> dict[str, Any]:
+    """The spring and loop variant a ``kneesea reproduce`` run's name gives
+    (``torque_bandwidth.spring1.as_built``): its logs carry no ``kneesea run`` options.
+
+    >>> _run_name_options("torque_bandwidth.spring1.as_built")
+    {'spring': 1, 'variant': 'as_built'}
+    """
+    out: dict[str, Any] = {}
+    for part in run.split("."):
+        if part.startswith("spring") and part[6:].isdigit():
+            out["spring"] = int(part[6:])
+        elif part in {v.value for v in LoopVariant}:
+            out["variant"] = part
+    return out
+
+
 def read_session(path: Path) -> Session:
     """Read one telemetry log directory as a :class:`Session`.
 
@@ -215,7 +231,9 @@ def read_session(path: Path) -> Session:
     df = read_log(path)
     info = read_run_info(path)
     cfg = info.get("config", info)
-    opts = cfg.get("options", {}) if isinstance(cfg, Mapping) else {}
+    opts = dict(cfg.get("options", {})) if isinstance(cfg, Mapping) else {}
+    if isinstance(cfg, Mapping) and isinstance(cfg.get("run"), str):
+        opts = {**_run_name_options(cfg["run"]), **opts}
     df = _working_rows(path, df)
     if len(df) < 400:
         raise RecordingSetError(
