@@ -21,6 +21,8 @@ from kneesea.app.run_backend import RunOptions
         ({"torque_nm": float("nan")}, r"torque_nm = nan .*\[-15, 15\]"),
         ({"stiffness_nm_per_rad": float("nan")}, r"stiffness_nm_per_rad = nan .*\[0, 1000\]"),
         ({"torque_frequency_hz": 0.0}, r"torque_frequency_hz = 0.0"),
+        ({"torque_chirp_hz": 25.0}, r"torque_chirp_hz = 25.0 .*\(0, 20\]"),
+        ({"torque_chirp_hz": 20.0, "torque_nm": 2.0}, r"--torque-chirp = 20.0 .*--torque"),
         # an injection outside the run would never happen
         ({"duration_s": 1.5, "injections": (("estop", 99.0),)}, r"'estop@99' .*\[0, 1.5\)"),
     ],
@@ -57,3 +59,30 @@ def test_cli_refuses_each_kind_in_one_line_before_starting(tmp_path, args, line)
     assert result.stderr == f"error: {line}" + result.stderr.split(line, 1)[1]
     assert result.stderr.count("\n") == 1 and result.stdout == ""
     assert not log.exists()  # nothing was started
+
+
+def test_a_torque_chirp_is_the_papers_sweep_in_the_log(tmp_path):
+    """``kneesea run --mode torque --torque-chirp 20``: the set-point of the log is section
+    4.3.1's sweep 0 → 20 → 0 Hz in 20 s, timed from the torque mode's entry (lock-step)."""
+    import numpy as np
+
+    from kneesea.app.run_backend import ModeChoice, execute_run
+    from kneesea.model.signals import ChirpSpec
+    from kneesea.runtime import read_log
+
+    log = tmp_path / "log"
+    opts = RunOptions(
+        mode=ModeChoice.TORQUE,
+        duration_s=5.0,
+        log=log,
+        torque_amplitude_nm=1.5,
+        torque_chirp_hz=20.0,
+    )
+    execute_run(opts, lock_step=True, echo=lambda _: None)
+    df = read_log(log)
+    torque = df[(df["mode"] == "torque") & (df["blend_weight"] == 1.0)]
+    t0 = float(df.loc[df["events"].str.contains("switch torque"), "t_s"].iloc[0])
+    want = ChirpSpec(amplitude=1.5, peak_frequency_hz=20.0, period_s=20.0)(torque["t_s"] - t0)
+    got = torque["torque_setpoint_nm"].to_numpy()
+    assert len(got) > 300
+    assert np.max(np.abs(got - want)) < 1e-6

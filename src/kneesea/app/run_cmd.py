@@ -77,6 +77,15 @@ def _run(
     torque_frequency: Annotated[
         float, typer.Option(help="sine frequency (Hz)", callback=K.TORQUE_FREQUENCY_HZ.callback)
     ] = 0.1,
+    torque_chirp: Annotated[
+        float | None,
+        typer.Option(
+            help="instead of the sine: a chirp 0 → HZ → 0 Hz in 20 s periods of "
+            "--torque-amplitude (the paper's: 20), e.g. a recording for kneesea identify or "
+            "kneesea calibrate --recordings",
+            callback=K.TORQUE_FREQUENCY_HZ.callback,
+        ),
+    ] = None,
     design: Annotated[
         Path | None,
         typer.Option(
@@ -199,6 +208,7 @@ def _run(
             torque_nm=torque,
             torque_amplitude_nm=torque_amplitude,
             torque_frequency_hz=torque_frequency,
+            torque_chirp_hz=torque_chirp,
             design=design,
             spring=spring,
             variant=K.choose(VelocityUnitReading, "--variant", variant),

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,6 +76,9 @@ class RunOptions:
     torque_nm: float | None = None
     torque_amplitude_nm: float = 6.0
     torque_frequency_hz: float = 0.1
+    torque_chirp_hz: float | None = None
+    """Torque mode: the peak frequency (Hz) of a chirp 0 → f → 0 Hz in 20 s periods of
+    ``torque_amplitude_nm`` (section 4.3.1's at 20 Hz) instead of the sine."""
     design: Path | None = None
     spring: int = 3
     variant: VelocityUnitReading = VelocityUnitReading.AS_DESIGNED
@@ -119,11 +123,18 @@ class RunOptions:
             (K.TORQUE_NM, "torque_nm"),
             (K.TORQUE_AMPLITUDE_NM, "torque_amplitude_nm"),
             (K.TORQUE_FREQUENCY_HZ, "torque_frequency_hz"),
+            (K.TORQUE_FREQUENCY_HZ, "torque_chirp_hz"),
             (K.PAPER_SPRING, "spring"),
             (K.LOOP_RATE_HZ, "rate_hz"),
         ):
             kind.check(f"{owner}.{name}", getattr(self, name))
         dataclasses.replace(paper_control_loop(), rate_hz=self.rate_hz)  # and Nyquist
+        if self.torque_chirp_hz is not None and self.torque_nm is not None:
+            raise InputError(
+                "--torque-chirp",
+                self.torque_chirp_hz,
+                "cannot be given with --torque (a constant torque)",
+            )
         K.check_injection_times(self.injections, duration_s=self.duration_s)
         if self.backend is Backend.CANOPEN:
             host = {r.value for r in RuntimeFault}
@@ -153,7 +164,7 @@ class RunOptions:
 
 MODE_PARAMETERS: dict[ModeChoice, tuple[str, ...]] = {
     ModeChoice.ZERO_TORQUE: (),
-    ModeChoice.TORQUE: ("torque", "torque-amplitude", "torque-frequency"),
+    ModeChoice.TORQUE: ("torque", "torque-amplitude", "torque-frequency", "torque-chirp"),
     ModeChoice.IMPEDANCE: ("stiffness", "damping"),
     ModeChoice.VARIABLE_IMPEDANCE: (
         "stance-stiffness",
@@ -174,6 +185,7 @@ OPTION_FIELDS: dict[str, str] = {
     "torque": "torque_nm",
     "torque-amplitude": "torque_amplitude_nm",
     "torque-frequency": "torque_frequency_hz",
+    "torque-chirp": "torque_chirp_hz",
 }
 """``kneesea run`` option name → :class:`RunOptions` field, for the mode parameters."""
 
@@ -227,7 +239,9 @@ def build_mode(opts: RunOptions, trajectory: Any) -> Any:
     from kneesea.control.gait_phase import FootSwitchPhaseDetector, KneeAnglePhaseDetector
     from kneesea.control.impedance import ImpedanceLaw
     from kneesea.control.variable_impedance import ImpedanceSchedule
+    from kneesea.model.signals import ChirpSpec
     from kneesea.runtime import (
+        ChirpTorque,
         ConstantTorque,
         ImpedanceMode,
         SineTorque,
@@ -243,6 +257,18 @@ def build_mode(opts: RunOptions, trajectory: Any) -> Any:
     if m is ModeChoice.TORQUE:
         if opts.torque_nm is not None:
             return TorqueMode(ConstantTorque(opts.torque_nm))
+        if opts.torque_chirp_hz is not None:
+            period = 20.0  # section 4.3.1: up and down in 20 s
+            return TorqueMode(
+                ChirpTorque(
+                    ChirpSpec(
+                        amplitude=opts.torque_amplitude_nm,
+                        peak_frequency_hz=opts.torque_chirp_hz,
+                        period_s=period,
+                        repeats=max(1, math.ceil(opts.duration_s / period)),
+                    )
+                )
+            )
         return TorqueMode(SineTorque(opts.torque_amplitude_nm, opts.torque_frequency_hz))
     damping = opts.damping_nm_s_per_rad
     if m is ModeChoice.IMPEDANCE:

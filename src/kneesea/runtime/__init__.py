@@ -17,6 +17,7 @@ from kneesea.runtime.calibration import (
 from kneesea.runtime.clock import Clock, MonotonicClock, SimulatedClock
 from kneesea.runtime.injection import RuntimeFault
 from kneesea.runtime.modes import (
+    ChirpTorque,
     ConstantTorque,
     IdleMode,
     ImpedanceMode,
@@ -51,6 +52,7 @@ __all__ = [
     "CalibrationPhase",
     "CalibrationRequiredError",
     "CalibrationResult",
+    "ChirpTorque",
     "Clock",
     "ConstantTorque",
     "CycleTiming",

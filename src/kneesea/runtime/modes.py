@@ -41,9 +41,11 @@ from kneesea.control.gait_phase import FootSwitchPhaseDetector, GaitPhase, KneeA
 from kneesea.control.impedance import ImpedanceLaw, impedance_torque
 from kneesea.control.trajectory import Trajectory
 from kneesea.control.variable_impedance import ImpedanceSchedule
+from kneesea.model.signals import ChirpSpec
 from kneesea.safety import Command, CommandKind
 
 __all__ = [
+    "ChirpTorque",
     "ConstantTorque",
     "IdleMode",
     "ImpedanceMode",
@@ -226,6 +228,18 @@ class SineTorque:
         return self.offset_nm + self.amplitude_nm * math.sin(
             2.0 * math.pi * self.frequency_hz * time_s
         )
+
+
+@dataclass(frozen=True)
+class ChirpTorque:
+    """A torque chirp (:class:`kneesea.model.signals.ChirpSpec`, e.g. section 4.3.1's 0 → 20
+    → 0 Hz sweep of 5 N m in 20 s), timed from the mode's entry; 0 N m after its end."""
+
+    spec: ChirpSpec
+
+    def torque_at(self, time_s: float) -> float:
+        """The chirp."""
+        return float(self.spec(time_s))
 
 
 @dataclass(frozen=True)
