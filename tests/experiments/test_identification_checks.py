@@ -254,11 +254,17 @@ def test_identify_takes_its_defaults_from_the_run_that_wrote_the_data(
     elsewhere = tmp_path / path.name
     elsewhere.write_bytes(path.read_bytes())
     assert _identify_json(str(elsewhere), *args)["record"]["segment_length"] == 1024
-    # a config.json that is not a reproduction's: one line, exit 2
-    (out / "config.json").write_text('{"parameters": {"torque_frf.segment_length": "long"}}')
+    # a reproduction's config.json whose parameters are refused: one line, exit 2
+    bad = {"quick": False, "parameters": {"torque_frf.segment_length": "long"}}
+    (out / "config.json").write_text(json.dumps(bad))
     r = CliRunner().invoke(build_app(), ["identify", str(path), *args])
     assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
     assert "config.json: not the configuration of a kneesea reproduce run" in r.stderr
+    # another tool's config.json beside a data/ directory: the defaults, and said
+    (out / "config.json").write_text('{"theme": "dark"}')
+    got = _identify_json(str(path), *args)
+    assert got["record"]["segment_length"] == 1024
+    assert any("is not a kneesea reproduce configuration" in n for n in got["notes"])
 
 
 def test_identify_leaves_out_a_logs_calibration_and_stop_sequence(

@@ -295,18 +295,20 @@ def _run_name(path: Path) -> str:
     return path.stem
 
 
-def run_configuration(path: Path) -> tuple[ExperimentConfig | None, Path | None]:
-    """The configuration of the ``kneesea reproduce`` run whose raw data ``path`` is.
+def run_configuration(path: Path) -> tuple[ExperimentConfig | None, str | None]:
+    """The configuration of the ``kneesea reproduce`` run whose raw data ``path`` is, and the
+    note that says so.
 
     A reproduction writes its raw data to ``OUT/data/`` and every parameter it used to
-    ``OUT/config.json`` (its ``parameters``, as dotted paths); a recording there is identified
-    by that run's settings (``--quick`` ones: 2048-sample impedance FRFs). ``(None, None)``
-    for a recording elsewhere.
+    ``OUT/config.json`` (its ``quick``, ``overrides`` and ``parameters``, as dotted paths); a
+    recording there is identified by that run's settings (``--quick`` ones: 2048-sample
+    impedance FRFs). ``(None, None)`` for a recording elsewhere; ``(None, note)`` when a
+    ``config.json`` beside ``data/`` is not a reproduction's (the defaults are used, and said).
 
     Raises
     ------
     RecordingError
-        ``OUT/config.json`` exists but is not a reproduce configuration.
+        ``OUT/config.json`` is a reproduction's but its parameters are refused.
     """
     import json
 
@@ -319,8 +321,15 @@ def run_configuration(path: Path) -> tuple[ExperimentConfig | None, Path | None]
     if data.name != "data" or not cfg.is_file():
         return None, None
     try:
-        parameters = json.loads(read_text(cfg, what="reproduce configuration, JSON"))["parameters"]
-        return apply_overrides(ExperimentConfig(), parameters), cfg
+        doc = json.loads(read_text(cfg, what="reproduce configuration, JSON"))
+    except (ValueError, RecursionError):
+        doc = None
+    if not (isinstance(doc, dict) and {"quick", "parameters"} <= doc.keys()):
+        return None, f"{cfg} is not a kneesea reproduce configuration: the defaults are used"
+    try:
+        return apply_overrides(ExperimentConfig(), doc["parameters"]), (
+            f"settings of the reproduce run of {cfg}"
+        )
     except (ValueError, KeyError, TypeError) as exc:
         raise RecordingError(
             f"{cfg}: not the configuration of a kneesea reproduce run ({one_line(str(exc))}); "
@@ -440,9 +449,9 @@ def identify_file(
                 f"{path}: no time column ({', '.join(TIME_COLUMN_CANDIDATES)}) and no --fs; "
                 "give the sampling rate with --fs HZ or name the time column with --time"
             )
-        config, config_file = run_configuration(path)
-        if config_file is not None:
-            notes.append(f"settings of the reproduce run of {config_file}")
+        config, config_note = run_configuration(path)
+        if config_note is not None:
+            notes.append(config_note)
         if preset is None:
             preset = _PRESET_OF_EXPERIMENT.get(
                 _run_name(path).split(".")[0], IdentifyPreset.TORQUE
