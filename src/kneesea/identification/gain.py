@@ -143,7 +143,7 @@ def band_bins(
             who,
             "band_hz",
             band_hz,
-            f"contains no bin above 0 Hz with coherence >= {threshold:g} "
+            f"contains no bin above 0 Hz with coherence >= {threshold:.2f} "
             f"(bin spacing {f[1] - f[0] if f.size > 1 else float('nan'):g} Hz)",
         )
     return sel
