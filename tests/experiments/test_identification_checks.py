@@ -1,7 +1,8 @@
 """The identification of the shipped experiments on the simulator (issue 13).
 
 * The bandwidth is stable across Welch segment lengths: each one lies within the others'
-  95 % intervals, for the torque chirp (Fig. 14) and a stiffness run (Table 5).
+  95 % intervals, for the torque chirp (Fig. 14), a stiffness run (Table 5) and a damping
+  run (Fig. 16).
 * ``kneesea identify`` on the raw data a reproduction writes, with its default options, gives
   the record of ``results.json`` — from ``out/data`` Parquet and from a telemetry log.
 
@@ -110,6 +111,23 @@ def test_stiffness_bandwidth_is_stable_across_segment_lengths(
     assert default.frf.segment_length == 4096
     results = {
         seg: identify(theta, tau, stiffness.rate_hz, _with_segment(default, seg)).bandwidth
+        for seg in (2048, 4096, 8192)
+    }
+    _assert_mutually_within(results, 4096)
+
+
+def test_damping_bandwidth_is_stable_across_segment_lengths(config: ExperimentConfig) -> None:
+    """Fig. 16's b_v = 10 N m s/rad run, spring 3, as built: T_b = τ_l/θ̇_l per derivative of
+    the measured angle, over 2048–8192 samples."""
+    design = make_design(config, 3, LoopVariant.AS_BUILT)
+    law = ImpedanceLaw(stiffness_nm_per_rad=0.0, damping_nm_s_per_rad=10.0)
+    run = operator_run(config, 3, design, law, 1).result
+    theta = measured_output_angle(run, config.sea.output_encoder.counts_per_rev)
+    tau = run.column("torque_measured_nm")
+    default = impedance_identification(config, damping=True)
+    assert default.input_derivative and default.frf.segment_length == 4096
+    results = {
+        seg: identify(theta, tau, run.rate_hz, _with_segment(default, seg)).bandwidth
         for seg in (2048, 4096, 8192)
     }
     _assert_mutually_within(results, 4096)
@@ -236,11 +254,17 @@ def test_identify_takes_its_defaults_from_the_run_that_wrote_the_data(
     elsewhere = tmp_path / path.name
     elsewhere.write_bytes(path.read_bytes())
     assert _identify_json(str(elsewhere), *args)["record"]["segment_length"] == 1024
-    # a config.json that is not a reproduction's: one line, exit 2
-    (out / "config.json").write_text('{"parameters": {"torque_frf.segment_length": "long"}}')
+    # a reproduction's config.json whose parameters are refused: one line, exit 2
+    bad = {"quick": False, "parameters": {"torque_frf.segment_length": "long"}}
+    (out / "config.json").write_text(json.dumps(bad))
     r = CliRunner().invoke(build_app(), ["identify", str(path), *args])
     assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
     assert "config.json: not the configuration of a kneesea reproduce run" in r.stderr
+    # another tool's config.json beside a data/ directory: the defaults, and said
+    (out / "config.json").write_text('{"theme": "dark"}')
+    got = _identify_json(str(path), *args)
+    assert got["record"]["segment_length"] == 1024
+    assert any("is not a kneesea reproduce configuration" in n for n in got["notes"])
 
 
 def test_identify_leaves_out_a_logs_calibration_and_stop_sequence(
@@ -292,3 +316,15 @@ def test_identify_leaves_out_a_logs_calibration_and_stop_sequence(
     )
     assert got["preset"] == "stiffness" and got["record"]["definition"] == "departure"
     assert got["record"]["segment_length"] == 4096
+
+
+def test_the_counterfactual_bandwidths_say_their_intervals(torque: TaskOutcome) -> None:
+    """The explanation's "same chirp with" bandwidths are FRF numbers too: each is printed
+    with its 95 % interval, identified like the number itself."""
+    bw = torque.frfs["no_current_limit"].bandwidth
+    assert bw is not None and bw.determined
+    lo, hi = bw.interval_hz
+    assert lo < bw.frequency_hz < hi
+    text = f"no current limit {bw.frequency_hz:.1f} Hz [{lo:.1f}, {hi:.1f}]"
+    assert text in torque.explanations[RID]
+    assert bw.frf_settings == torque.estimates[RID].frf

@@ -131,6 +131,9 @@ class Session:
         The output angle θ_l (rad).
     stiffness_nm_per_rad, damping_nm_s_per_rad
         k_v, b_v of an impedance session.
+    desired_angle_rad, desired_velocity_rad_s
+        θ_d (rad) and θ̇_d (rad/s) the impedance law pulls towards (``kneesea run``'s
+        impedance mode follows the gait trajectory); ``None``: 0.
     """
 
     name: str
@@ -143,6 +146,8 @@ class Session:
     angle_rad: NDArray[np.float64]
     stiffness_nm_per_rad: float = 0.0
     damping_nm_s_per_rad: float = 0.0
+    desired_angle_rad: NDArray[np.float64] | None = None
+    desired_velocity_rad_s: NDArray[np.float64] | None = None
 
     @property
     def duration_s(self) -> float:
@@ -197,6 +202,22 @@ def _working_rows(path: Path, df: Any) -> Any:
     return df.iloc[found[1]].reset_index(drop=True)
 
 
+def _run_name_options(run: str) -> dict[str, Any]:
+    """The spring and loop variant a ``kneesea reproduce`` run's name gives
+    (``torque_bandwidth.spring1.as_built``): its logs carry no ``kneesea run`` options.
+
+    >>> _run_name_options("torque_bandwidth.spring1.as_built")
+    {'spring': 1, 'variant': 'as_built'}
+    """
+    out: dict[str, Any] = {}
+    for part in run.split("."):
+        if part.startswith("spring") and part[6:].isdigit():
+            out["spring"] = int(part[6:])
+        elif part in {v.value for v in LoopVariant}:
+            out["variant"] = part
+    return out
+
+
 def read_session(path: Path) -> Session:
     """Read one telemetry log directory as a :class:`Session`.
 
@@ -210,7 +231,9 @@ def read_session(path: Path) -> Session:
     df = read_log(path)
     info = read_run_info(path)
     cfg = info.get("config", info)
-    opts = cfg.get("options", {}) if isinstance(cfg, Mapping) else {}
+    opts = dict(cfg.get("options", {})) if isinstance(cfg, Mapping) else {}
+    if isinstance(cfg, Mapping) and isinstance(cfg.get("run"), str):
+        opts = {**_run_name_options(cfg["run"]), **opts}
     df = _working_rows(path, df)
     if len(df) < 400:
         raise RecordingSetError(
@@ -250,6 +273,17 @@ def read_session(path: Path) -> Session:
             raise RecordingSetError(
                 str(path), NO_VALUE, f"column {name} must be finite in every cycle"
             )
+    desired: dict[str, NDArray[np.float64] | None] = {}
+    for name in ("desired_angle_rad", "desired_velocity_rad_s"):
+        ref = np.asarray(df[name], dtype=float) if name in df.columns else None
+        if kind is not SessionKind.IMPEDANCE or ref is None or not np.isfinite(ref).any():
+            desired[name] = None
+        elif not np.all(np.isfinite(ref)):
+            raise RecordingSetError(
+                str(path), NO_VALUE, f"column {name} must be finite in every cycle or in none"
+            )
+        else:
+            desired[name] = ref
     k = float(np.median(df["stiffness_nm_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
     b = float(np.median(df["damping_nm_s_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
     return Session(
@@ -263,6 +297,8 @@ def read_session(path: Path) -> Session:
         angle_rad=cols["knee_angle_rad"],
         stiffness_nm_per_rad=k if math.isfinite(k) else 0.0,
         damping_nm_s_per_rad=b if math.isfinite(b) else 0.0,
+        desired_angle_rad=desired["desired_angle_rad"],
+        desired_velocity_rad_s=desired["desired_velocity_rad_s"],
     )
 
 
@@ -322,12 +358,15 @@ def simulate_session(session: Session, config: ExperimentConfig, design: Any | N
             torque_reference=SampledSignal(session.torque_reference_nm, session.rate_hz),
         )
     else:
+        qd, wd = session.desired_angle_rad, session.desired_velocity_rad_s
         program = ImpedanceControl(
             torque_loop=d.torque_loop,
             law=ImpedanceLaw(
                 stiffness_nm_per_rad=session.stiffness_nm_per_rad,
                 damping_nm_s_per_rad=session.damping_nm_s_per_rad,
             ),
+            angle_reference=0.0 if qd is None else SampledSignal(qd, session.rate_hz),
+            velocity_reference=0.0 if wd is None else SampledSignal(wd, session.rate_hz),
             velocity_filter=velocity_filter(config.impedance_velocity_filter_hz, session.rate_hz),
         )
     sc = Scenario(
