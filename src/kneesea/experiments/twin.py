@@ -131,6 +131,9 @@ class Session:
         The output angle θ_l (rad).
     stiffness_nm_per_rad, damping_nm_s_per_rad
         k_v, b_v of an impedance session.
+    desired_angle_rad, desired_velocity_rad_s
+        θ_d (rad) and θ̇_d (rad/s) the impedance law pulls towards (``kneesea run``'s
+        impedance mode follows the gait trajectory); ``None``: 0.
     """
 
     name: str
@@ -143,6 +146,8 @@ class Session:
     angle_rad: NDArray[np.float64]
     stiffness_nm_per_rad: float = 0.0
     damping_nm_s_per_rad: float = 0.0
+    desired_angle_rad: NDArray[np.float64] | None = None
+    desired_velocity_rad_s: NDArray[np.float64] | None = None
 
     @property
     def duration_s(self) -> float:
@@ -150,45 +155,67 @@ class Session:
         return len(self.torque_measured_nm) / self.rate_hz
 
 
-def _variant(value: object) -> LoopVariant:
+def _variant(path: Path, value: object) -> LoopVariant:
+    """The loop variant a log's options name (``as-designed`` when they name none)."""
+    if value is None:
+        return LoopVariant.AS_DESIGNED
     for v in LoopVariant:
         if value in (v.value, v.velocity_unit.value):
             return v
-    return LoopVariant.AS_DESIGNED
+    raise RecordingSetError(
+        f"{path}: _run.json options.variant", value, "must be as-designed or as-built"
+    )
 
 
-_FRAME_MODES = frozenset({"calibration", "idle"})
-"""Modes a ``kneesea run`` log holds around its session: the calibration before it, the stop
-sequence after it. Their rows are not part of the session."""
+def _option_number(path: Path, opts: Mapping[str, Any], key: str, default: float) -> float:
+    """A number of the log's ``_run.json`` options, or ``default`` when it is absent."""
+    value = opts.get(key)
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise RecordingSetError(f"{path}: _run.json options.{key}", value, "must be a number")
+    return float(value)
 
 
 def _working_rows(path: Path, df: Any) -> Any:
     """The rows of the session's one mode (torque, zero-torque or impedance), without the
-    calibration before it and the idle stop sequence after it, as ``kneesea run`` logs them.
+    calibration before it and the idle stop sequence after it, as ``kneesea run`` logs them
+    (:func:`kneesea.runtime.telemetry.session_rows`).
 
     Raises
     ------
     RecordingSetError
-        Another mode, more than one session mode, or the mode in more than one stretch.
+        Another mode, more than one, or the mode in more than one stretch of cycles.
     """
-    modes = [str(m) for m in df["mode"].unique()]
-    other = sorted(m for m in modes if m not in _MODES and m not in _FRAME_MODES)
-    working = sorted(m for m in modes if m in _MODES)
-    if other or len(working) != 1:
+    from kneesea.runtime.telemetry import session_rows
+
+    if "mode" not in df.columns or df.empty:
+        raise RecordingSetError(str(path), NO_VALUE, "must hold rows with a 'mode' column")
+    found = session_rows(df)
+    if found is None or found[0] not in _MODES:
         raise RecordingSetError(
             str(path),
-            ", ".join(sorted(modes)),
-            "must be one mode of torque, zero-torque or impedance for the whole session "
-            "(calibration and idle rows around it are left out)",
+            ", ".join(sorted(str(m) for m in df["mode"].unique())),
+            "must be one mode of torque, zero-torque or impedance for the whole session, in "
+            "one stretch (calibration and idle rows around it are left out)",
         )
-    rows = np.flatnonzero(np.asarray(df["mode"] == working[0]))
-    if rows[-1] - rows[0] + 1 != rows.size:
-        raise RecordingSetError(
-            str(path),
-            working[0],
-            "must run in one stretch of cycles (the log leaves and re-enters it)",
-        )
-    return df.iloc[rows[0] : rows[-1] + 1].reset_index(drop=True)
+    return df.iloc[found[1]].reset_index(drop=True)
+
+
+def _run_name_options(run: str) -> dict[str, Any]:
+    """The spring and loop variant a ``kneesea reproduce`` run's name gives
+    (``torque_bandwidth.spring1.as_built``): its logs carry no ``kneesea run`` options.
+
+    >>> _run_name_options("torque_bandwidth.spring1.as_built")
+    {'spring': 1, 'variant': 'as_built'}
+    """
+    out: dict[str, Any] = {}
+    for part in run.split("."):
+        if part.startswith("spring") and part[6:].isdigit():
+            out["spring"] = int(part[6:])
+        elif part in {v.value for v in LoopVariant}:
+            out["variant"] = part
+    return out
 
 
 def read_session(path: Path) -> Session:
@@ -204,30 +231,59 @@ def read_session(path: Path) -> Session:
     df = read_log(path)
     info = read_run_info(path)
     cfg = info.get("config", info)
-    opts = cfg.get("options", {}) if isinstance(cfg, Mapping) else {}
+    opts = dict(cfg.get("options", {})) if isinstance(cfg, Mapping) else {}
+    if isinstance(cfg, Mapping) and isinstance(cfg.get("run"), str):
+        opts = {**_run_name_options(cfg["run"]), **opts}
     df = _working_rows(path, df)
     if len(df) < 400:
         raise RecordingSetError(
             str(path), len(df), "must hold at least 400 cycles (2 s at 200 Hz) of its mode"
         )
     kind = _MODES[str(df["mode"].iloc[0])]
+    needed = ["t_s", "torque_measured_nm", "knee_angle_rad"]
+    needed += (
+        ["stiffness_nm_per_rad", "damping_nm_s_per_rad"]
+        if kind is SessionKind.IMPEDANCE
+        else ["torque_setpoint_nm"]
+    )
+    missing = [c for c in needed if c not in df.columns]
+    if missing:
+        raise RecordingSetError(
+            str(path), NO_VALUE, f"a {kind.value} session needs the columns {', '.join(missing)}"
+        )
     t = np.asarray(df["t_s"], dtype=float)
-    rate = float(opts.get("rate_hz") or 1.0 / float(np.median(np.diff(t))))
-    spring = int(opts.get("spring", 3))
-    if spring not in (1, 2, 3):
-        raise RecordingSetError(str(path), spring, "the session's spring must be 1, 2 or 3")
-    cols = {
-        "torque_setpoint_nm": np.asarray(df["torque_setpoint_nm"], dtype=float),
-        "torque_measured_nm": np.asarray(df["torque_measured_nm"], dtype=float),
-        "knee_angle_rad": np.asarray(df["knee_angle_rad"], dtype=float),
-    }
-    if kind is SessionKind.IMPEDANCE:
-        del cols["torque_setpoint_nm"]
+    step = float(np.median(np.diff(t)))
+    rate = _option_number(path, opts, "rate_hz", 1.0 / step if step > 0 else math.nan)
+    if not (math.isfinite(rate) and rate > 0):
+        raise RecordingSetError(
+            f"{path}: loop rate", rate, "must be > 0 Hz (_run.json options.rate_hz or t_s)"
+        )
+    spring_value = _option_number(path, opts, "spring", 3)
+    if spring_value not in (1, 2, 3):
+        raise RecordingSetError(
+            str(path), opts.get("spring"), "the session's spring must be 1, 2 or 3"
+        )
+    spring = int(spring_value)
+    names = ["torque_measured_nm", "knee_angle_rad"]
+    if kind is SessionKind.TORQUE:
+        names.insert(0, "torque_setpoint_nm")
+    cols = {name: np.asarray(df[name], dtype=float) for name in names}
     for name, x in cols.items():
         if not np.all(np.isfinite(x)):
             raise RecordingSetError(
                 str(path), NO_VALUE, f"column {name} must be finite in every cycle"
             )
+    desired: dict[str, NDArray[np.float64] | None] = {}
+    for name in ("desired_angle_rad", "desired_velocity_rad_s"):
+        ref = np.asarray(df[name], dtype=float) if name in df.columns else None
+        if kind is not SessionKind.IMPEDANCE or ref is None or not np.isfinite(ref).any():
+            desired[name] = None
+        elif not np.all(np.isfinite(ref)):
+            raise RecordingSetError(
+                str(path), NO_VALUE, f"column {name} must be finite in every cycle or in none"
+            )
+        else:
+            desired[name] = ref
     k = float(np.median(df["stiffness_nm_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
     b = float(np.median(df["damping_nm_s_per_rad"])) if kind is SessionKind.IMPEDANCE else 0.0
     return Session(
@@ -235,12 +291,14 @@ def read_session(path: Path) -> Session:
         kind=kind,
         rate_hz=rate,
         spring=spring,
-        variant=_variant(opts.get("variant")),
+        variant=_variant(path, opts.get("variant")),
         torque_reference_nm=cols.get("torque_setpoint_nm", np.zeros(len(df))),
         torque_measured_nm=cols["torque_measured_nm"],
         angle_rad=cols["knee_angle_rad"],
         stiffness_nm_per_rad=k if math.isfinite(k) else 0.0,
         damping_nm_s_per_rad=b if math.isfinite(b) else 0.0,
+        desired_angle_rad=desired["desired_angle_rad"],
+        desired_velocity_rad_s=desired["desired_velocity_rad_s"],
     )
 
 
@@ -300,12 +358,15 @@ def simulate_session(session: Session, config: ExperimentConfig, design: Any | N
             torque_reference=SampledSignal(session.torque_reference_nm, session.rate_hz),
         )
     else:
+        qd, wd = session.desired_angle_rad, session.desired_velocity_rad_s
         program = ImpedanceControl(
             torque_loop=d.torque_loop,
             law=ImpedanceLaw(
                 stiffness_nm_per_rad=session.stiffness_nm_per_rad,
                 damping_nm_s_per_rad=session.damping_nm_s_per_rad,
             ),
+            angle_reference=0.0 if qd is None else SampledSignal(qd, session.rate_hz),
+            velocity_reference=0.0 if wd is None else SampledSignal(wd, session.rate_hz),
             velocity_filter=velocity_filter(config.impedance_velocity_filter_hz, session.rate_hz),
         )
     sc = Scenario(
@@ -531,6 +592,10 @@ def fit_twin(
     if not sessions:
         raise RecordingSetError("--recordings", NO_VALUE, "must hold at least one session")
     cfg0 = base if base is not None else ExperimentConfig()
+    if len(set(parameters)) != len(parameters):
+        raise RecordingSetError(
+            "--parameters", ",".join(parameters), "must name each parameter once"
+        )
     ps = [unpublished(n) for n in parameters]
     targets = [_target(s) for s in sessions]
     u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)
