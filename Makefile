@@ -1,4 +1,7 @@
 # kneesea — every target creates or reuses the local virtual environment .venv
+# (--no-compile: pip would byte-compile every installed package, 45 s of the set-up; Python
+# compiles the modules it imports on first use. The venv's own pip installs the editable
+# project, PEP 660, so it is not upgraded first.)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -9,8 +12,7 @@ OUT    ?= out
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q --no-compile -e '.[dev]'
 	touch $(STAMP)
 
 venv: $(STAMP)

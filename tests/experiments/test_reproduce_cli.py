@@ -152,11 +152,11 @@ def test_a_runtime_reproduction_is_read_like_a_session(tmp_path: Path) -> None:
     out = tmp_path / "out"
     app = build_app()
     argv = ["reproduce", "--out", str(out), "--quick", "--workers", "2", "--no-table"]
-    r = CliRunner().invoke(app, [*argv, "--only", "torque_bandwidth.spring3"])
+    r = CliRunner().invoke(app, [*argv, "--only", "torque_bandwidth.spring3.as_built"])
     assert r.exit_code == 0, r.output
     by_id = {d["id"]: d for d in json.loads((out / "results.json").read_text("utf-8"))}
-    ran = {i for i in by_id if i.startswith("torque_bandwidth.spring3")}
-    assert ran == {"torque_bandwidth.spring3.as_designed", "torque_bandwidth.spring3.as_built"}
+    ran = {i for i in by_id if by_id[i]["explanation"] != "Not run."}
+    assert ran == {"torque_bandwidth.spring3.as_built"}  # --only selects by id prefix
     assert all(by_id[i]["explanation"] == "Not run." for i in set(by_id) - ran)
     config = json.loads((out / "config.json").read_text())
     assert config["parameters"]["engine"] == "runtime"
