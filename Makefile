@@ -1,7 +1,8 @@
 # kneesea — every target creates or reuses the local virtual environment .venv
-# (--no-compile: pip would byte-compile every installed package, 45 s of the set-up; Python
-# compiles the modules it imports on first use. The venv's own pip installs the editable
-# project, PEP 660, so it is not upgraded first.)
+# (pip byte-compiles what it installs one file after another, 45 s of a fresh set-up; compileall
+# does the same on every core, 18 s. Not compiling at all is no option: the first `kneesea run`
+# would compile its imports after the drive is connected and miss the node's heartbeat. The
+# venv's own pip installs the editable project, PEP 660, so it is not upgraded first.)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -13,6 +14,7 @@ OUT    ?= out
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --no-compile -e '.[dev]'
+	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -25,8 +27,15 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check src tests bench
 	$(BIN)/mypy
 
-test: lint
-	$(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",)
+# mypy runs beside pytest: it fills the core pytest leaves idle while it compiles the numba
+# kernels and collects; the target fails if either does.
+test: $(STAMP)
+	$(BIN)/ruff check src tests bench
+	$(BIN)/ruff format --check src tests bench
+	$(BIN)/mypy > $(VENV)/mypy.out 2>&1 & m=$$!; \
+	$(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",); p=$$?; \
+	wait $$m; q=$$?; cat $(VENV)/mypy.out; \
+	test $$p -eq 0 && test $$q -eq 0
 
 # A few minutes; writes the untracked bench/results.local.json. The 147-design spring sweep
 # (5 minutes more) runs in bench-full; bench-update rewrites the tracked bench/results.json.
