@@ -27,15 +27,8 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check src tests bench
 	$(BIN)/mypy
 
-# mypy runs beside pytest: it fills the core pytest leaves idle while it compiles the numba
-# kernels and collects; the target fails if either does.
-test: $(STAMP)
-	$(BIN)/ruff check src tests bench
-	$(BIN)/ruff format --check src tests bench
-	$(BIN)/mypy > $(VENV)/mypy.out 2>&1 & m=$$!; \
-	$(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",); p=$$?; \
-	wait $$m; q=$$?; cat $(VENV)/mypy.out; \
-	test $$p -eq 0 && test $$q -eq 0
+test: lint
+	$(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",)
 
 # A few minutes; writes the untracked bench/results.local.json. The 147-design spring sweep
 # (5 minutes more) runs in bench-full; bench-update rewrites the tracked bench/results.json.
