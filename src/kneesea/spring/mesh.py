@@ -3,11 +3,13 @@
 gmsh keeps global state and is not thread-safe. Every mesh is made inside
 :func:`gmsh_session`, which initialises gmsh (without its SIGINT handler, so that it also runs
 in a Dask worker thread), serialises use within the process with a lock, and finalises it
-afterwards even on error. gmsh's initialisation also resets the process's signal dispositions
-(SIGPIPE, SIGTERM, SIGHUP, SIGSEGV, … to their defaults): with SIGPIPE no longer ignored, the
-next write to a closed pipe or socket would kill the process instead of raising
-``BrokenPipeError``. The session puts every disposition back as it found it. A Dask sweep therefore runs one design at a time per worker process
+afterwards even on error. A Dask sweep therefore runs one design at a time per worker process
 (``threads_per_worker=1``).
+
+gmsh's initialisation also resets the process's signal dispositions (SIGPIPE, SIGTERM, SIGHUP,
+SIGSEGV, … to their defaults): with SIGPIPE no longer ignored, the next write to a closed pipe
+or socket would kill the process instead of raising ``BrokenPipeError``. The session puts every
+disposition back as it found it.
 
 The mesh is graded: size ``h`` inside the flexible elements, ``h · corner_refinement`` on the
 bends and fillets (where the stress peaks), growing to ``h · coarse_factor`` in the rings.
@@ -50,6 +52,8 @@ _LOCK = threading.Lock()
 
 _SIGACTION_BYTES = 512
 """Room for the C library's ``struct sigaction`` (152 bytes on Linux x86-64 and arm64)."""
+_SIGACTION = getattr(ctypes.CDLL(None, use_errno=True), "sigaction", None)
+"""The C library's ``sigaction(2)`` (``None``: not a POSIX C library)."""
 
 
 def _signal_dispositions() -> dict[int, ctypes.Array[ctypes.c_char]]:
@@ -59,7 +63,7 @@ def _signal_dispositions() -> dict[int, ctypes.Array[ctypes.c_char]]:
     ``kneesea run``'s SIGTERM and SIGHUP) and an ignored signal (SIGPIPE, SIGXFSZ) come back
     exactly, from any thread: ``signal.signal`` could not do this from a Dask worker thread.
     """
-    sigaction = getattr(ctypes.CDLL(None, use_errno=True), "sigaction", None)
+    sigaction = _SIGACTION
     if sigaction is None:  # pragma: no cover - not a POSIX C library
         return {}
     kept: dict[int, ctypes.Array[ctypes.c_char]] = {}
@@ -75,10 +79,9 @@ def _signal_dispositions() -> dict[int, ctypes.Array[ctypes.c_char]]:
 
 def _restore_signal_dispositions(kept: dict[int, ctypes.Array[ctypes.c_char]]) -> None:
     """Put back what :func:`_signal_dispositions` saved."""
-    if kept:
-        sigaction = ctypes.CDLL(None, use_errno=True).sigaction
+    if _SIGACTION is not None:
         for n, buf in kept.items():
-            sigaction(n, buf, None)
+            _SIGACTION(n, buf, None)
 
 
 @contextlib.contextmanager
