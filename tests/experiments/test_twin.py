@@ -57,6 +57,8 @@ def test_the_fit_recovers_hidden_values_within_its_uncertainty(recordings: Path)
     # the replay at the fit leaves the added noise, nothing more
     assert fit.sessions["chirp"] == pytest.approx(NOISE_NM, rel=0.15)
     assert fit.delay_costs[2] < fit.delay_costs[1]
+    # white noise: the sandwich is Gauss–Newton's interval, not wider than twice it
+    assert 0.5 <= sd / fit.std_gauss_newton["peak_current"] <= 2.0
 
 
 def test_calibrate_command_writes_a_config_reproduce_reads(
@@ -206,12 +208,15 @@ def test_run_reads_the_config_the_twin_writes(tmp_path: Path) -> None:
 
 
 def test_calibrate_fits_a_log_of_kneesea_run_itself(tmp_path: Path) -> None:
-    """A log `kneesea run` writes (lock-step sim backend, simulated clock): the calibration
-    and the stop's idle rows around the torque session are left out, and the fit, replayed on
-    the kernel, recovers the gear efficiency hidden in the run's ``--config`` — a parameter
-    the torque loop rejects (it moves the torque by 0.002 N m rms over its whole range), which
-    a fit from the default alone does not leave."""
+    """A log `kneesea run` writes (lock-step sim backend, simulated clock; the EPOS node's
+    plant, another simulator than the twin's kernel): the calibration and the stop's idle
+    rows around the torque session are left out, and the fit, replayed on the kernel, finds
+    the node's one-period delay and the gear efficiency hidden in the run's ``--config`` — a
+    parameter the torque loop rejects (it moves the torque by 0.002 N m rms over its whole
+    range) — with an interval that covers it (a quantised replay gave 0.690 ± 0.0002) and
+    that is not wider than a twentieth of the admissible range [0.5525, 0.75]."""
     from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
+    from kneesea.experiments.twin import UNCERTAINTY_ESTIMATOR
     from kneesea.runtime import read_log
 
     hidden = tmp_path / "hidden.toml"
@@ -231,9 +236,11 @@ def test_calibrate_fits_a_log_of_kneesea_run_itself(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     fit = json.loads(result.stdout)
     assert fit["values"]["delay"] == 1.0  # the sim node's one period
-    assert fit["values"]["gear_efficiency"] == pytest.approx(0.7, abs=0.02)
-    start_only = fit_twin([session], parameters=("gear_efficiency",), delays=(1,), search=0)
-    assert start_only.values["gear_efficiency"] < 0.6  # stuck near the default 0.56
+    value, sd = fit["values"]["gear_efficiency"], fit["std"]["gear_efficiency"]
+    assert abs(value - 0.7) <= 2 * sd
+    assert 0 < sd <= (0.75 - 0.5525) / 20
+    assert fit["uncertainty"]["estimator"] == UNCERTAINTY_ESTIMATOR
+    assert fit["uncertainty"]["std_gauss_newton"]["gear_efficiency"] > 0
 
 
 def _run_json_set(log: Path, key: str, value: object) -> None:

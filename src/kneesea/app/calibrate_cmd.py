@@ -14,7 +14,9 @@
 unpublished drive parameters (current limits, I²t, gear efficiency and friction, velocity
 filter, delay) fitted by replaying every session of DIR (telemetry logs of ``kneesea run``:
 torque and impedance sessions) on the simulator and matching the measured torque's time series
-and frequency response, with a Gauss–Newton standard deviation for each.
+and frequency response, with a standard deviation for each from the Newey–West sandwich
+covariance (robust to the residual's correlation in time, which a recording the model did not
+make has; the JSON output names the estimator and gives Gauss–Newton's beside it).
 
 ``--paper``: the joint calibration of :mod:`kneesea.experiments.calibration` on the training
 half of the paper's section-4–5 numbers (Figs. 14 and 16), reporting the held-out half (γ,
@@ -102,6 +104,7 @@ def _twin(recordings: Path, parameters: str | None, json_out: bool, out: Path | 
         sd = fit.std.get(n)
         pm = "" if sd is None else ("  (not determined)" if sd != sd else f" ± {sd:.3g}")
         typer.echo(f"  {n:24s} {v:.4g}{pm} {p.unit}   [{p.path}]")
+    typer.echo("  (± one standard deviation: Newey–West sandwich, linearised)")
     for note in fit.notes:
         typer.echo(f"  note: {note}")
     for s, e in fit.sessions.items():

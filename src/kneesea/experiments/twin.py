@@ -21,10 +21,32 @@ The fit (:func:`fit_twin`) is a bounded least-squares problem in the unit cube o
 parameters on two kinds of residual per session: the time series of the measured torque
 ``torque_measured_nm`` (every :data:`DECIMATE`-th sample after the first second, divided by
 the recording's torque rms), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
-the bins where the recording's coherence is at least :data:`MIN_COHERENCE`. The uncertainty
-is the Gauss–Newton covariance s² (JᵀJ)⁻¹ at the solution, with s² the residual variance
-(SSR/(m − p)), mapped from the unit cube to each parameter's unit; it assumes independent
-residuals (decimation reduces their correlation) and is a local, linearised interval.
+the bins where the recording's coherence is at least :data:`MIN_COHERENCE`.
+
+The replay's encoders are **not quantised** (:func:`replay_config`). With them, the loop feeds
+back whole counts, and a change of a parameter flips counts here and there along the whole
+replay: the replayed torque is a staircase in the parameter (steps of one motor count, 10⁻³
+N m), not a smooth function. A finite-difference Jacobian over such steps measures count flips
+— its JᵀJ grows as the step shrinks — and the trust-region fit stops on a step. On a
+``kneesea run`` log with the gear efficiency 0.7 hidden (the other simulator: the EPOS node's
+plant), the quantised replay gave 0.690 ± 0.0002 while its own cost, profiled on a grid, was
+lowest at 0.70 and rose like a parabola of σ ≈ 0.003; the smooth replay gives 0.701 ± 0.002.
+The recording's own quantisation is then part of the residual (uniform, of variance Q²/12
+for a torque crossing many counts between samples: Widrow & Kollár, *Quantization Noise*,
+2008), as measurement noise is.
+
+The uncertainty is the Newey–West sandwich covariance of the least-squares estimate
+(:func:`kneesea.identification.hac_covariance`: (JᵀJ)⁻¹ Ω (JᵀJ)⁻¹, Ω the long-run covariance
+of the scores Jᵢ rᵢ with Bartlett weights and Andrews' automatic bandwidth, each session's
+time series and frequency response a group of its own), mapped from the unit cube to each
+parameter's unit. The residual of a recording the replay did not make is not white noise: it
+holds the difference between the device (or another simulator) and the model, which is
+correlated in time, and Gauss–Newton's s² (JᵀJ)⁻¹ — kept beside it as
+``std_gauss_newton`` — reads it as independent samples. The sandwich widens the interval by
+as much as the scores are correlated; on white residuals (a synthetic recording with white
+noise) it equals Gauss–Newton's. What no interval from one fit can show is a difference
+between model and device that looks exactly like a change of the parameter (it moves the
+minimum and leaves no residual); it is local and linearised, one-sided at a bound.
 
 :func:`write_recording` writes a simulated session in the same format: the synthetic
 recordings of the tests, made with hidden parameter values.
@@ -60,6 +82,7 @@ __all__ = [
     "DECIMATE",
     "MIN_COHERENCE",
     "TWIN_PARAMETERS",
+    "UNCERTAINTY_ESTIMATOR",
     "RecordingSetError",
     "Session",
     "SessionKind",
@@ -67,6 +90,7 @@ __all__ = [
     "fit_twin",
     "read_session",
     "read_sessions",
+    "replay_config",
     "simulate_session",
     "write_recording",
 ]
@@ -86,6 +110,13 @@ DECIMATE = 4
 
 MIN_COHERENCE = 0.9
 """Frequency-response bins of the recording below this coherence are not residuals."""
+
+UNCERTAINTY_ESTIMATOR = (
+    "Newey-West sandwich (J'J)^-1 Omega (J'J)^-1 of the least-squares estimate, Bartlett "
+    "weights, Andrews (1991) AR(1) bandwidth per residual group (each session's time series "
+    "and frequency response); linearised at the solution"
+)
+"""Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
 
 _SKIP_S = 1.0
 """The first second of a session (the loop starting) is not a residual."""
@@ -339,6 +370,14 @@ def _loop_for(config: ExperimentConfig, session: Session) -> Any:
     return make_design(config, session.spring, session.variant)
 
 
+def replay_config(config: ExperimentConfig) -> ExperimentConfig:
+    """``config`` as the fit replays it: encoders not quantised (see the module's description:
+    with whole counts in the loop the replay is a staircase in the parameters)."""
+    if not config.sim.quantisation:
+        return config
+    return dataclasses.replace(config, sim=dataclasses.replace(config.sim, quantisation=False))
+
+
 def simulate_session(session: Session, config: ExperimentConfig, design: Any | None = None) -> Any:
     """The kernel's replay of ``session`` with ``config`` (a :class:`SimulationResult`)."""
     from kneesea.control.filters import velocity_filter
@@ -487,10 +526,15 @@ class TwinFit:
     values
         Name → fitted value (with ``delay`` when it was profiled).
     std
-        Name → one standard deviation (Gauss–Newton), in the parameter's unit; NaN where the
-        recordings do not determine it (a singular direction), absent for the delay.
+        Name → one standard deviation, in the parameter's unit, from the Newey–West sandwich
+        (:data:`UNCERTAINTY_ESTIMATOR`); NaN where the recordings do not determine it (a
+        singular direction), absent for the delay.
+    std_gauss_newton
+        Name → s (JᵀJ)⁻¹ᐟ² of the same J and r: the interval of independent, equal-variance
+        residuals, for comparison.
     correlation
-        Correlation matrix of the fitted continuous parameters (in ``parameters`` order).
+        Correlation matrix of the fitted continuous parameters (in ``parameters`` order, from
+        the sandwich).
     parameters
         The continuous parameters fitted, in order.
     at_bound
@@ -507,6 +551,9 @@ class TwinFit:
         Name → rms torque error of the replay (N m) at the solution.
     n_evaluations, elapsed_s
         Replays run (each of every session) and wall time.
+    bandwidths
+        Residual group (``session:time`` or ``session:frf``) → the sandwich's Bartlett
+        bandwidth (lags) there.
     """
 
     values: dict[str, float]
@@ -522,12 +569,19 @@ class TwinFit:
     n_evaluations: int
     elapsed_s: float
     notes: tuple[str, ...] = field(default=())
+    std_gauss_newton: dict[str, float] = field(default_factory=dict)
+    bandwidths: dict[str, int] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {
             "values": self.values,
             "std": self.std,
+            "uncertainty": {
+                "estimator": UNCERTAINTY_ESTIMATOR,
+                "std_gauss_newton": self.std_gauss_newton,
+                "bandwidths": self.bandwidths,
+            },
             "units": {n: unpublished(n).unit for n in self.values},
             "paths": {n: unpublished(n).path for n in self.values},
             "parameters": list(self.parameters),
@@ -582,16 +636,19 @@ def fit_twin(
         Points of a Latin hypercube of the unit cube (seeded by ``seed``) evaluated, beside
         the start, before the local fit; the local fit starts from the lowest. The torque of a
         closed loop changes with a parameter the loop rejects (the gear's efficiency and
-        friction) by a few thousandths of its rms, on a cost that is rough at the scale of the
-        finite-difference step, and a trust-region fit from the default stops there. Default
+        friction) by a few thousandths of its rms, and a cost that flat can hold local minima
+        a trust-region fit from the default stops in (with a quantised replay it always did:
+        see the module's description). Default
         ``2 p + 2`` for p parameters; 0: the local fit alone.
     """
     from scipy.optimize import least_squares
 
+    from kneesea.identification import hac_covariance
+
     t0 = time.perf_counter()
     if not sessions:
         raise RecordingSetError("--recordings", NO_VALUE, "must hold at least one session")
-    cfg0 = base if base is not None else ExperimentConfig()
+    cfg0 = replay_config(base if base is not None else ExperimentConfig())
     if len(set(parameters)) != len(parameters):
         raise RecordingSetError(
             "--parameters", ",".join(parameters), "must name each parameter once"
@@ -644,12 +701,15 @@ def fit_twin(
     J = np.asarray(sol.jac)
     r = np.asarray(sol.fun)
     m, p = len(r), len(ps)
+    groups: list[int] = []
+    group_names: list[str] = []
+    for sess, tg in zip(sessions, targets, strict=True):
+        groups += [len(range(tg.skip, len(sess.torque_measured_nm), DECIMATE)), len(tg.bins)]
+        group_names += [f"{sess.name}:time", f"{sess.name}:frf"]
     s2 = float(r @ r) / max(m - p, 1)
     notes: list[str] = []
-    try:
-        cov_u = s2 * np.linalg.pinv(J.T @ J, rcond=1e-10)
-    except np.linalg.LinAlgError:  # pragma: no cover - pinv converges for finite J
-        cov_u = np.full((p, p), np.nan)
+    hac = hac_covariance(J, r, groups)
+    cov_u, cov_gn = hac.covariance, hac.gauss_newton
     at_bound = tuple(ps[i].name for i in range(p) if u[i] <= 1e-6 or u[i] >= 1 - 1e-6)
     if at_bound:
         notes.append(
@@ -658,12 +718,15 @@ def fit_twin(
         )
     values = from_unit(u, ps)
     std: dict[str, float] = {}
+    std_gn: dict[str, float] = {}
     scale = np.array([_unit_jacobian_scale(q, float(ui)) for q, ui in zip(ps, u, strict=True)])
     sd_u = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
+    sd_gn = np.sqrt(np.clip(np.diag(cov_gn), 0.0, None))
     singular = np.linalg.matrix_rank(J) < p
     for i, q in enumerate(ps):
         col = np.abs(J[:, i]).max() if len(J) else 0.0
         std[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
+        std_gn[q.name] = float(sd_gn[i] * scale[i]) if col > 0 else math.nan
     if singular:
         notes.append("the recordings do not determine every parameter (J is rank-deficient)")
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -690,4 +753,6 @@ def fit_twin(
         n_evaluations=n_eval,
         elapsed_s=time.perf_counter() - t0,
         notes=tuple(notes),
+        std_gauss_newton=std_gn,
+        bandwidths={n: b for n, b, g in zip(group_names, hac.bandwidths, groups, strict=True) if g},
     )

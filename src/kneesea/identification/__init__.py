@@ -39,9 +39,11 @@ from kneesea.identification.recording import (
 )
 from kneesea.identification.regression import (
     DampingFit,
+    HACCovariance,
     LineFit,
     fit_intrinsic_damping,
     fit_line,
+    hac_covariance,
 )
 from kneesea.model.signals import (  # the excitation specs live below sim and here
     ChirpShape,
@@ -70,6 +72,7 @@ __all__ = [
     "FRFEstimate",
     "FRFSettings",
     "GainResult",
+    "HACCovariance",
     "Identification",
     "IdentificationSettings",
     "LineFit",
@@ -87,6 +90,7 @@ __all__ = [
     "fit_line",
     "frf_bandwidth",
     "frf_gain",
+    "hac_covariance",
     "identify",
     "low_frequency_gain",
     "per_input_derivative",

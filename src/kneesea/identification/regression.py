@@ -9,6 +9,10 @@
   measured for several b_v, the model b_measured = b_v + b_intrinsic is fitted by least squares
   (slope fixed at 1: b_intrinsic is the mean difference); a free-slope fit is reported beside
   it so that a rendered damping that does not scale with b_v shows.
+* :func:`hac_covariance` — the covariance of a nonlinear least-squares estimate whose
+  residuals are not independent white noise (a model that is not the process that made the
+  data leaves a residual correlated in time): the Newey–West sandwich with Andrews' automatic
+  bandwidth, per group of residuals (the digital twin's, :mod:`kneesea.experiments.twin`).
 
 Examples
 --------
@@ -22,14 +26,23 @@ Examples
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from kneesea.model.validation import ParameterError
 
-__all__ = ["DampingFit", "LineFit", "fit_intrinsic_damping", "fit_line"]
+__all__ = [
+    "DampingFit",
+    "HACCovariance",
+    "LineFit",
+    "fit_intrinsic_damping",
+    "fit_line",
+    "hac_covariance",
+]
 
 
 @dataclass(frozen=True)
@@ -149,4 +162,128 @@ def fit_intrinsic_damping(
         free_slope=slope,
         free_intercept_nm_s_per_rad=icpt,
         intrinsic_stderr_nm_s_per_rad=stderr,
+    )
+
+
+_MAX_AR1 = 0.97
+"""Andrews' AR(1) plug-in is capped here: at ρ → 1 the bandwidth formula diverges."""
+
+
+@dataclass(frozen=True)
+class HACCovariance:
+    """A least-squares estimate's covariance from :func:`hac_covariance`.
+
+    Attributes
+    ----------
+    covariance
+        The Newey–West sandwich (JᵀJ)⁻¹ Ω (JᵀJ)⁻¹ (parameter units squared).
+    gauss_newton
+        s² (JᵀJ)⁻¹, s² = rᵀr/(m − p): what the same J and r give for independent residuals of
+        equal variance.
+    bandwidths
+        Bartlett bandwidth (lags, Andrews' AR(1) rule) of each group of residuals.
+    ar1
+        The scores' first-order autocorrelation the bandwidth of each group comes from (the
+        variance-weighted mean over the parameters).
+    """
+
+    covariance: NDArray[np.float64]
+    gauss_newton: NDArray[np.float64]
+    bandwidths: tuple[int, ...]
+    ar1: tuple[float, ...]
+
+
+def _andrews_bandwidth(scores: NDArray[np.float64]) -> tuple[int, float]:
+    """Andrews (1991, eq. 6.4, 6.2) Bartlett bandwidth from AR(1) fits of each score column."""
+    t = scores.shape[0]
+    if t < 3:
+        return 0, 0.0
+    num = den = wsum = rsum = 0.0
+    for g in scores.T:
+        g0, g1 = g[:-1], g[1:]
+        ss = float(g0 @ g0)
+        if ss <= 0.0:
+            continue
+        rho = float(np.clip((g0 @ g1) / ss, -_MAX_AR1, _MAX_AR1))
+        var = float(np.mean(np.square(g1 - rho * g0)))
+        num += 4 * rho**2 * var**2 / ((1 - rho) ** 6 * (1 + rho) ** 2)
+        den += var**2 / (1 - rho) ** 4
+        wsum += var
+        rsum += rho * var
+    if den <= 0.0:
+        return 0, 0.0
+    lags = 1.1447 * (num / den * t) ** (1 / 3)
+    return min(int(lags), t - 1), rsum / wsum
+
+
+def hac_covariance(
+    jacobian: ArrayLike, residuals: ArrayLike, groups: Sequence[int] | None = None
+) -> HACCovariance:
+    """Heteroscedasticity- and autocorrelation-consistent covariance of a least-squares fit.
+
+    At the minimum of ½ Σ rᵢ(θ)², θ̂ − θ* ≈ −(JᵀJ)⁻¹ Jᵀ r, so its covariance is the sandwich
+    (JᵀJ)⁻¹ Ω (JᵀJ)⁻¹ with Ω the long-run covariance of the scores gᵢ = Jᵢ rᵢ (White 1982,
+    for a misspecified model; Newey & West 1987, Econometrica 55:703, for correlated
+    residuals). Ω is estimated within each group of consecutive residuals (a time series, or
+    the bins of one frequency response) with Bartlett weights 1 − l/(L + 1) up to lag L, and
+    the groups are taken as independent of each other. L comes from Andrews' (1991,
+    Econometrica 59:817) AR(1) plug-in rule for each group: white scores give L ≈ 0 and the
+    sandwich then equals s²(JᵀJ)⁻¹ up to the residuals' spread in variance; a residual that
+    wanders slowly (ρ₁ → 1) gets a long bandwidth and a wider interval. The scale m/(m − p)
+    of Gauss–Newton's s² is applied to Ω as well.
+
+    Parameters
+    ----------
+    jacobian
+        J, m × p: d rᵢ / d θⱼ at the solution.
+    residuals
+        r, m values at the solution.
+    groups
+        Lengths of the consecutive groups (summing to m); default: one group.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> J = np.ones((4000, 1))                   # estimating a mean
+    >>> e = np.zeros(4000)
+    >>> for i in range(1, 4000):                 # AR(1), ρ = 0.8: long-run var 9 × var
+    ...     e[i] = 0.8 * e[i - 1] + rng.standard_normal()
+    >>> h = hac_covariance(J, e - e.mean())
+    >>> bool(6 < h.covariance[0, 0] / h.gauss_newton[0, 0] < 12)
+    True
+    """
+    J = np.atleast_2d(np.asarray(jacobian, dtype=float))
+    r = np.asarray(residuals, dtype=float).ravel()
+    m, p = J.shape
+    if r.size != m:
+        raise ParameterError("hac_covariance", "residuals", r.size, f"must be {m} (rows of J)")
+    sizes = [m] if groups is None else [int(g) for g in groups]
+    if any(g < 0 for g in sizes) or sum(sizes) != m:
+        raise ParameterError(
+            "hac_covariance", "groups", list(sizes), f"must be lengths >= 0 summing to {m}"
+        )
+    bread = np.linalg.pinv(J.T @ J, rcond=1e-10)
+    dof = m / max(m - p, 1)
+    s2 = float(r @ r) / max(m - p, 1)
+    omega = np.zeros((p, p))
+    lags_of: list[int] = []
+    rho_of: list[float] = []
+    start = 0
+    for size in sizes:
+        g = J[start : start + size] * r[start : start + size, None]
+        start += size
+        lags, rho = _andrews_bandwidth(g)
+        part = g.T @ g
+        for lag in range(1, lags + 1):
+            gamma = g[lag:].T @ g[:-lag]
+            part += (1 - lag / (lags + 1)) * (gamma + gamma.T)
+        omega += part
+        lags_of.append(lags)
+        rho_of.append(0.0 if math.isnan(rho) else rho)
+    cov = dof * bread @ omega @ bread
+    return HACCovariance(
+        covariance=0.5 * (cov + cov.T),
+        gauss_newton=s2 * bread,
+        bandwidths=tuple(lags_of),
+        ar1=tuple(rho_of),
     )
