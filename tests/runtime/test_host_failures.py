@@ -254,3 +254,105 @@ def test_a_full_disk_under_kneesea_run_stops_the_drive_and_exits_4(tmp_path, mon
     assert any(text.startswith("safe stop: host-failure") for _, text in r.events)
     assert states == ["SWITCH_ON_DISABLED"]  # stopped and disabled before the bus closed
     assert r.cycles < 3.0 * 200
+
+
+def test_a_drive_in_fault_at_start_is_disabled_logged_and_named():
+    """The drive refuses the enable (an EMCY latched before the run): the runtime sends the
+    disable and nothing else, logs one row with the drive's word and raises DriveEnableError
+    naming the refusal, the state and the fault."""
+    from kneesea.hal import DriveEnableError, DriveState
+
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    rig.drive.inject("emcy-overcurrent")
+    with pytest.raises(DriveEnableError) as info:
+        rig.runtime.run(1.0, mode=ZeroTorqueMode())
+    err = info.value
+    assert err.state is DriveState.FAULT and [f.name for f in err.faults] == ["over_current"]
+    assert "drive in fault" in err.reason and "faults: over_current" in str(err)
+    assert [what for _, what in rig.drive.calls] == ["enable", "disable", "read_feedback"]
+    assert rig.drive.sent == [] and rig.drive.state is DriveState.FAULT
+    (row,) = rig.sink.rows  # the log holds the refusal, nothing else
+    assert row["motor_velocity_cmd_rad_s"] == 0.0 and row["drive_state"] == "fault"
+    events = row["events"].split("|")
+    assert events[0].startswith("start refused: ") and events[1:] == [
+        "stop: disable sent",
+        "stop: drive reports fault",
+    ]
+    rig.runtime.stop()  # the caller's stop: nothing more reaches the drive
+    assert len(rig.drive.calls) == 3
+
+
+def test_a_drive_that_never_reports_enabled_is_refused_after_the_timeout():
+    from kneesea.hal import DriveEnableError, DriveState
+
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    rig.drive.enable = lambda: rig.drive._host("enable")  # answers, stays disabled
+    with pytest.raises(DriveEnableError, match=r"no clean enabled state within 1 s") as info:
+        rig.runtime.start(timeout_s=1.0)
+    assert info.value.state is DriveState.DISABLED and info.value.faults == ()
+    assert rig.clock.now_ns() == pytest.approx(1e9, abs=6e6)  # simulated time only
+    calls = [what for _, what in rig.drive.calls]
+    assert calls[-2:] == ["disable", "read_feedback"] and rig.drive.sent == []
+    assert set(calls[1:-2]) == {"read_feedback"} and len(rig.sink.rows) == 1
+
+
+def test_a_refused_enable_is_one_line_and_exit_code_4():
+    from kneesea.app.errors import error_line
+    from kneesea.hal import DriveEnableError, DriveFault, DriveState
+
+    lost = DriveFault(0x8130, "heartbeat_lost")
+    line, code = error_line(DriveEnableError("cannot enable", DriveState.FAULT, (lost,)))
+    assert code == ExitCode.HOST_FAILURE == 4
+    assert line == (
+        "drive failure at start: the drive did not enable: cannot enable (drive state fault, "
+        "faults: heartbeat_lost); disable sent, no motion commanded (exit 4)"
+    )
+
+
+def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_path, monkeypatch):
+    """The simulated EPOS (lock-step) faults with heartbeat_lost before the enable — as when a
+    stall of the host outlasted the node's heartbeat consumer: ``kneesea run`` leaves the
+    drive disabled, keeps the log and says so in one line on stderr, exit code 4."""
+    import functools
+
+    from test_run_cli import design_file
+    from typer.testing import CliRunner
+
+    import kneesea.app.run_backend as run_backend
+    from kneesea.app.cli import build_app
+    from kneesea.runtime import read_log
+
+    opened = []
+    open_session = run_backend.open_sim_session
+
+    def faulted_session(**kw):
+        session = open_session(**kw)
+        clock_s, drive = kw["clock_s"], session.drive
+        drive.stop_heartbeat()  # the host falls silent for 0.3 s of node time
+        for _ in range(60):
+            drive.read_feedback()  # each SYNC moves the lock-step node one period on
+        drive.resume_heartbeat()
+        assert session.node.device_state.name == "FAULT" and clock_s() == 0.0
+        opened.append(session)
+        return session
+
+    monkeypatch.setattr(run_backend, "open_sim_session", faulted_session)
+    monkeypatch.setattr(
+        run_backend, "execute_run", functools.partial(run_backend.execute_run, lock_step=True)
+    )
+    log = tmp_path / "log"
+    argv = ["run", "--duration", "3", "--design", str(design_file()), "--log", str(log)]
+    result = CliRunner().invoke(build_app(), argv)
+    assert result.exit_code == 4, result.output
+    (line,) = result.stderr.splitlines()
+    assert line.startswith("error: drive failure at start: the drive did not enable: ")
+    assert "the drive is in FAULT (active EMCY: heartbeat_lost)" in line
+    assert line.endswith(
+        "(drive state fault, faults: heartbeat_lost); disable sent, no motion commanded (exit 4)"
+    )
+    assert "Traceback" not in result.output and "internal error" not in result.output
+    (session,) = opened
+    assert session.node.velocity_setpoint_rpm == 0 and session.node.device_state.name == "FAULT"
+    df = read_log(log)  # the log the run opened is complete: one row, the refusal
+    assert len(df) == 1 and df.drive_state.iloc[0] == "fault"
+    assert df.events.iloc[0].startswith("start refused: cannot enable: the drive is in FAULT")

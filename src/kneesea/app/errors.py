@@ -8,8 +8,10 @@ file reader or a parameter object anywhere below — ends as::
     error: <what was given> = <value> is not allowed: <what is allowed>
 
 on stderr (one line, no traceback) and exit code 2 (contract 2: refused input, nothing moved).
-An exception that is not about input is a defect of kneesea: it is said in one line too, with
-exit code 1, and ``KNEESEA_TRACEBACK=1`` shows its traceback.
+A drive that refused to enable at the start (:class:`~kneesea.hal.DriveEnableError`, raised by
+the runtime after it sent the disable) is a host/drive failure: one line naming the reason,
+the drive's state and its faults, exit code 4. Any other exception is a defect of kneesea: it
+is said in one line too, with exit code 1, and ``KNEESEA_TRACEBACK=1`` shows its traceback.
 
 Examples
 --------
@@ -33,9 +35,11 @@ try:  # typer >= 0.22 vendors its own copy of click; older ones use click itself
 except ImportError:  # pragma: no cover - depends on the installed typer
     from click import exceptions as click  # type: ignore[no-redef]
 
+from kneesea.hal.drive import DriveEnableError
 from kneesea.model.validation import NO_VALUE, InputError, one_line
 
 __all__ = [
+    "EXIT_HOST_FAILURE",
     "EXIT_INTERNAL_ERROR",
     "EXIT_REFUSED_INPUT",
     "TRACEBACK_ENV",
@@ -59,14 +63,17 @@ class ExitCode(enum.IntEnum):
     """``kneesea run`` ended in a latched safe stop of the supervisor (or a failed
     calibration)."""
     HOST_FAILURE = 4
-    """``kneesea run``: the host failed — the log could not be written, an exception in the
-    loop, SIGTERM or SIGHUP; the drive was stopped first."""
+    """``kneesea run``: the host or the drive failed — the log could not be written, an
+    exception in the loop, SIGTERM or SIGHUP, or the drive refused to enable at the start
+    (:class:`~kneesea.hal.DriveEnableError`); the drive was stopped first."""
 
 
 EXIT_REFUSED_INPUT = int(ExitCode.REFUSED_INPUT)
 """Exit code of refused input (contract 2)."""
 EXIT_INTERNAL_ERROR = int(ExitCode.INTERNAL_ERROR)
 """Exit code of an unexpected exception (a defect, not the user's input)."""
+EXIT_HOST_FAILURE = int(ExitCode.HOST_FAILURE)
+"""Exit code of a host or drive failure (a drive that refused to enable, contract 2)."""
 TRACEBACK_ENV = "KNEESEA_TRACEBACK"
 """Environment variable: set to 1 to let unexpected exceptions show their traceback."""
 
@@ -145,6 +152,8 @@ def error_line(exc: BaseException) -> tuple[str, int]:
         return exc.line(), EXIT_REFUSED_INPUT
     if isinstance(exc, click.ClickException):
         return usage_line(exc), EXIT_REFUSED_INPUT if exc.exit_code == 2 else exc.exit_code
+    if isinstance(exc, DriveEnableError):
+        return f"{one_line(exc.line())} (exit {EXIT_HOST_FAILURE})", EXIT_HOST_FAILURE
     text = one_line(f"{type(exc).__name__}: {exc}")
     return (
         f"internal error ({text}); this is a defect of kneesea, please report it "
@@ -184,9 +193,8 @@ class KneeseaGroup(typer.core.TyperGroup):
         except Exception as exc:
             if not standalone_mode:
                 raise
-            if not isinstance(exc, InputError | click.ClickException) and os.environ.get(
-                TRACEBACK_ENV
-            ):
+            expected = InputError | click.ClickException | DriveEnableError
+            if not isinstance(exc, expected) and os.environ.get(TRACEBACK_ENV):
                 raise
             line, code = error_line(exc)
             typer.echo(f"error: {line}", err=True)

@@ -11,6 +11,7 @@ table, EDS) that the driver and the simulated node must share without importing 
 from kneesea.hal.drive import (
     Drive,
     DriveCommandError,
+    DriveEnableError,
     DriveFault,
     DriveFeedback,
     DriveState,
@@ -21,6 +22,7 @@ from kneesea.hal.drive import (
 __all__ = [
     "Drive",
     "DriveCommandError",
+    "DriveEnableError",
     "DriveFault",
     "DriveFeedback",
     "DriveState",

@@ -14,6 +14,7 @@ from typing import NamedTuple, Protocol, runtime_checkable
 __all__ = [
     "Drive",
     "DriveCommandError",
+    "DriveEnableError",
     "DriveFault",
     "DriveFeedback",
     "DriveState",
@@ -123,6 +124,38 @@ class DriveCommandError(RuntimeError):
     For example :meth:`Drive.enable` while a fault is latched, or :meth:`Drive.fault_reset`
     while the cause of the fault is still present.
     """
+
+
+class DriveEnableError(DriveCommandError):
+    """The drive did not come to operation enabled at the start of a run.
+
+    Raised by the runtime (``Runtime.start``) after it has sent the disable: nothing but the
+    enable was commanded. ``kneesea run`` reports it in one line with exit code 4 (a host or
+    drive failure, ``kneesea.app.errors.ExitCode.HOST_FAILURE``).
+
+    Parameters
+    ----------
+    reason
+        What failed: the drive's own refusal, or the time-out of the wait for a clean sample.
+    state
+        The drive's state as read after the disable (:attr:`DriveState.UNKNOWN` when it
+        could not be read).
+    faults
+        The faults (not warnings) it reported then, e.g. the active EMCY ``heartbeat_lost``.
+    """
+
+    def __init__(self, reason: str, state: DriveState, faults: tuple[DriveFault, ...] = ()) -> None:
+        self.reason = reason
+        self.state = state
+        self.faults = faults
+        names = ", ".join(f.name for f in faults) or "none"
+        super().__init__(
+            f"the drive did not enable: {reason} (drive state {state.value}, faults: {names})"
+        )
+
+    def line(self) -> str:
+        """The one line ``kneesea run`` prints (without the ``error: `` prefix)."""
+        return f"drive failure at start: {self}; disable sent, no motion commanded"
 
 
 @runtime_checkable

@@ -29,12 +29,20 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 from kneesea.control.bumpless import torque_loop_state_at
 from kneesea.control.compiled import TorqueLoopRunner
 from kneesea.control.torque_loop import TorqueLoop
-from kneesea.hal import Drive, DriveFeedback, DriveState, DriveUnavailableError, FaultSeverity
+from kneesea.hal import (
+    Drive,
+    DriveCommandError,
+    DriveEnableError,
+    DriveFeedback,
+    DriveState,
+    DriveUnavailableError,
+    FaultSeverity,
+)
 from kneesea.model.validation import InputError, one_line
 from kneesea.runtime.calibration import (
     BacklashCalibration,
@@ -296,11 +304,16 @@ class Runtime:
 
         Raises
         ------
-        RuntimeError
-            If no clean sample came within ``timeout_s``; the message names the last state
-            and faults.
+        DriveEnableError
+            If the drive refused the enable (e.g. it is in FAULT with an active EMCY), did not
+            answer, or no clean sample came within ``timeout_s``. The disable was sent first
+            and nothing else was commanded; the log holds one row with the drive's state and
+            the events; the error names the reason, the state and the faults.
         """
-        self.drive.enable()
+        try:
+            self.drive.enable()
+        except (DriveCommandError, DriveUnavailableError) as exc:
+            self._refuse_start(one_line(str(exc)), None)
         period = self.config.period_ns
         deadline = self.clock.now_ns() + round(timeout_s * 1e9)
         while True:
@@ -309,17 +322,42 @@ class Runtime:
             if fb.state is DriveState.ENABLED and not bad:
                 break
             if self.clock.now_ns() >= deadline:
-                self.drive.disable()
-                names = ", ".join(f.name for f in bad) or "none"
-                raise RuntimeError(
-                    f"the drive did not report a clean enabled state within {timeout_s:g} s "
-                    f"(state {fb.state.value}, faults: {names})"
-                )
+                self._refuse_start(f"no clean enabled state within {timeout_s:g} s", fb)
             self.clock.sleep_until_ns(self.clock.now_ns() + period)
         self._last_fb = fb
         zeros = self._zeros_given
         self._est_state = self._estimator.initial_state(fb, zeros)
         self._started = True
+
+    def _refuse_start(self, reason: str, fb: DriveFeedback | None) -> NoReturn:
+        """The drive did not enable: send the disable, log the drive's word, raise.
+
+        One stop row records the refusal, the disable and the state the drive reports after
+        it (nothing but the zero set-point is in the row); when the drive cannot be read, the
+        events of the runtime say so instead.
+        """
+        events = [f"start refused: {reason}"]
+        try:
+            self.drive.disable()
+            events.append("stop: disable sent")
+        except Exception as exc:  # the link may be gone; the drive's heartbeat consumer stops it
+            events.append(f"disable failed: {one_line(repr(exc))}")
+        link_ok = True
+        try:
+            fb = self.drive.read_feedback()
+            events.append(f"stop: drive reports {fb.state.value}")
+        except Exception as exc:  # fail closed: what could be read before stands
+            link_ok = False
+            events.append(f"feedback read failed: {one_line(repr(exc))}")
+        if fb is None:
+            for e in events:
+                self._event(self.time_s, e)
+        else:
+            self._record_stop_row(fb, link_ok, events)
+        state = DriveState.UNKNOWN if fb is None else fb.state
+        faults = () if fb is None else fb.faults
+        bad = tuple(f for f in faults if f.severity is not FaultSeverity.WARNING)
+        raise DriveEnableError(reason, state, bad)
 
     def run(
         self,
