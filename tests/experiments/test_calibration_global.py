@@ -235,3 +235,53 @@ def test_a_run_stopped_midway_resumes_from_its_last_checkpoint(tmp_path: Path) -
     segs = rest.provenance["segments"]
     assert [s.get("checkpoint", False) for s in segs] == [True, False]
     assert [s["generations_run"] for s in segs] == [3, 3]
+
+
+def test_a_resume_from_another_model_runs_the_saved_population_again(tmp_path: Path) -> None:
+    first = calibrate_global(_bowl, V, generations=3, fingerprint="sha256:a", **_BOWL)  # type: ignore[arg-type]
+    assert first.settings["model_fingerprint"] == "sha256:a"
+    npop = first.settings["population"]
+    doc = __import__("json").loads(first.save(tmp_path / "a.json").read_text(encoding="utf-8"))
+    del doc["settings"]["model_fingerprint"]  # a file made before the fingerprint was recorded
+    (tmp_path / "old.json").write_text(__import__("json").dumps(doc), encoding="utf-8")
+    for name, fp, reused in [
+        ("a", "sha256:a", True),
+        ("a", "sha256:b", False),
+        ("old", "sha256:a", False),
+    ]:
+        ran: list[dict[str, float]] = []
+
+        def counted(
+            values: Mapping[str, float], ran: list[dict[str, float]] = ran
+        ) -> dict[str, float | None]:
+            ran.append(dict(values))
+            return _bowl(values)
+
+        saved = load_calibration(tmp_path / f"{name}.json")
+        rest = calibrate_global(counted, V, generations=1, resume=saved, fingerprint=fp, **_BOWL)  # type: ignore[arg-type]
+        # one generation and both halves; from another model the saved population first
+        assert len(ran) == (0 if reused else npop) + npop + 2, (name, fp)
+        seg = rest.provenance["segments"][-1]
+        assert seg["reused_energies"] is reused and seg["model_fingerprint"] == fp
+        assert rest.settings["model_fingerprint"] == fp
+        if not reused:  # the bowl is the same model: running it again gives the same energies
+            assert rest.settings["trace"][-1]["best"] <= first.cost
+
+
+def test_the_model_fingerprint_follows_the_model_source_only(tmp_path: Path) -> None:
+    from kneesea.experiments.calibration import model_fingerprint
+
+    root = tmp_path / "kneesea"
+    for rel in ("sim/kernel.py", "app/report.py", "experiments/data/calibration.as_built.json"):
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text("x = 1\n", encoding="utf-8")
+    fp = model_fingerprint.__wrapped__  # uncached: the tree changes below
+    before = fp(root)
+    (root / "app/report.py").write_text("x = 2\n", encoding="utf-8")
+    (root / "experiments/data/calibration.as_built.json").write_text("{}", encoding="utf-8")
+    (root / "sim/__pycache__").mkdir()
+    (root / "sim/__pycache__/kernel.pyc").write_bytes(b"\0")
+    assert fp(root) == before  # presentation, shipped results and caches are not the model
+    (root / "sim/kernel.py").write_text("x = 2\n", encoding="utf-8")
+    assert fp(root) != before
+    assert model_fingerprint() == model_fingerprint() != before  # the package's own

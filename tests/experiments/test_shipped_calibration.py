@@ -174,3 +174,19 @@ def test_the_independent_start_check_is_reported_beside_the_fit() -> None:
         # the preset is the better of the two fits
         assert cal_v.cost <= other.cost
         assert any(p.startswith(f"{v.value}, convergence check") for p in cal.paragraphs)
+
+
+@pytest.mark.parametrize("v", list(LoopVariant), ids=lambda v: v.value)
+def test_the_report_names_the_recorded_start_not_the_path_that_now_holds_the_result(
+    v: LoopVariant,
+) -> None:
+    from kneesea.app.report_calibration import _start_text
+
+    cal = load_calibration(shipped(f"calibration.{v.value}.json"))
+    text = _start_text(cal.settings, cal.provenance)
+    assert "experiments/data" not in text
+    start = cal.settings.get("start")
+    if start:
+        assert all(f"{k} {float(x):.3g}" in text for k, x in start.items())
+        commit = cal.settings.get("start_commit") or cal.provenance["segments"][0]["commit"]
+        assert f"commit {commit}" in text

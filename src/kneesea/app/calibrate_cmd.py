@@ -163,6 +163,8 @@ def _paper(
         calibrate_global,
         check_resumable,
         load_calibration,
+        model_fingerprint,
+        reuses_energies,
     )
     from kneesea.experiments.registry import LoopVariant
     from kneesea.experiments.sensitivity import MorrisSettings, bound_model, section_45_tasks
@@ -173,6 +175,14 @@ def _paper(
     resumed = None if resume is None else load_calibration(resume)
     if resumed is not None:
         check_resumable(resumed, v, source=str(resume))
+        if not reuses_energies(resumed, model_fingerprint()):
+            typer.echo(
+                f"note: {resume} was computed by another model (fingerprint "
+                f"{resumed.settings.get('model_fingerprint', 'not recorded')}, this source's "
+                f"{model_fingerprint()}): its {len(resumed.settings['final_population'])} saved "
+                "energies are not reused, the population is run again",
+                err=True,
+            )
     start_values = None
     start_commit = None
     if start is not None:
@@ -188,10 +198,12 @@ def _paper(
         n = len(client.scheduler_info().get("workers", {}))
         extra: dict[str, Any] = {}
         if start is not None:
+            # the commit, not only the path: the file may hold another result later
             extra["start_from"] = (
-                f"the values of {start} (a calibration made at commit {start_commit}) in the "
+                f"the values of a calibration made at commit {start_commit} ({start}) in the "
                 "first population"
             )
+            extra["start_commit"] = start_commit
         common: dict[str, Any] = {
             "client": client,
             "full_model": full,

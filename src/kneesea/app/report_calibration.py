@@ -189,7 +189,7 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
             f"{res.elapsed_s / 60:.0f} min, commit {res.provenance.get('commit', '?')}; "
             f"source: {where}."
         )
-        paragraphs.append(_convergence_text(v, res.settings))
+        paragraphs.append(_convergence_text(v, res.settings, res.provenance))
         check = shipped(f"calibration.{res.variant.value}.check.json")
         if check.is_file():
             from kneesea.experiments.calibration import load_calibration
@@ -197,7 +197,8 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
             other = load_calibration(check)
             paragraphs.append(
                 f"{v}, convergence check: an independent run "
-                f"({other.settings.get('start_from', '?')}, {other.settings.get('generations_run')} "
+                f"({_start_text(other.settings, other.provenance)}, "
+                f"{other.settings.get('generations_run')} "
                 f"generations, {other.n_evaluations} runs) reached cost {other.cost:.4g} against "
                 f"{res.cost:.4g} ({other.within(Half.TRAINING)}/{len(other.half(Half.TRAINING))} "
                 f"training, {other.within(Half.HELD_OUT)}/{len(other.half(Half.HELD_OUT))} held "
@@ -223,7 +224,30 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
     )
 
 
-def _convergence_text(variant: str, settings: dict[str, Any]) -> str:
+def _start_text(settings: dict[str, Any], provenance: dict[str, Any]) -> str:
+    """Where a differential evolution started, from what the result recorded: the start point
+    (``settings.start``) and the commit of the calibration it came from (``start_commit``) —
+    not the start file's path, which may hold another result by the time the report is read."""
+    start = settings.get("start")
+    if not start:
+        return f"a Latin hypercube (seed {settings.get('seed', '?')})"
+    values = ", ".join(f"{k} {float(x):.3g}" for k, x in start.items())
+    if settings.get("start_commit"):
+        origin = f"a calibration made at commit {settings['start_commit']}"
+    elif provenance.get("segments"):
+        origin = (
+            "the values of the --start file of the first segment's command as it was at that "
+            f"segment's commit {provenance['segments'][0].get('commit', '?')}"
+        )
+    else:
+        origin = str(settings.get("start_from", "a recorded start point"))
+    return (
+        f"the recorded start point ({values}; {origin}) in the first population, the rest a "
+        f"Latin hypercube (seed {settings.get('seed', '?')})"
+    )
+
+
+def _convergence_text(variant: str, settings: dict[str, Any], provenance: dict[str, Any]) -> str:
     trace = settings.get("trace") or []
     if not trace:
         return (
@@ -247,8 +271,7 @@ def _convergence_text(variant: str, settings: dict[str, Any]) -> str:
         f"generations; criterion {settings.get('convergence_criterion')} with tol "
         f"{settings.get('tol')}: {'met' if settings.get('converged') else 'not met'} "
         f"(final spread {trace[-1]['spread']:.3g}). Best cost {best[0]:.4g} after the first "
-        f"generation → {best[-1]:.4g}{fall}. Started from: "
-        f"{settings.get('start_from', 'a Latin hypercube')}."
+        f"generation → {best[-1]:.4g}{fall}. Started from: {_start_text(settings, provenance)}."
     )
 
 

@@ -37,6 +37,7 @@ True
 from __future__ import annotations
 
 import enum
+import functools
 import json
 import math
 import time
@@ -74,7 +75,9 @@ __all__ = [
     "half_of",
     "ids_of",
     "load_calibration",
+    "model_fingerprint",
     "preset_toml",
+    "reuses_energies",
     "stall",
 ]
 
@@ -568,6 +571,7 @@ def calibrate_global(
     full_model: Model | None = None,
     settings: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
+    fingerprint: str | None = None,
 ) -> CalibrationResult:
     """Fit ``parameters`` (and the delay) jointly to the training numbers by differential
     evolution; evaluate both halves at the result.
@@ -610,7 +614,9 @@ def calibrate_global(
     resume
         A result of this function to continue (:func:`check_resumable`): its final population
         (``settings["final_population"]``, unit-cube coordinates and the delay) is the initial
-        one, with its energies (the model is not run again on it), and the mutations continue
+        one, with its energies (the model is not run again on it) when the file records the
+        same ``fingerprint`` (:func:`reuses_energies`; otherwise the population is run again,
+        one generation's runs), and the mutations continue
         from its saved random state (``settings["rng_state"]``); the trace, the generation
         numbers, the evaluations, the wall time and the segments of
         ``provenance["segments"]`` continue from it. ``generations`` is this segment's budget
@@ -623,6 +629,10 @@ def calibrate_global(
         from its last generation.
     full_model
         Computes both halves at the default and the fitted point (default: ``model``).
+    fingerprint
+        What identifies the model that computes the energies, recorded in
+        ``settings["model_fingerprint"]`` and in this segment (default:
+        :func:`model_fingerprint`, the package's source).
 
     Notes
     -----
@@ -654,12 +664,16 @@ def calibrate_global(
         before = resume.settings
         seed, population, start = before["seed"], before["popsize"], before["start"]
     n_eval = resume.n_evaluations if resume is not None else 0
-    # energies already known (the resumed population's): looked up, not run again
+    fingerprint = model_fingerprint() if fingerprint is None else fingerprint
+    reused = resume is not None and reuses_energies(resume, fingerprint)
+    # energies already known (the resumed population's, computed by the same model): looked
+    # up, not run again; from another model (or an unknown one) they are computed again
     known: list[tuple[np.ndarray, float]] = [
         (np.asarray(x, dtype=float), float(e))
         for x, e in zip(
             before.get("final_population", ()), before.get("final_energies", ()), strict=True
         )
+        if reused
     ]
 
     def point(x: np.ndarray) -> dict[str, float]:
@@ -740,7 +754,10 @@ def calibrate_global(
             "evaluations": n_eval - n_before,
             "elapsed_s": elapsed,
             "resumed": resume is not None,
+            "model_fingerprint": fingerprint,
         }
+        if resume is not None:
+            segment["reused_energies"] = reused
         if rows is None:
             segment["checkpoint"] = True
         segments = [*(resume.provenance.get("segments", ()) if resume is not None else ())]
@@ -769,6 +786,7 @@ def calibrate_global(
                 "converged": converged,
                 "message": message,
                 "checkpoint": rows is None,
+                "model_fingerprint": fingerprint,
                 "start": None if start is None else dict(start),
                 "trace": list(trace),
                 "stall": stall(trace),
@@ -840,6 +858,69 @@ def calibrate_global(
         rows,
     )
     return replace(res, values=fitted, defaults=defaults)
+
+
+FINGERPRINT_EXCLUDED = ("app", "experiments/data")
+"""Folders of the package (relative to ``src/kneesea``) :func:`model_fingerprint` leaves out:
+the command line, report and console (``app``: presentation — the training model it builds,
+``kneesea.app.calibrate_cmd._TrainingModel``, only selects the tasks the experiments package
+defines) and the results shipped beside the code (``experiments/data``: outputs of the
+calibrations and of the sensitivity analysis, which no training number reads)."""
+
+
+@functools.cache
+def model_fingerprint(root: Path | None = None) -> str:
+    """A hash of the source that defines the simulated numbers the calibration fits.
+
+    SHA-256 over the relative path and the bytes of every file of the package (Python sources
+    and package data, ``__pycache__`` and compiled files aside) except the folders of
+    :data:`FINGERPRINT_EXCLUDED`. The scope is deliberately wide: the training cost depends on
+    the experiments, the simulator and its compiled kernel, the controllers and their
+    synthesis, the parameter tables and the cost itself (this module), which import one
+    another across the layers, so a narrower list could miss an edit that changes the
+    energies. A needless mismatch costs one generation's runs (:func:`calibrate_global`
+    evaluates the resumed population again); a missed one mixes models silently.
+
+    Parameters
+    ----------
+    root
+        The package folder (default: the installed ``kneesea``'s).
+
+    Returns
+    -------
+    str
+        ``"sha256:"`` and the first 16 hex digits.
+
+    Examples
+    --------
+    >>> model_fingerprint().startswith("sha256:"), model_fingerprint() == model_fingerprint()
+    (True, True)
+    """
+    import hashlib
+
+    if root is None:
+        import kneesea
+
+        root = Path(kneesea.__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(root.rglob("*")):
+        rel = f.relative_to(root).as_posix()
+        if (
+            not f.is_file()
+            or "__pycache__" in f.parts
+            or f.suffix in (".pyc", ".pyo", ".so", ".nbi", ".nbc")
+            or any(rel == x or rel.startswith(x + "/") for x in FINGERPRINT_EXCLUDED)
+        ):
+            continue
+        h.update(rel.encode() + b"\0" + f.read_bytes() + b"\0")
+    return "sha256:" + h.hexdigest()[:16]
+
+
+def reuses_energies(resume: CalibrationResult, fingerprint: str) -> bool:
+    """Whether a resumed run may take its saved population's energies from the file: only
+    when the file records the same :func:`model_fingerprint` (a file without one, made before
+    it was recorded, counts as another model)."""
+    return resume.settings.get("model_fingerprint") == fingerprint
 
 
 STALL_WINDOW = 10
