@@ -266,6 +266,11 @@ def test_a_resume_from_another_model_runs_the_saved_population_again(tmp_path: P
         assert rest.settings["model_fingerprint"] == fp
         if not reused:  # the bowl is the same model: running it again gives the same energies
             assert rest.settings["trace"][-1]["best"] <= first.cost
+        # the docs' convergence table marks the segment that ran its population again
+        from kneesea.app.report_calibration import convergence_markdown
+
+        row = convergence_markdown([rest]).splitlines()[-1]
+        assert f"| 4 (3 + 1{'' if reused else '†'}) | {rest.n_evaluations} |" in row, row
 
 
 def test_the_model_fingerprint_follows_the_model_source_only(tmp_path: Path) -> None:

@@ -84,6 +84,15 @@ def test_every_missed_held_out_number_has_a_reason_consistent_with_its_numbers(
     assert meta["calibration_commit"] == cal.provenance["commit"]
 
 
+def test_the_docs_convergence_and_held_out_tables_are_the_ones_made_from_the_shipped_runs() -> None:
+    from kneesea.app.report_calibration import convergence_markdown, held_out_markdown
+
+    cals = [load_calibration(shipped(f"calibration.{v.value}.json")) for v in LoopVariant]
+    text = DOC.read_text(encoding="utf-8")
+    assert convergence_markdown(cals) in text
+    assert held_out_markdown(cals) in text
+
+
 def test_the_docs_reach_table_is_the_one_made_from_the_shipped_runs() -> None:
     if not VARIANTS:
         pytest.skip("no reach run shipped")

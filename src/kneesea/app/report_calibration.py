@@ -22,7 +22,15 @@ import numpy as np
 from kneesea.app.report import ReportFigure, ReportSection
 from kneesea.experiments.registry import LoopVariant, result_spec
 
-__all__ = ["CalibrationReport", "calibration_report", "reach_markdown", "shipped", "sobol_markdown"]
+__all__ = [
+    "CalibrationReport",
+    "calibration_report",
+    "convergence_markdown",
+    "held_out_markdown",
+    "reach_markdown",
+    "shipped",
+    "sobol_markdown",
+]
 
 
 def shipped(name: str) -> Path:
@@ -195,8 +203,15 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
             from kneesea.experiments.calibration import load_calibration
 
             other = load_calibration(check)
+            made = other.provenance.get("commit", "?")
+            # a check made at another commit than the fit checks an earlier fit, not this one
+            of = (
+                ""
+                if made == res.provenance.get("commit")
+                else f" of the earlier fit (made at commit {made}, not of this one)"
+            )
             paragraphs.append(
-                f"{v}, convergence check: an independent run "
+                f"{v}, convergence check{of}: an independent run "
                 f"({_start_text(other.settings, other.provenance)}, "
                 f"{other.settings.get('generations_run')} "
                 f"generations, {other.n_evaluations} runs) reached cost {other.cost:.4g} against "
@@ -422,6 +437,68 @@ def _reach(reports: Sequence[tuple[Any, str, str]]) -> ReportSection:
         tuple(paragraphs),
         table=tuple(rows),
     )
+
+
+def convergence_markdown(results: Sequence[Any]) -> str:
+    """The convergence table of differential-evolution calibrations as Markdown, one row per
+    result (docs/calibration.md holds the one made from the shipped runs; a test checks it is
+    this text): generations by segment, runs, wall time, the best cost from the first
+    generation to the end, SciPy's criterion (final spread against tol), the stall record,
+    and how many numbers of each half land within 20 % of the paper."""
+    from kneesea.experiments.calibration import Half
+
+    lines = [
+        "| variant | generations (segments) | runs | wall time | best cost: first generation "
+        "→ end | final spread (tol) | criterion | best-cost fall over the last 10 generations "
+        "| training within 20 % | held out within 20 % |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for res in results:
+        s = res.settings
+        trace = s.get("trace") or []
+        if not trace:
+            continue
+        segs = res.provenance.get("segments", ())
+        # a segment that ran its resumed population again (another model) is marked †
+        parts = " + ".join(
+            f"{g.get('generations_run', '?')}" + ("†" if g.get("reused_energies") is False else "")
+            for g in segs
+        )
+        fall = s.get("stall", {}).get("relative_fall")
+        wall = sum(float(g.get("elapsed_s", 0.0)) for g in segs) or res.elapsed_s
+        lines.append(
+            f"| {res.variant.value} | {s.get('generations_run')} ({parts}) "
+            f"| {res.n_evaluations} | {wall / 3600:.1f} h "
+            f"| {trace[0]['best']:.4g} → {trace[-1]['best']:.4g} "
+            f"| {trace[-1]['spread']:.3g} ({s.get('tol')}) "
+            f"| {'met' if s.get('converged') else 'not met'} "
+            f"| {'—' if fall is None else f'{100 * fall:.1f} %'} "
+            f"| {res.within(Half.TRAINING)}/{len(res.half(Half.TRAINING))} "
+            f"({res.within(Half.TRAINING, calibrated=False)} at the defaults) "
+            f"| {res.within(Half.HELD_OUT)}/{len(res.half(Half.HELD_OUT))} "
+            f"({res.within(Half.HELD_OUT, calibrated=False)} at the defaults) |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def held_out_markdown(results: Sequence[Any]) -> str:
+    """The held-out half of calibrations against the paper as Markdown (the numbers the fit
+    did not see, at the defaults and at the calibrated set; docs/calibration.md holds the one
+    made from the shipped runs, a test checks it is this text)."""
+    from kneesea.experiments.calibration import Half
+
+    lines = [
+        "| variant | number | paper | default (Δ) | calibrated (Δ) |",
+        "|---|---|---|---|---|",
+    ]
+    for res in results:
+        for r in res.half(Half.HELD_OUT):
+            lines.append(
+                f"| {res.variant.value} | `{r.id}` | {r.paper:g} "
+                f"| {_fmt(r.default)} ({_pct(r.default_relative)}) "
+                f"| {_fmt(r.calibrated)} ({_pct(r.calibrated_relative)}) |"
+            )
+    return "\n".join(lines) + "\n"
 
 
 def reach_markdown(reports: Sequence[tuple[str, Sequence[Any]]]) -> str:
