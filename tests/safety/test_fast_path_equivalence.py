@@ -187,8 +187,10 @@ def _replay(seed: int, cycles: int, limits: SafetyLimits) -> set[Reason]:
             and type(fb.drive_state) is DriveState
             and all(isinstance(f, DriveFault) for f in fb.drive_faults)
         ):
+            # (the frozen reference predates RestartResult.refusals; the malformed feedback it
+            # raised on is refused now: test_supervisor.py::test_a_restart_on_feedback_…)
             r_new, r_ref = new.restart(fb), ref.restart(fb)
-            assert r_new == r_ref, (k, r_new, r_ref)
+            assert (r_new.accepted, r_new.detail) == (r_ref.accepted, r_ref.detail), k
             assert not _state_diff(new.state, ref.state), k
             gen["motor"] = fb.motor_angle_rad if _finite_float(fb.motor_angle_rad) else 0.0
     return seen

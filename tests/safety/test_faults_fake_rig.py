@@ -235,6 +235,43 @@ def test_supply_loss_restart_is_refused_while_the_cause_remains():
     assert result.latched
 
 
+def test_a_restart_on_a_drive_state_the_supervisor_does_not_know_is_refused_not_a_crash():
+    """The drive answers the restart's read with a state that is no DriveState (a raw
+    statusword, as a drive implementation that forgot to map it): the restart is refused
+    with that named in the log, the run goes on stopped, and a later restart is accepted."""
+    from kneesea.runtime import StopCause, Zeros
+
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    read, reset = rig.drive.read_feedback, rig.drive.fault_reset
+    odd = {"resets": 0, "pending": False}
+
+    def fault_reset() -> None:  # the first restart's read gets the odd state, once
+        reset()
+        odd["resets"] += 1
+        odd["pending"] = odd["resets"] == 1
+
+    def read_feedback():
+        fb = read()
+        if odd["pending"]:
+            odd["pending"] = False
+            return fb._replace(state=0x0027)
+        return fb
+
+    rig.drive.fault_reset, rig.drive.read_feedback = fault_reset, read_feedback
+    rig.runtime.at(0.1, lambda rt: rt.set_estop(True))
+    rig.runtime.at(0.2, lambda rt: rt.set_estop(False))
+    rig.runtime.at(0.3, lambda rt: rt.request_restart())
+    result = rig.runtime.run(0.5, mode=ZeroTorqueMode())
+    assert result.stopped_by is StopCause.DURATION and result.latched  # not a host failure
+    why = "restart refused: drive state 39 is no known state"
+    assert any(text == why for _, text in result.events)
+    assert any(why in e for e in rig.sink.frame().events)  # logged, where the console reads it
+    assert_no_motion_sent_after(rig, 0.1)
+    rig.runtime.request_restart()  # the drive answers in its own words now
+    result = rig.runtime.run(0.2)
+    assert not result.latched and any("restart accepted" in e for _, e in result.events)
+
+
 def test_estop_latched_release_causes_no_motion_restart_needs_a_command():
     rig = make_rig(walk_start_s=WALK)
     rig.runtime.at(T_INJ, lambda rt: rt.inject(RuntimeFault.ESTOP))  # released after 1 s

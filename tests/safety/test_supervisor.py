@@ -600,6 +600,40 @@ def test_fails_closed_on_anything_it_does_not_understand():
     assert d.verdict is Verdict.SAFE_STOP
 
 
+@pytest.mark.parametrize(
+    ("changes", "refusals", "detail"),
+    [
+        ({"drive_state": None}, ["feedback-not-understood"], "drive state None is no known"),
+        ({"drive_state": "enabled"}, ["feedback-not-understood"], "drive state 'enabled'"),
+        ({"drive_state": 3}, ["feedback-not-understood"], "drive state 3 is no known state"),
+        ({"drive_state": DriveState.UNKNOWN}, ["drive-not-enabled"], "drive is unknown"),
+        ({"drive_faults": ("boom",)}, ["feedback-not-understood"], "unknown fault object"),
+        ({"drive_faults": "boom"}, ["feedback-not-understood"], "drive faults 'boom'"),
+        ({"estop_pressed": None}, ["feedback-not-understood"], "emergency-stop level None"),
+        (
+            {"estop_pressed": True, "link_ok": False, "drive_state": DriveState.FAULT},
+            ["estop-pressed", "no-link", "drive-not-enabled"],
+            "emergency stop still pressed; no link to the drive; drive is fault",
+        ),
+    ],
+)
+def test_a_restart_on_feedback_it_does_not_understand_is_refused_not_raised(
+    changes, refusals, detail
+):
+    """Fail closed at the restart too: a drive state that is no DriveState (what a new drive
+    implementation might report), an unknown fault object or a non-bool level refuses the
+    restart with its reason named; the latch and the memory stay as they were."""
+    _, state = check(fb(0, estop_pressed=True), TORQUE0, initial_state(), LIM)
+    r, after = restart(fb(1, **changes), state, LIM)
+    assert not r.accepted and [x.value for x in r.refusals] == refusals
+    assert detail in r.detail
+    assert after.latched == (Reason.ESTOP,) and after == state
+    r, _ = restart(("not feedback",), state, LIM)  # type: ignore[arg-type]
+    assert not r.accepted and [x.value for x in r.refusals] == ["feedback-not-understood"]
+    r, cleared = restart(fb(1), state, LIM)  # the cause gone: accepted, no refusal
+    assert r.accepted and r.refusals == () and not cleared.is_latched
+
+
 def test_output_guard_rejects_non_finite_and_clamps_large_velocities():
     s = initial_state()
     d, s2 = check_output(math.nan, s, LIM, 0.0)

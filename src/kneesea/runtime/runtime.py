@@ -931,7 +931,7 @@ class Runtime:
             self._event(t, "restart: nothing latched")
             return
         if self._estop:
-            self._event(t, "restart refused: emergency stop still pressed")
+            self._restart_event(t, "restart refused: emergency stop still pressed")
             return
         if self.watchdog is not None:
             self.watchdog.suspend()
@@ -940,11 +940,18 @@ class Runtime:
             self.drive.enable()
             fb = self.drive.read_feedback()
         except Exception as exc:
-            self._event(t, f"restart refused: drive did not enable ({exc!r})")
+            self._restart_event(t, f"restart refused: drive did not enable ({one_line(repr(exc))})")
+            self._stop_drive([])  # it may have come half way: zero set-point, quick stop
             return
         assert self._est_state is not None
+        try:  # a sample the estimator cannot read refuses the restart (fail closed)
+            _, meas = self._estimator.step(self._est_state, fb)
+        except Exception as exc:
+            why = f"feedback not understood ({one_line(repr(exc))})"
+            self._restart_event(t, f"restart refused: {why}")
+            self._stop_drive([])
+            return
         self._last_fb = fb
-        _, meas = self._estimator.step(self._est_state, fb)
         sfb = SafetyFeedback(
             time_s=t,
             sample_time_s=fb.timestamp_s,
@@ -957,9 +964,9 @@ class Runtime:
             drive_faults=fb.faults,
             estop_pressed=self._estop,
         )
-        result = self._supervisor.restart(sfb)
+        result = self._supervisor.restart(sfb)  # refuses what it does not understand
         if not result.accepted:
-            self._event(t, f"restart refused: {result.detail}")
+            self._restart_event(t, f"restart refused: {result.detail}")
             self._stop_drive([])
             return
         if self.watchdog is not None:
@@ -975,6 +982,12 @@ class Runtime:
             return
         self._running = switch(self._running, nxt, inp, self.config.blend_s)
         self._event(t, f"restart accepted: {nxt.kind.value}")
+
+    def _restart_event(self, t: float, text: str) -> None:
+        """A restart's answer: in the run's events and in the next logged row (where the
+        operator console reads why a restart was refused)."""
+        self._event(t, text)
+        self._notes.append(text)
 
     def _hold(self, why: str) -> None:
         """End of :meth:`run`: zero set-point (the loop no longer runs), watchdog disarmed."""

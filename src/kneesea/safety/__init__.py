@@ -13,6 +13,7 @@ defaults of :class:`DrivetrainBounds`, the parameter presets of :mod:`kneesea.mo
 from kneesea.safety.drivetrain import DrivetrainBounds
 from kneesea.safety.limits import SafetyLimits
 from kneesea.safety.supervisor import (
+    RestartRefusal,
     RestartResult,
     SafetyFeedback,
     Supervisor,
@@ -30,6 +31,7 @@ __all__ = [
     "Decision",
     "DrivetrainBounds",
     "Reason",
+    "RestartRefusal",
     "RestartResult",
     "SafetyFeedback",
     "SafetyLimits",

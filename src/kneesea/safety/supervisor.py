@@ -44,6 +44,7 @@ hard range (120°) is stopped in that very cycle, and the stop stays latched:
 
 from __future__ import annotations
 
+import enum
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -54,6 +55,7 @@ from kneesea.safety.limits import TIME_SLACK_S, SafetyLimits
 from kneesea.safety.verdict import Command, CommandKind, Decision, Reason, Verdict
 
 __all__ = [
+    "RestartRefusal",
     "RestartResult",
     "SafetyFeedback",
     "Supervisor",
@@ -262,6 +264,23 @@ class SupervisorState:
         return f"SupervisorState(latched={latched}, last_time_s={self.last_time_s})"
 
 
+class RestartRefusal(enum.Enum):
+    """Why a restart was refused (:attr:`RestartResult.refusals`); values are the log's words."""
+
+    ESTOP_PRESSED = "estop-pressed"
+    """The emergency stop is still pressed."""
+    NO_LINK = "no-link"
+    """No feedback could be read from the drive."""
+    DRIVE_NOT_ENABLED = "drive-not-enabled"
+    """The drive is not in operation enabled (disabled, quick stop, fault or unknown)."""
+    DRIVE_FAULT = "drive-fault"
+    """The drive still reports a fault (not a warning)."""
+    FEEDBACK_NOT_UNDERSTOOD = "feedback-not-understood"
+    """The feedback, or one of the values the restart reads, is of a type the supervisor does
+    not know (a drive state that is no :class:`~kneesea.hal.DriveState`, a fault that is no
+    :class:`~kneesea.hal.DriveFault`): refused, never an exception (fail closed)."""
+
+
 @dataclass(frozen=True)
 class RestartResult:
     """Answer to an explicit restart request.
@@ -271,11 +290,43 @@ class RestartResult:
     accepted
         True when the latch was cleared.
     detail
-        Why not, when refused.
+        Why not, when refused (the refusals' texts joined by ``"; "``).
+    refusals
+        Each reason of a refusal, in the order checked; empty when accepted.
     """
 
     accepted: bool
     detail: str = ""
+    refusals: tuple[RestartRefusal, ...] = ()
+
+
+def _restart_refusals(fb: object) -> list[tuple[RestartRefusal, str]]:
+    """What stands against a restart on feedback ``fb`` (empty: nothing); never raises."""
+    if not isinstance(fb, SafetyFeedback):
+        return [(RestartRefusal.FEEDBACK_NOT_UNDERSTOOD, f"feedback {fb!r:.80}")]
+    found: list[tuple[RestartRefusal, str]] = []
+    odd = RestartRefusal.FEEDBACK_NOT_UNDERSTOOD
+    estop, link, state, faults = fb.estop_pressed, fb.link_ok, fb.drive_state, fb.drive_faults
+    if type(estop) is not bool:
+        found.append((odd, f"emergency-stop level {estop!r:.40}"))
+    elif estop:
+        found.append((RestartRefusal.ESTOP_PRESSED, "emergency stop still pressed"))
+    if type(link) is not bool:
+        found.append((odd, f"link level {link!r:.40}"))
+    elif not link:
+        found.append((RestartRefusal.NO_LINK, "no link to the drive"))
+    if type(state) is not DriveState:
+        found.append((odd, f"drive state {state!r:.40} is no known state"))
+    elif state is not DriveState.ENABLED:
+        found.append((RestartRefusal.DRIVE_NOT_ENABLED, f"drive is {state.value}"))
+    if type(faults) is not tuple:
+        found.append((odd, f"drive faults {faults!r:.40}"))
+    else:
+        if any(not isinstance(f, DriveFault) for f in faults):
+            found.append((odd, "unknown fault object"))
+        if any(isinstance(f, DriveFault) and f.severity is not _WARNING for f in faults):
+            found.append((RestartRefusal.DRIVE_FAULT, "drive still reports a fault"))
+    return found
 
 
 def initial_state() -> SupervisorState:
@@ -486,17 +537,10 @@ class Supervisor:
         s = self.state
         if not s.latched:
             return RestartResult(True, "not latched")
-        problems = []
-        if feedback.estop_pressed:
-            problems.append("emergency stop still pressed")
-        if not feedback.link_ok:
-            problems.append("no link to the drive")
-        if feedback.drive_state is not DriveState.ENABLED:
-            problems.append(f"drive is {feedback.drive_state.value}")
-        if any(f.severity is not FaultSeverity.WARNING for f in feedback.drive_faults):
-            problems.append("drive still reports a fault")
-        if problems:
-            return RestartResult(False, "; ".join(problems))
+        refused = _restart_refusals(feedback)
+        if refused:
+            why, texts = zip(*refused, strict=True)
+            return RestartResult(False, "; ".join(texts), why)
         self.state = initial_state()
         return RestartResult(True)
 
@@ -979,7 +1023,10 @@ def restart(
     """Clear the latch on an explicit restart command, if the cause is gone.
 
     Refused while the emergency stop is pressed, the link is down, the drive is not enabled
-    (the runtime resets and enables it first) or the drive still reports a fault. The memory
+    (the runtime resets and enables it first) or the drive still reports a fault; a feedback
+    the supervisor does not understand (a drive state that is no ``DriveState``, an unknown
+    fault object) is refused too (:attr:`RestartRefusal.FEEDBACK_NOT_UNDERSTOOD`), never
+    raised. The answer names each reason (:attr:`RestartResult.refusals`). The memory
     of previous samples is cleared, so the next cycle starts afresh from a zero set-point.
     """
     sup = Supervisor(limits, _working_copy(state))

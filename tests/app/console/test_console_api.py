@@ -250,3 +250,17 @@ def test_off_loopback_viewing_needs_the_token_too():
             assert json.loads(ws.recv(timeout=10))["type"] == "hello"
     finally:
         served.close()
+
+
+def test_a_refused_restart_is_answered_with_the_runtimes_reason():
+    """The console's answer to a restart the runtime refused after the drive's reset quotes
+    the refusal the runtime logged in the next row (e.g. a drive state it does not know)."""
+    from kneesea.app.console.server import _judge
+
+    refused = "restart refused: drive state 39 is no known state"
+    after = {"verdict": "safe-stop", "events": f"x|{refused}", "drive_state": "enabled"}
+    code, answer = _judge("restart", {"row": {"events": "restart requested"}, "after": after})
+    assert code == 409 and not answer["ok"]
+    assert answer["error"] == "restart: refused: drive state 39 is no known state"
+    code, answer = _judge("restart", {"row": {}, "after": {**after, "events": ""}})
+    assert code == 409 and answer["error"].startswith("restart: refused by the supervisor")

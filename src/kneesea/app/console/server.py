@@ -243,8 +243,12 @@ def _judge(name: str, ack: dict[str, Any]) -> tuple[int, dict[str, Any]]:
         return 409, {"error": f"{name}: {ignored[0]}", **answer, "ok": False}
     after = ack.get("after")
     if name == "restart" and after is not None and after.get("verdict") == "safe-stop":
-        again = [e for e in str(after.get("events", "")).split("|") if e.startswith("safe stop")]
-        if again:  # accepted, and the supervisor stopped again in the next cycle
+        later = [e for e in str(after.get("events", "")).split("|") if e]
+        again = [e for e in later if e.startswith("safe stop")]
+        refused = [e for e in later if e.startswith("restart refused: ")]
+        if refused:  # the runtime's own word: the supervisor's reasons, or the drive's
+            why = refused[0].removeprefix("restart ")
+        elif again:  # accepted, and the supervisor stopped again in the next cycle
             why = f"the supervisor stopped again at once ({again[0]})"
         else:
             why = (
