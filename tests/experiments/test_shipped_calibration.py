@@ -84,6 +84,15 @@ def test_every_missed_held_out_number_has_a_reason_consistent_with_its_numbers(
     assert meta["calibration_commit"] == cal.provenance["commit"]
 
 
+def test_the_docs_convergence_and_held_out_tables_are_the_ones_made_from_the_shipped_runs() -> None:
+    from kneesea.app.report_calibration import convergence_markdown, held_out_markdown
+
+    cals = [load_calibration(shipped(f"calibration.{v.value}.json")) for v in LoopVariant]
+    text = DOC.read_text(encoding="utf-8")
+    assert convergence_markdown(cals) in text
+    assert held_out_markdown(cals) in text
+
+
 def test_the_docs_reach_table_is_the_one_made_from_the_shipped_runs() -> None:
     if not VARIANTS:
         pytest.skip("no reach run shipped")
@@ -174,3 +183,19 @@ def test_the_independent_start_check_is_reported_beside_the_fit() -> None:
         # the preset is the better of the two fits
         assert cal_v.cost <= other.cost
         assert any(p.startswith(f"{v.value}, convergence check") for p in cal.paragraphs)
+
+
+@pytest.mark.parametrize("v", list(LoopVariant), ids=lambda v: v.value)
+def test_the_report_names_the_recorded_start_not_the_path_that_now_holds_the_result(
+    v: LoopVariant,
+) -> None:
+    from kneesea.app.report_calibration import _start_text
+
+    cal = load_calibration(shipped(f"calibration.{v.value}.json"))
+    text = _start_text(cal.settings, cal.provenance)
+    assert "experiments/data" not in text
+    start = cal.settings.get("start")
+    if start:
+        assert all(f"{k} {float(x):.3g}" in text for k, x in start.items())
+        commit = cal.settings.get("start_commit") or cal.provenance["segments"][0]["commit"]
+        assert f"commit {commit}" in text
