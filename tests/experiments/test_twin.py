@@ -331,3 +331,46 @@ def test_a_reproduce_log_gives_its_spring_and_variant_by_its_run_name(
     (log / "_run.json").write_text(json.dumps(info))
     (session,) = read_sessions(log)
     assert session.spring == 1 and session.variant is LoopVariant.AS_BUILT
+
+
+def test_a_saturated_chirp_replays_only_where_the_loop_is_reproducible() -> None:
+    """Why a 5 N m chirp of ``kneesea run`` (the person walking) replays only to 0.7 N m rms:
+    held at its current limit, the loop amplifies any difference — on the kernel itself, a
+    10⁻⁴ N m change of the reference grows to more than 0.1 N m rms within two seconds of
+    saturation — so no replay matches such a stretch sample by sample. The twin leaves those
+    samples out of the time series (:func:`reproducible_samples`); a 1.5 N m chirp, below
+    the limit, keeps every sample. (6 s on the kernel, the output swung ± 0.5 rad.)"""
+    import dataclasses
+
+    from kneesea.experiments.twin import (
+        SENSITIVE_NM,
+        _loop_for,
+        replay_config,
+        reproducible_samples,
+    )
+    from kneesea.model.signals import ChirpSpec
+
+    cfg = replay_config(apply_unpublished(ExperimentConfig(), {"delay": 1.0}))
+    t = np.arange(1200) / 200.0
+    swing = 0.5 * np.sin(2 * np.pi * 0.9 * t)
+    zeros = np.zeros(len(t))
+
+    def chirp(amplitude: float) -> Session:
+        ref = ChirpSpec(amplitude=amplitude, peak_frequency_hz=20.0, period_s=20.0)(t)
+        return Session(
+            "c", SessionKind.TORQUE, 200.0, 3, LoopVariant.AS_DESIGNED, ref, zeros, swing
+        )
+
+    design = _loop_for(cfg, chirp(1.5))
+    assert reproducible_samples(chirp(1.5), cfg, design).all()
+    big = chirp(5.0)
+    ok = reproducible_samples(big, cfg, design)
+    a = simulate_session(big, cfg, design)
+    limited = np.asarray(a.column("current_limited_fraction"))
+    assert ok[:600].all() and 0.2 < 1 - ok.mean() < 0.8  # the first 3 s, then not all
+    assert limited[~ok].mean() > 0.9  # where it is not, the drive sits at its limit
+    nudged = dataclasses.replace(big, torque_reference_nm=big.torque_reference_nm + 1e-4)
+    b = simulate_session(nudged, cfg, design)
+    diff = np.asarray(a.column("torque_measured_nm")) - np.asarray(b.column("torque_measured_nm"))
+    late = np.sqrt(np.mean(np.square(diff[1000:])))
+    assert late > 10 * SENSITIVE_NM

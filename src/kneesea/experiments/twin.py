@@ -20,7 +20,9 @@ profiled). The operator's and wearer's impedances do not enter a replay.
 The fit (:func:`fit_twin`) is a bounded least-squares problem in the unit cube of the
 parameters on two kinds of residual per session: the time series of the measured torque
 ``torque_measured_nm`` (every :data:`DECIMATE`-th sample after the first second, divided by
-the recording's torque rms), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
+the recording's torque rms, where the replay is reproducible: :func:`reproducible_samples` —
+a loop held at its current limit amplifies a 10⁻⁴ N m difference to a newton-metre, and no
+replay matches it there sample by sample), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
 the bins where the recording's coherence is at least :data:`MIN_COHERENCE`.
 
 The replay's encoders are **not quantised** (:func:`replay_config`). With them, the loop feeds
@@ -81,6 +83,9 @@ from kneesea.model.validation import NO_VALUE, InputError
 __all__ = [
     "DECIMATE",
     "MIN_COHERENCE",
+    "PERTURBATION_RAD",
+    "SENSITIVE_MARGIN_S",
+    "SENSITIVE_NM",
     "TWIN_PARAMETERS",
     "UNCERTAINTY_ESTIMATOR",
     "RecordingSetError",
@@ -91,6 +96,7 @@ __all__ = [
     "read_session",
     "read_sessions",
     "replay_config",
+    "reproducible_samples",
     "simulate_session",
     "write_recording",
 ]
@@ -117,6 +123,18 @@ UNCERTAINTY_ESTIMATOR = (
     "and frequency response); linearised at the solution"
 )
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
+
+PERTURBATION_RAD = 1e-6
+"""rms of the white output-angle noise of :func:`reproducible_samples` (rad; an output count
+is 3·10⁻³ rad)."""
+
+SENSITIVE_NM = 1e-2
+"""A replay that moves by more than this (N m) under :data:`PERTURBATION_RAD` is not
+reproducible there (100 × the perturbation's direct effect)."""
+
+SENSITIVE_MARGIN_S = 0.25
+"""Samples this close (s) to one that is not reproducible are not either (the difference of
+two diverged replays crosses zero now and then)."""
 
 _SKIP_S = 1.0
 """The first second of a session (the loop starting) is not a residual."""
@@ -479,10 +497,11 @@ class _Target:
     """What one session's residuals compare with (computed once from the recording)."""
 
     scale: float
-    skip: int
+    samples: NDArray[np.intp]
     bins: NDArray[np.intp]
     log_mag: NDArray[np.float64]
     settings: Any
+    reproducible: NDArray[np.bool_]
 
 
 def _frf(session: Session, tau: NDArray[np.float64]) -> Any:
@@ -495,21 +514,53 @@ def _frf(session: Session, tau: NDArray[np.float64]) -> Any:
     return estimate_frf(x, tau, session.rate_hz, settings), settings
 
 
-def _target(session: Session) -> _Target:
+def reproducible_samples(
+    session: Session, config: ExperimentConfig, design: Any | None = None
+) -> NDArray[np.bool_]:
+    """Where the replay of ``session`` is reproducible.
+
+    The replay is run again with white noise of :data:`PERTURBATION_RAD` rms (seeded) added to
+    the recorded angle — a direct effect on the torque of k_s × 10⁻⁶ rad ≈ 10⁻⁴ N m a sample,
+    the size of the difference between two simulators of the same device (the EPOS node's
+    whole-rpm set-point, the encoders' counts). Where the two replays differ by more than
+    :data:`SENSITIVE_NM`, and within :data:`SENSITIVE_MARGIN_S` of such a sample, the loop
+    amplifies the difference a hundredfold and more: a loop held at its current limit does
+    (docs/calibration.md, "Why a saturated chirp replays poorly"), and there no replay matches
+    a recording sample by sample, whatever its parameters. Those samples are not time-series
+    residuals.
+    """
+    a = simulate_session(session, config, design)
+    rng = np.random.default_rng(0)
+    shift = PERTURBATION_RAD * rng.standard_normal(len(session.angle_rad))
+    b = simulate_session(
+        dataclasses.replace(session, angle_rad=session.angle_rad + shift), config, design
+    )
+    diff = np.abs(
+        np.asarray(a.column("torque_measured_nm"), dtype=float)
+        - np.asarray(b.column("torque_measured_nm"), dtype=float)
+    )
+    margin = round(SENSITIVE_MARGIN_S * session.rate_hz)
+    near = np.convolve((diff > SENSITIVE_NM).astype(float), np.ones(2 * margin + 1), "same")
+    return np.asarray(near < 0.5)
+
+
+def _target(session: Session, config: ExperimentConfig, design: Any) -> _Target:
     tau = session.torque_measured_nm
     skip = int(_SKIP_S * session.rate_hz)
     scale = float(np.sqrt(np.mean(np.square(tau[skip:])))) or 1.0
     frf, settings = _frf(session, tau)
     good = (frf.coherence >= MIN_COHERENCE) & (frf.frequency_hz > 0)
     bins = np.flatnonzero(good)
-    return _Target(scale, skip, bins, np.log(np.abs(frf.h1[bins])), settings)
+    ok = reproducible_samples(session, config, design)
+    samples = np.arange(skip, len(tau), DECIMATE)
+    return _Target(scale, samples[ok[samples]], bins, np.log(np.abs(frf.h1[bins])), settings, ok)
 
 
 def _session_residual(session: Session, target: _Target, result: Any) -> NDArray[np.float64]:
     from kneesea.identification import estimate_frf
 
     tau = np.asarray(result.column("torque_measured_nm"), dtype=float)
-    ts = (tau - session.torque_measured_nm)[target.skip :: DECIMATE] / target.scale
+    ts = (tau - session.torque_measured_nm)[target.samples] / target.scale
     x = session.torque_reference_nm if session.kind is SessionKind.TORQUE else session.angle_rad
     frf = estimate_frf(x, tau, session.rate_hz, target.settings)
     mag = np.abs(frf.h1[target.bins])
@@ -554,6 +605,10 @@ class TwinFit:
     bandwidths
         Residual group (``session:time`` or ``session:frf``) → the sandwich's Bartlett
         bandwidth (lags) there.
+    reproducible
+        Session → the fraction of its samples where its replay is reproducible
+        (:func:`reproducible_samples`, at the start values); only those are time-series
+        residuals.
     """
 
     values: dict[str, float]
@@ -571,6 +626,7 @@ class TwinFit:
     notes: tuple[str, ...] = field(default=())
     std_gauss_newton: dict[str, float] = field(default_factory=dict)
     bandwidths: dict[str, int] = field(default_factory=dict)
+    reproducible: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -592,6 +648,7 @@ class TwinFit:
             "n_residuals": self.n_residuals,
             "residual_std": self.residual_std,
             "sessions_rms_error_nm": self.sessions,
+            "sessions_reproducible_fraction": self.reproducible,
             "n_evaluations": self.n_evaluations,
             "elapsed_s": self.elapsed_s,
             "notes": list(self.notes),
@@ -654,8 +711,9 @@ def fit_twin(
             "--parameters", ",".join(parameters), "must name each parameter once"
         )
     ps = [unpublished(n) for n in parameters]
-    targets = [_target(s) for s in sessions]
     u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)
+    cfg_start = apply_unpublished(cfg0, from_unit(u_start, ps))
+    targets = [_target(s, cfg_start, _loop_for(cfg_start, s)) for s in sessions]
     n_eval = 0
     designs: dict[Any, Any] = {}
 
@@ -704,7 +762,7 @@ def fit_twin(
     groups: list[int] = []
     group_names: list[str] = []
     for sess, tg in zip(sessions, targets, strict=True):
-        groups += [len(range(tg.skip, len(sess.torque_measured_nm), DECIMATE)), len(tg.bins)]
+        groups += [len(tg.samples), len(tg.bins)]
         group_names += [f"{sess.name}:time", f"{sess.name}:frf"]
     s2 = float(r @ r) / max(m - p, 1)
     notes: list[str] = []
@@ -735,10 +793,20 @@ def fit_twin(
         values["delay"] = float(best_delay)
     final_cfg = apply_unpublished(cfg0, values)
     rms = {}
-    for s in sessions:
+    reproducible = {}
+    for s, tg in zip(sessions, targets, strict=True):
         res = simulate_session(s, final_cfg)
         err = np.asarray(res.column("torque_measured_nm"), dtype=float) - s.torque_measured_nm
         rms[s.name] = float(np.sqrt(np.mean(np.square(err))))
+        reproducible[s.name] = float(np.mean(tg.reproducible))
+        if not tg.reproducible.all():
+            notes.append(
+                f"{s.name}: the replay is not reproducible at {1 - reproducible[s.name]:.0%} of "
+                f"its samples (noise of {PERTURBATION_RAD:g} rad on the angle moves it by more "
+                f"than {SENSITIVE_NM:g} N m: a loop at its current limit amplifies any "
+                "difference); those are not residuals; rms torque error on the rest "
+                f"{float(np.sqrt(np.mean(np.square(err[tg.reproducible])))):.3g} N m"
+            )
     return TwinFit(
         values=values,
         std=std,
@@ -754,5 +822,6 @@ def fit_twin(
         elapsed_s=time.perf_counter() - t0,
         notes=tuple(notes),
         std_gauss_newton=std_gn,
+        reproducible=reproducible,
         bandwidths={n: b for n, b, g in zip(group_names, hac.bandwidths, groups, strict=True) if g},
     )
