@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from kneesea.app.cli import build_app
+from kneesea.app.provenance import SourceState
 
 
 @pytest.mark.parametrize(
@@ -60,7 +61,9 @@ def test_an_analysis_is_merged_into_the_file_with_its_command_and_commit(
     assert tracking == other
     assert gamma["experiment"] == "hinf_synthesis" and gamma["runs"] == 0
     prov = gamma["provenance"]
-    assert prov["command"] == "kneesea " + " ".join(argv)
+    assert prov["command"] == "kneesea " + " ".join(argv) and prov["argv"] == ["kneesea", *argv]
+    assert prov["source"] in {s.value for s in SourceState}
+    assert doc["provenance"]["source_clean"] is False  # the older analysis does not say
     assert prov["commit"] != "" and prov["workers"] == 1
     assert len(prov["load_average_1_5_15min"]) == 3
     assert doc["provenance"]["commands"] == [prov["command"], other["provenance"]["command"]]

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from kneesea.app.provenance import source_is_clean
 from kneesea.app.report_calibration import reach_markdown, shipped, sobol_markdown
 from kneesea.experiments.calibration import Half, ids_of, load_calibration, stall
 from kneesea.experiments.reach import PROFILE_POINTS, TOLERANCE, Why, load_reach
@@ -133,7 +134,7 @@ def test_the_sobol_run_covers_every_section_4_5_number_with_its_provenance() -> 
         e = entries[key]
         p = e["provenance"]
         assert p["command"].startswith("kneesea sensitivity --sobol ")
-        assert p["clean_tree"] is True and p["commit"] not in ("", "unknown")
+        assert source_is_clean(p) is True and p["commit"] not in ("", "unknown")
         names = entering_parameters(screening, ids)
         assert tuple(e["parameters"]) == names
         for rid in ids:

@@ -28,7 +28,8 @@ def test_shipped_sensitivity_is_of_the_current_table() -> None:
         assert (p["path"], p["low"], p["high"]) == (q.path, q.low, q.high)
     assert {o.id for o in res.outputs} == {s.id for s in section_45_specs(res.settings.variants)}
     assert res.n_points == res.settings.trajectories * (len(UNPUBLISHED) + 1) + 1
-    assert data["provenance"]["command"] == "kneesea sensitivity"
+    assert data["provenance"]["command"].split()[:2] == ["kneesea", "sensitivity"]
+    assert "--sobol" not in data["provenance"]["command"]  # the screening, not a Sobol run
 
 
 @pytest.mark.parametrize("name", [n for n in PRESETS if n != "default"])

@@ -110,32 +110,6 @@ def _twin(recordings: Path, parameters: str | None, json_out: bool, out: Path | 
         typer.echo(f"wrote {out}")
 
 
-def _source_state() -> str:
-    """Whether the installed package's source differs from its commit (``git diff HEAD``)."""
-    import subprocess
-
-    try:
-        r = subprocess.run(
-            ["git", "diff", "--quiet", "HEAD", "--", "."],
-            capture_output=True,
-            timeout=10,
-            cwd=Path(__file__).resolve().parents[1],
-            check=False,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown (no git)"
-    return {0: "the commit's, unmodified", 1: "MODIFIED (uncommitted changes)"}.get(
-        r.returncode, "unknown (not a git checkout)"
-    )
-
-
-def _command_line() -> str:
-    import shlex
-    import sys
-
-    return shlex.join(["kneesea", *sys.argv[1:]])
-
-
 def _paper(
     variant: str,
     iterations: int,
@@ -155,7 +129,7 @@ def _paper(
     reach_runs: int = 60,
 ) -> None:
     from kneesea.app.options import choose
-    from kneesea.app.sensitivity_cmd import _provenance
+    from kneesea.app.provenance import kernel_run_provenance
     from kneesea.cluster import dask_client
     from kneesea.experiments.calibration import (
         Half,
@@ -208,8 +182,7 @@ def _paper(
             "client": client,
             "full_model": full,
             "settings": {"quick": True, "tasks": [t.key for t in section_45_tasks((v,))]} | extra,
-            "provenance": _provenance(n, scheduler)
-            | {"command": _command_line(), "source": _source_state()},
+            "provenance": kernel_run_provenance(n, scheduler),
         }
         if method == "de":
             # after every generation a resumable checkpoint: a run stopped midway loses at

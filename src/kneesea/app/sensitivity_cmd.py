@@ -24,7 +24,8 @@ its own N, ``--variant as-built|as-designed|both`` (default both) and ``--experi
 (comma-separated, default all) choose what runs. Each analysis is merged into
 ``DIR/sobol.json`` as soon as it ends (an analysis of the same experiment and variant
 replaces the one in the file, the others stay), with its provenance: the command as given,
-the commit (and whether the tree was clean), workers, wall time and the load average; so a
+the commit (and whether the package's source was the commit's: :mod:`kneesea.app.provenance`),
+workers, wall time and the load average; so a
 run can be made in pieces and an interrupted one loses only the analysis under way.
 ``--resume`` skips the analyses the file already holds at the same N, seed and records.
 Delete the file to start afresh.
@@ -32,6 +33,7 @@ Delete the file to start afresh.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -42,42 +44,16 @@ from kneesea.app import options as K
 __all__ = ["register", "run_sensitivity"]
 
 
-def _git(*args: str) -> str | None:
-    import subprocess
-
-    try:
-        done = subprocess.run(
-            ["git", *args],
-            capture_output=True,
-            text=True,
-            timeout=5,
-            cwd=Path(__file__).resolve().parent,
-            check=False,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return done.stdout.strip() if done.returncode == 0 else None
-
-
-def _provenance(workers: int | None, scheduler: str | None) -> dict[str, Any]:
-    from kneesea import __version__
-
-    status = _git("status", "--porcelain", "--untracked-files=no")
-    return {
-        "kneesea": __version__,
-        "commit": _git("rev-parse", "--short", "HEAD") or "unknown",
-        "clean_tree": status == "",
-        "engine": "kernel",
-        "workers": workers,
-        "scheduler": scheduler or "local",
-        "command": "kneesea sensitivity",
-    }
-
-
 def run_sensitivity(
-    settings: Any, *, workers: int | None = None, scheduler: str | None = None
+    settings: Any,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    argv: Sequence[str] = ("sensitivity",),
 ) -> Any:
-    """Run the screening of ``settings`` on a Dask client; the :class:`SensitivityResult`."""
+    """Run the screening of ``settings`` on a Dask client; the :class:`SensitivityResult`
+    (its provenance records ``argv``, the command line after ``kneesea``)."""
+    from kneesea.app.provenance import kernel_run_provenance
     from kneesea.cluster import dask_client
     from kneesea.experiments.sensitivity import bound_model, run_morris
 
@@ -87,7 +63,7 @@ def run_sensitivity(
             bound_model(settings),
             settings,
             client=client,
-            provenance=_provenance(n, scheduler),
+            provenance=kernel_run_provenance(n, scheduler, argv),
         )
 
 
@@ -145,12 +121,12 @@ def register(app: typer.Typer) -> None:
         ] = False,
     ) -> None:
         """Morris screening of every section-4-5 number against every unpublished parameter."""
+        import sys
+
         from kneesea.experiments.sensitivity import MorrisSettings
         from kneesea.model.files import dumps_json
 
         if sobol is not None:
-            import sys
-
             _sobol(
                 sobol,
                 per_experiment=sobol_n,
@@ -168,7 +144,7 @@ def register(app: typer.Typer) -> None:
             return
 
         settings = MorrisSettings(trajectories=samples, levels=levels, seed=seed, quick=not full)
-        result = run_sensitivity(settings, workers=workers, scheduler=scheduler)
+        result = run_sensitivity(settings, workers=workers, scheduler=scheduler, argv=sys.argv[1:])
         out.mkdir(parents=True, exist_ok=True)
         path = result.save(out / "sensitivity.json")
         if json_out:
@@ -232,12 +208,6 @@ def _variants(text: str) -> tuple[Any, ...]:
     return (K.choose(LoopVariant, "--variant", text.replace("-", "_")),)
 
 
-def _command(argv: list[str]) -> str:
-    import shlex
-
-    return shlex.join(["kneesea", *argv])
-
-
 def _sobol(
     n: int,
     *,
@@ -257,6 +227,7 @@ def _sobol(
     import json
     import os
 
+    from kneesea.app.provenance import kernel_run_provenance
     from kneesea.app.report_calibration import shipped
     from kneesea.cluster import dask_client
     from kneesea.experiments.registry import ExperimentId
@@ -288,8 +259,7 @@ def _sobol(
             ):
                 skip.add(sobol_key(e))
     out.mkdir(parents=True, exist_ok=True)
-    prov = _provenance(None, scheduler) | {
-        "command": _command(argv),
+    prov = kernel_run_provenance(None, scheduler, argv) | {
         "screening_commit": screening.provenance.get("commit"),
     }
 
@@ -330,12 +300,15 @@ def _sobol(
 
 
 def _merged_provenance(doc: dict[str, Any]) -> dict[str, Any]:
-    """What made a merged Sobol document: every analysis's commit and command."""
+    """What made a merged Sobol document: every analysis's commit and command, and whether
+    every one ran on its commit's source (:func:`kneesea.app.provenance.source_is_clean`)."""
+    from kneesea.app.provenance import source_is_clean
+
     provs = [e.get("provenance", {}) for e in doc["experiments"]]
     return {
         "commits": sorted({str(p["commit"]) for p in provs if "commit" in p}),
         "commands": list(dict.fromkeys(str(p["command"]) for p in provs if "command" in p)),
-        "clean_tree": all(p.get("clean_tree", False) for p in provs),
+        "source_clean": all(source_is_clean(p) is True for p in provs),
         "engine": "kernel",
         "note": "per analysis: experiments[i].provenance",
     }
