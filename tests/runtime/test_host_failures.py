@@ -356,3 +356,26 @@ def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_pat
     df = read_log(log)  # the log the run opened is complete: one row, the refusal
     assert len(df) == 1 and df.drive_state.iloc[0] == "fault"
     assert df.events.iloc[0].startswith("start refused: cannot enable: the drive is in FAULT")
+
+
+def test_a_drive_that_does_not_answer_when_connected_is_a_drive_failure(monkeypatch):
+    """Connecting fails (the node is silent): one line naming the drive's error, exit 4 — no
+    "internal error", no traceback; nothing was enabled."""
+    from test_run_cli import design_file
+    from typer.testing import CliRunner
+
+    import kneesea.app.run_backend as run_backend
+    from kneesea.app.cli import build_app
+    from kneesea.hal import DriveUnavailableError
+
+    def silent(**kw):
+        raise DriveUnavailableError("SDO upload 0x6041:00: no answer from node 1 within 0.2 s")
+
+    monkeypatch.setattr(run_backend, "open_sim_session", silent)
+    argv = ["run", "--duration", "1", "--no-sim-process", "--design", str(design_file())]
+    result = CliRunner().invoke(build_app(), argv)
+    assert result.exit_code == 4, result.output
+    assert result.stderr.splitlines() == [
+        "error: drive failure (DriveUnavailableError: SDO upload 0x6041:00: no answer from "
+        "node 1 within 0.2 s) (exit 4)"
+    ]

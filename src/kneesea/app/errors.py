@@ -10,7 +10,9 @@ file reader or a parameter object anywhere below — ends as::
 on stderr (one line, no traceback) and exit code 2 (contract 2: refused input, nothing moved).
 A drive that refused to enable at the start (:class:`~kneesea.hal.DriveEnableError`, raised by
 the runtime after it sent the disable) is a host/drive failure: one line naming the reason,
-the drive's state and its faults, exit code 4. Any other exception is a defect of kneesea: it
+the drive's state and its faults, exit code 4; so is any other error of the drive's own
+(:data:`DRIVE_FAILURES`: it did not answer, or refused its configuration) raised before the
+loop. Any other exception is a defect of kneesea: it
 is said in one line too, with exit code 1, and ``KNEESEA_TRACEBACK=1`` shows its traceback.
 
 Examples
@@ -35,10 +37,11 @@ try:  # typer >= 0.22 vendors its own copy of click; older ones use click itself
 except ImportError:  # pragma: no cover - depends on the installed typer
     from click import exceptions as click  # type: ignore[no-redef]
 
-from kneesea.hal.drive import DriveEnableError
+from kneesea.hal.drive import DriveCommandError, DriveEnableError, DriveUnavailableError
 from kneesea.model.validation import NO_VALUE, InputError, one_line
 
 __all__ = [
+    "DRIVE_FAILURES",
     "EXIT_HOST_FAILURE",
     "EXIT_INTERNAL_ERROR",
     "EXIT_REFUSED_INPUT",
@@ -74,6 +77,11 @@ EXIT_INTERNAL_ERROR = int(ExitCode.INTERNAL_ERROR)
 """Exit code of an unexpected exception (a defect, not the user's input)."""
 EXIT_HOST_FAILURE = int(ExitCode.HOST_FAILURE)
 """Exit code of a host or drive failure (a drive that refused to enable, contract 2)."""
+DRIVE_FAILURES = (DriveUnavailableError, DriveCommandError)
+"""The drive's own errors (:mod:`kneesea.hal.drive`): the drive did not answer, or refused or
+did not complete a command. Raised outside the control loop (connecting, configuring,
+enabling: the loop turns its own into a host-failure stop) they are a drive failure, exit
+code 4 — not a defect of kneesea."""
 TRACEBACK_ENV = "KNEESEA_TRACEBACK"
 """Environment variable: set to 1 to let unexpected exceptions show their traceback."""
 
@@ -154,6 +162,9 @@ def error_line(exc: BaseException) -> tuple[str, int]:
         return usage_line(exc), EXIT_REFUSED_INPUT if exc.exit_code == 2 else exc.exit_code
     if isinstance(exc, DriveEnableError):
         return f"{one_line(exc.line())} (exit {EXIT_HOST_FAILURE})", EXIT_HOST_FAILURE
+    if isinstance(exc, DRIVE_FAILURES):  # outside the loop: connecting, configuring
+        text = one_line(f"{type(exc).__name__}: {exc}")
+        return f"drive failure ({text}) (exit {EXIT_HOST_FAILURE})", EXIT_HOST_FAILURE
     text = one_line(f"{type(exc).__name__}: {exc}")
     return (
         f"internal error ({text}); this is a defect of kneesea, please report it "
@@ -193,7 +204,7 @@ class KneeseaGroup(typer.core.TyperGroup):
         except Exception as exc:
             if not standalone_mode:
                 raise
-            expected = InputError | click.ClickException | DriveEnableError
+            expected = (InputError, click.ClickException, *DRIVE_FAILURES)
             if not isinstance(exc, expected) and os.environ.get(TRACEBACK_ENV):
                 raise
             line, code = error_line(exc)

@@ -178,8 +178,9 @@ def _run(
     2 = refused input (one line; nothing moved);
     3 = a latched safe stop of the supervisor (or a failed calibration);
     4 = a host failure: the log cannot be written, an exception in the loop, SIGTERM, SIGHUP
-    (the zero set-point, quick stop and disable are sent first), or the drive refused to
-    enable at the start (e.g. in FAULT with an EMCY; the disable is sent, nothing moved).
+    (the zero set-point, quick stop and disable are sent first), or the drive failed before
+    the run: it did not answer, refused its configuration or refused to enable (e.g. in FAULT
+    with an EMCY; the disable is sent, nothing moved).
     The last line says how the run ended: the stop, its reason and its time.
     """
     from kneesea.app.run_backend import (
