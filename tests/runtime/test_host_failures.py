@@ -273,6 +273,8 @@ def test_a_drive_in_fault_at_start_is_disabled_logged_and_named():
     assert rig.drive.sent == [] and rig.drive.state is DriveState.FAULT
     (row,) = rig.sink.rows  # the log holds the refusal, nothing else
     assert row["motor_velocity_cmd_rad_s"] == 0.0 and row["drive_state"] == "fault"
+    assert (row["verdict"], row["reasons"]) == ("safe-stop", "host-failure")
+    assert rig.runtime.supervisor_state.latched == (Reason.HOST_FAILURE,)
     events = row["events"].split("|")
     assert events[0].startswith("start refused: ") and events[1:] == [
         "stop: disable sent",
@@ -355,6 +357,7 @@ def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_pat
     assert session.node.velocity_setpoint_rpm == 0 and session.node.device_state.name == "FAULT"
     df = read_log(log)  # the log the run opened is complete: one row, the refusal
     assert len(df) == 1 and df.drive_state.iloc[0] == "fault"
+    assert (df.verdict.iloc[0], df.reasons.iloc[0]) == ("safe-stop", "host-failure")
     assert df.events.iloc[0].startswith("start refused: cannot enable: the drive is in FAULT")
 
 

@@ -332,11 +332,14 @@ class Runtime:
     def _refuse_start(self, reason: str, fb: DriveFeedback | None) -> NoReturn:
         """The drive did not enable: send the disable, log the drive's word, raise.
 
-        One stop row records the refusal, the disable and the state the drive reports after
-        it (nothing but the zero set-point is in the row); when the drive cannot be read, the
-        events of the runtime say so instead.
+        A ``host-failure`` stop is latched; one stop row records it, the refusal, the disable
+        and the state the drive reports after it (nothing but the zero set-point is in the
+        row); when the drive cannot be read, the events of the runtime say so instead.
         """
         events = [f"start refused: {reason}"]
+        # a host-failure stop, as any failure of the host or the drive: the row says so, and
+        # a later start needs an explicit restart
+        self._supervisor.latch(Reason.HOST_FAILURE, self.time_s, events[0])
         try:
             self.drive.disable()
             events.append("stop: disable sent")
