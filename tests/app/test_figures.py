@@ -1,10 +1,14 @@
-"""The report's frequency-response figure reads well (issue 13, item 7): every phase curve on
-one branch without ±360° jumps, the legend beside the axes (never over the data), and each
-computed model in the colour of the measurement it models."""
+"""The report's figures read well (issue 13, item 7): every phase curve on one branch without
+±360° jumps, legends beside the axes (never over the data: the frequency responses and the
+time series, e.g. Fig. 21), each computed model in the colour of the measurement it models,
+and symbols' subscripts as mathtext (τ_l^d drawn as $\tau_l^d$, not as the raw text)."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
+import pytest
 from matplotlib.colors import to_rgba
 from scipy import signal
 
@@ -32,7 +36,13 @@ def test_phases_on_one_branch_legend_beside_models_in_their_curves_colour() -> N
         frf, f, h = _damping_like(gain, k)
         curves.append((f"b_v = {gain:g}", frf))
         models.append((f"b_v = {gain:g} (linear)", f, h))
-    fig = frf_figure(curves, max_frequency_hz=10.0, models=models, model_of=[0, 1, 2])
+    fig = frf_figure(
+        curves,
+        max_frequency_hz=10.0,
+        models=models,
+        model_of=[0, 1, 2],
+        magnitude_label="|τ_l/θ̇_l| (dB)",
+    )
     png_bytes(fig)  # lay the figure out as the report does
     ax_m, ax_p, _ = fig.axes[:3]
     phases = [line.get_ydata() for line in ax_p.get_lines()]
@@ -54,3 +64,61 @@ def test_phases_on_one_branch_legend_beside_models_in_their_curves_colour() -> N
     for label, colour in solid.items():
         assert dotted[f"{label} (linear)"] == colour
     assert len(set(dotted.values())) == 3
+    # symbols as mathtext, in the axis label and the legend
+    assert ax_m.get_ylabel() == r"|$\tau_{l}$/$\dot{\theta}_{l}$| (dB)"
+    assert _raw_symbols(fig) == []
+    assert "$b_{v}$ = 5" in [t.get_text() for t in ax_m.get_legend().get_texts()]
+
+
+def _raw_symbols(fig: object) -> list[str]:
+    """Every label, title and legend entry of ``fig`` with a subscript or superscript
+    written as plain text (``τ_l``, ``k_v``, ``^d``) outside mathtext."""
+    texts: list[str] = []
+    for ax in fig.axes:  # type: ignore[attr-defined]
+        texts += [ax.get_xlabel(), ax.get_ylabel(), ax.get_title()]
+        legend = ax.get_legend()
+        if legend is not None:
+            texts += [t.get_text() for t in legend.get_texts()]
+    raw = re.compile(r"(?<![\w\\])[A-Za-zτθσγω]\u0307?[_^]")
+    return [t for t in texts if raw.search(re.sub(r"\$[^$]*\$", "", t))]
+
+
+def test_fig21_legends_lie_beside_the_data_and_symbols_are_mathtext(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Fig. 21 (four panels: knee angle and torques, free and pushing) with curves over the
+    whole of each axes: no legend overlaps an axes, and no label holds a raw subscript."""
+    from kneesea.app import report_figures
+    from kneesea.experiments.outcome import TaskOutcome
+    from kneesea.experiments.registry import ExperimentId, LoopVariant, Task, ids_for_task
+
+    drawn: list[object] = []
+    monkeypatch.setattr(report_figures, "png_base64", lambda fig: drawn.append(fig) or "")
+    t = np.arange(0.0, 6.6, 0.01)
+    stance = (t % 2.2) < 1.3
+    series = {
+        "time_s": t,
+        "stiffness_nm_per_rad": np.where(stance, 100.0, 25.0),
+        "angle_reference_rad": 0.6 * np.sin(2 * np.pi * t / 2.2),
+        "knee_angle_rad": 0.6 * np.sin(2 * np.pi * t / 2.2 - 0.2),
+        "torque_nm": 10.0 * np.sin(2 * np.pi * t / 1.1),
+        "human_torque_nm": 8.0 * np.cos(2 * np.pi * t / 1.1),
+    }
+    task = Task(ExperimentId.VARIABLE_IMPEDANCE, 3, LoopVariant.AS_BUILT)
+    outcome = TaskOutcome(
+        task=task,
+        values=dict.fromkeys(ids_for_task(task), 0.1),
+        series={"free": series, "pushing": series},
+    )
+    (figure,) = report_figures.fig21([outcome])
+    assert figure.key == "fig21_as_built"
+    (fig,) = drawn
+    png_bytes(fig, dpi=30)  # lay it out as the report does (the layout is in inches)
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]  # type: ignore[attr-defined]
+    assert len(legends) == 4
+    for legend in legends:
+        box = legend.get_window_extent(renderer)
+        for ax in fig.axes:  # type: ignore[attr-defined]
+            assert not box.overlaps(ax.get_window_extent(renderer))
+    assert _raw_symbols(fig) == []

@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import io
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,6 +26,7 @@ if TYPE_CHECKING:
 __all__ = [
     "TimeSeriesPanel",
     "frf_figure",
+    "math_label",
     "new_figure",
     "on_branch",
     "png_base64",
@@ -32,6 +34,38 @@ __all__ = [
     "time_series_figure",
     "unwrapped_phase_deg",
 ]
+
+
+_GREEK = {"τ": r"\tau", "θ": r"\theta", "σ": r"\sigma", "γ": r"\gamma", "ω": r"\omega"}
+_GREEK.update({"δ": r"\delta"})
+_SYMBOL = re.compile(
+    r"(?<![\w$\\])([A-Za-zτθσγωδ])(\u0307?)"  # a one-letter symbol, perhaps dotted (θ̇)
+    r"(?:_([A-Za-z0-9]{1,2})(?:\^([A-Za-z0-9]{1,2}))?|\^([A-Za-z0-9]{1,2}))"
+    r"(?![\w])"
+)
+
+
+def _math(m: re.Match[str]) -> str:
+    base = _GREEK.get(m.group(1), m.group(1))
+    if m.group(2):
+        base = rf"\dot{{{base}}}"
+    sub, sup = m.group(3), m.group(4) or m.group(5)
+    return "$" + base + (f"_{{{sub}}}" if sub else "") + (f"^{{{sup}}}" if sup else "") + "$"
+
+
+def math_label(text: str) -> str:
+    r"""``text`` with its symbols' subscripts and superscripts as mathtext (``τ_l^d`` →
+    ``$\tau_{l}^{d}$``), for axis labels, titles and legends; words with an underscore
+    (``as_built``) are left alone.
+
+    >>> print(math_label("|τ_l/τ_l^d| (dB)"))
+    |$\tau_{l}$/$\tau_{l}^{d}$| (dB)
+    >>> print(math_label("b_v = 5 N m s/rad, spring 1, as_built"))
+    $b_{v}$ = 5 N m s/rad, spring 1, as_built
+    >>> print(math_label("|τ_l/θ̇_l|"))
+    |$\tau_{l}$/$\dot{\theta}_{l}$|
+    """
+    return _SYMBOL.sub(_math, text)
 
 
 def new_figure(width_in: float = 7.0, height_in: float = 4.5) -> Figure:
@@ -102,7 +136,9 @@ def frf_figure(
         keep = f > 0
         if max_frequency_hz is not None:
             keep &= f <= max_frequency_hz
-        ax_m.semilogx(f[keep], frf.magnitude_db(Estimator.H1)[keep], color=c, label=label)
+        ax_m.semilogx(
+            f[keep], frf.magnitude_db(Estimator.H1)[keep], color=c, label=math_label(label)
+        )
         ph1 = unwrapped_phase_deg(np.exp(1j * np.radians(frf.phase_deg(Estimator.H1)[keep])))
         if branch is None and ph1.size:
             branch = float(np.mean(ph1))
@@ -125,13 +161,18 @@ def frf_figure(
         keep = f > 0
         mc = colours[model_of[j] % 10] if j < len(model_of) else "k"
         ax_m.semilogx(
-            f[keep], 20 * np.log10(np.abs(h[keep])), color=mc, ls=":", lw=1.2, label=label
+            f[keep],
+            20 * np.log10(np.abs(h[keep])),
+            color=mc,
+            ls=":",
+            lw=1.2,
+            label=math_label(label),
         )
         ph = unwrapped_phase_deg(h[keep])
         if branch is None and ph.size:
             branch = float(np.mean(ph))
         ax_p.semilogx(f[keep], on_branch(ph, branch), color=mc, ls=":", lw=1.2)
-    ax_m.set_ylabel(magnitude_label)
+    ax_m.set_ylabel(math_label(magnitude_label))
     ax_p.set_ylabel("phase (deg)")
     ax_c.set_ylabel("coherence")
     ax_c.set_ylim(0.0, 1.05)
@@ -139,7 +180,7 @@ def frf_figure(
     for ax in (ax_m, ax_p, ax_c):
         ax.grid(True, which="both", lw=0.3)
     if title:
-        ax_m.set_title(title)
+        ax_m.set_title(math_label(title))
     if curves or models:
         # beside the axes, never over the data
         ax_m.legend(
@@ -198,11 +239,13 @@ class TimeSeriesPanel:
         for lo, hi in self.shade:
             ax.axvspan(lo, hi, color="0.9", lw=0)
         for label, t, y in self.curves:
-            ax.plot(t, y, label=label, lw=1.0)
-        ax.set_ylabel(self.ylabel)
+            ax.plot(t, y, label=math_label(label), lw=1.0)
+        ax.set_ylabel(math_label(self.ylabel))
         ax.grid(True, lw=0.3)
-        if len(self.curves) > 1:
-            ax.legend(fontsize="small")
+        if len(self.curves) > 1:  # beside the axes, never over the data
+            ax.legend(
+                fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0
+            )
 
 
 def time_series_figure(
@@ -213,7 +256,7 @@ def time_series_figure(
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
     for ax, panel in zip(axes, panels, strict=True):
         panel.draw(ax)
-    axes[-1].set_xlabel(xlabel)
+    axes[-1].set_xlabel(math_label(xlabel))
     if title:
-        axes[0].set_title(title)
+        axes[0].set_title(math_label(title))
     return fig

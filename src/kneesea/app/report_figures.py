@@ -15,6 +15,7 @@ import numpy as np
 from kneesea.app.figures import (
     TimeSeriesPanel,
     frf_figure,
+    math_label,
     new_figure,
     png_base64,
     time_series_figure,
@@ -94,7 +95,7 @@ def fig7(outcomes: Outcomes) -> list[ReportFigure]:
         ax.set_title(
             f"({'abc'[n - 1]}) spring {n}: {ext or float('nan'):.1f} / {comp or float('nan'):.1f} N m/rad"
         )
-        ax.set_xlabel("deflection θ_m/N − θ_l (rad)")
+        ax.set_xlabel(math_label("deflection θ_m/N − θ_l (rad)"))
         ax.set_ylabel("torque sensor (N m)")
         ax.grid(True, lw=0.3)
         ax.legend(fontsize="small")
@@ -152,8 +153,8 @@ def fig13(outcomes: Outcomes) -> list[ReportFigure]:
         (ax_k, "KS vs γ/|W_u| (dashed)", "σ(KS), γ/|W_u| ((rad/s)/(N m))"),
     ):
         ax.set_xlabel("frequency ω (rad/s)")
-        ax.set_ylabel(ylabel)
-        ax.set_title(t)
+        ax.set_ylabel(math_label(ylabel))
+        ax.set_title(math_label(t))
         ax.grid(True, which="both", lw=0.3)
         ax.legend(fontsize="small")
     return [
