@@ -382,10 +382,36 @@ def read_sessions(directory: Path) -> tuple[Session, ...]:
 # --------------------------------------------------------------------------------------------
 
 
+_DESIGNS: dict[tuple[Any, ...], Any] = {}
+_DESIGNS_KEPT = 8
+
+
 def _loop_for(config: ExperimentConfig, session: Session) -> Any:
+    """The torque loop ``session`` ran, of ``config`` (:func:`~kneesea.experiments.designs.
+    make_design`: an H∞ synthesis, seconds). Kept for the last few keys: the key is all the
+    design reads — the loop, the clamp, the linear plant, the spring and backlash (the
+    estimate), the gear ratio and motor speed — none of which a fitted drive parameter
+    (:data:`TWIN_PARAMETERS`) changes, so a fit builds one design per delay, and a second fit
+    none."""
     from kneesea.experiments.designs import make_design
 
-    return make_design(config, session.spring, session.variant)
+    sea = config.sea_with(session.spring)
+    key = (
+        config.loop,
+        config.command_clamp,
+        sea.linear(),
+        sea.spring,
+        sea.gear.ratio,
+        sea.gear.backlash_rad,
+        sea.motor.max_speed_rad_s,
+        session.spring,
+        session.variant,
+    )
+    if key not in _DESIGNS:
+        while len(_DESIGNS) >= _DESIGNS_KEPT:
+            del _DESIGNS[next(iter(_DESIGNS))]
+        _DESIGNS[key] = make_design(config, session.spring, session.variant)
+    return _DESIGNS[key]
 
 
 def replay_config(config: ExperimentConfig) -> ExperimentConfig:
@@ -715,7 +741,6 @@ def fit_twin(
     cfg_start = apply_unpublished(cfg0, from_unit(u_start, ps))
     targets = [_target(s, cfg_start, _loop_for(cfg_start, s)) for s in sessions]
     n_eval = 0
-    designs: dict[Any, Any] = {}
 
     def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
         nonlocal n_eval
@@ -726,10 +751,7 @@ def fit_twin(
         cfg = apply_unpublished(cfg0, vals)
         parts = []
         for s, tg in zip(sessions, targets, strict=True):
-            key = (cfg.loop, s.spring, s.variant)
-            if key not in designs:
-                designs[key] = _loop_for(cfg, s)
-            parts.append(_session_residual(s, tg, simulate_session(s, cfg, designs[key])))
+            parts.append(_session_residual(s, tg, simulate_session(s, cfg, _loop_for(cfg, s))))
         return np.concatenate(parts)
 
     n_search = 2 * len(ps) + 2 if search is None else int(search)
