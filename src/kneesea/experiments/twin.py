@@ -136,6 +136,9 @@ SENSITIVE_MARGIN_S = 0.25
 """Samples this close (s) to one that is not reproducible are not either (the difference of
 two diverged replays crosses zero now and then)."""
 
+_MASK_PASSES = 5
+"""Refits from the solution with the samples reproducible there, at most."""
+
 _SKIP_S = 1.0
 """The first second of a session (the loop starting) is not a residual."""
 
@@ -762,19 +765,40 @@ def fit_twin(
         from scipy.stats import qmc
 
         candidates += list(qmc.LatinHypercube(d=len(ps), seed=seed).random(n_search))
-    fits: dict[int | None, Any] = {}
-    for delay in delays if delays is not None else (None,):
-        costs = [float(np.sum(np.square(residual(c, delay)))) for c in candidates]
-        fits[delay] = least_squares(
-            residual,
-            candidates[int(np.argmin(costs))],
-            args=(delay,),
-            bounds=(np.zeros(len(ps)), np.ones(len(ps))),
-            method="trf",
-            diff_step=diff_step,
-            max_nfev=max_iterations,
-            x_scale=1.0,
-        )
+
+    def solve(starts: Sequence[NDArray[np.float64]]) -> dict[int | None, Any]:
+        out: dict[int | None, Any] = {}
+        for delay in delays if delays is not None else (None,):
+            costs = [float(np.sum(np.square(residual(c, delay)))) for c in starts]
+            out[delay] = least_squares(
+                residual,
+                starts[int(np.argmin(costs))],
+                args=(delay,),
+                bounds=(np.zeros(len(ps)), np.ones(len(ps))),
+                method="trf",
+                diff_step=diff_step,
+                max_nfev=max_iterations,
+                x_scale=1.0,
+            )
+        return out
+
+    fits = solve(candidates)
+    for _ in range(_MASK_PASSES):
+        # where the replay is reproducible depends on the parameters (a lower current limit
+        # saturates more): the samples left out are those of the solution's replay
+        best_delay = min(fits, key=lambda d: fits[d].cost)
+        at = from_unit(np.asarray(fits[best_delay].x), ps)
+        if best_delay is not None:
+            at["delay"] = float(best_delay)
+        cfg_at = apply_unpublished(cfg0, at)
+        again = [_target(s, cfg_at, _loop_for(cfg_at, s)) for s in sessions]
+        if all(
+            np.array_equal(a.reproducible, b.reproducible)
+            for a, b in zip(again, targets, strict=True)
+        ):
+            break
+        targets = again
+        fits = solve([np.asarray(fits[best_delay].x)])
     best_delay = min(fits, key=lambda d: fits[d].cost)
     sol = fits[best_delay]
     u = np.asarray(sol.x)
