@@ -189,32 +189,32 @@ def test_a_hostile_scenario_file_is_refused_in_one_line(pi, tmp_path, mutate, wh
 
 
 @pytest.mark.slow
-def test_robustness_runs_on_a_scheduler_in_a_separate_process(pi, remote_client):
-    res = run_robustness(remote_client, [pi], samples=3, chunk=1)
-    (c,) = res.controllers
-    assert c.samples == 3 and 0.0 <= c.p_stable <= 1.0
-    with dask_client(workers=1, processes=False) as local:
-        here = run_robustness(local, [pi], samples=3, chunk=3)
-    assert here.controllers[0].p_stable == c.p_stable  # same samples, same kernel, same answer
-    assert here.controllers[0].bandwidth_hz == c.bandwidth_hz
-
-
-@pytest.mark.slow
-def test_cli_json_has_probabilities_and_distributions(tmp_path):
-    r = CliRunner().invoke(
-        build_app(),
-        ["robustness", "--controller", "pi", "--samples", "3", "--workers", "1", "--json"],
-    )
+def test_the_cli_on_a_scheduler_in_a_separate_process_prints_the_distributions(
+    pi, remote_scheduler, remote_client
+):
+    """``kneesea robustness --scheduler ADDRESS --json`` against a scheduler and worker started
+    as separate processes: the JSON has the probabilities, distributions, margins and μ, and
+    the same samples on the same kernel in this process (threads) give the same numbers."""
+    argv = ["robustness", "--controller", "pi", "--samples", "3", "--json"]
+    r = CliRunner().invoke(build_app(), [*argv, "--scheduler", remote_scheduler])
     assert r.exit_code == 0, r.output
     data = json.loads(r.output)
     (c,) = data["controllers"]
-    assert c["kind"] == "pi" and 0.0 <= c["p_stable"] <= 1.0
+    assert c["kind"] == "pi" and c["samples"] == 3 and 0.0 <= c["p_stable"] <= 1.0
     assert {"p05", "p50", "p95"} <= set(c["bandwidth_hz"]) and "z_width_nm_per_rad" in c
     assert "multiplicative_radius" in c["margins"]
     mu = c["mu"]  # structured singular value against k_s, J_eq, k_p, k_i and the delay
     assert 0.0 < mu["peak_lower"] <= mu["peak_upper"] and mu["model_error"] < 0.05
     assert mu["radii"]["stiffness"] == pytest.approx(0.2) and mu["radii"]["delay_samples"] == 1
     assert c["linear_vs_monte_carlo"] in {"agree", "optimistic", "pessimistic"}
+    with dask_client(workers=1, processes=False) as local:
+        here = run_robustness(
+            local, [pi], config=CONFIG, samples=3, seed=0, chunk=3, linear=False, structured=False
+        )
+    (h,) = here.controllers
+    assert h.p_stable == c["p_stable"]  # same samples, same kernel, same answer
+    for q in ("p05", "p50", "p95"):
+        assert getattr(h.bandwidth_hz, q) == pytest.approx(c["bandwidth_hz"][q], rel=1e-12)
 
 
 @pytest.mark.parametrize(

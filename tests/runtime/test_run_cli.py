@@ -128,11 +128,12 @@ def test_log_summary_of_a_missing_path():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path, sig):
     """A real-time ``kneesea run`` in a child process. SIGINT: a clean stop (exit 0; 3 if the
-    loaded machine made the run latch a stop first). SIGTERM, SIGHUP: a host failure (exit
-    4). Either way the drive is stopped and disabled, and the log's last rows say so."""
+    loaded machine made the run latch a stop first). SIGTERM: a host failure (exit 4). Either
+    way the drive is stopped and disabled, and the log's last rows say so. (SIGHUP takes
+    SIGTERM's path; it is shown on the simulated clock below, without a child process.)"""
     log = tmp_path / "log"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
     cmd = [sys.executable, "-m", "kneesea", "run", "--backend", "sim", "--duration", "60"]
@@ -169,6 +170,40 @@ def test_a_signal_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path, s
     )
     assert df.motor_velocity_cmd_rad_s.iloc[-1] == 0.0
     assert "failed" not in "|".join(df.events)
+
+
+def test_sighup_during_a_run_is_a_host_failure_that_stops_the_drive(tmp_path, monkeypatch):
+    """``kneesea run`` on the simulated clock, SIGHUP delivered to the process once the
+    calibration is done: the handler ``run`` installs turns it into a host failure — exit 4,
+    the last line names the signal — and the drive is stopped and disabled first."""
+    import kneesea.app.run_backend as run_backend
+
+    real = run_backend.execute_run
+
+    def hangup_after_calibration(opts, *, echo, **kw):
+        sent: list[str] = []
+
+        def echo_then_hang_up(line: str) -> None:
+            echo(line)
+            if "calibrated" in line and not sent:
+                sent.append(line)
+                os.kill(os.getpid(), signal.SIGHUP)
+
+        return real(opts, lock_step=True, echo=echo_then_hang_up, **kw)
+
+    monkeypatch.setattr(run_backend, "execute_run", hangup_after_calibration)
+    log = tmp_path / "log"
+    argv = ["run", "--duration", "30", "--design", str(design_file()), "--log", str(log)]
+    result = CliRunner().invoke(build_app(), argv)
+    assert result.exit_code == 4, result.output
+    assert "SIGHUP: stopping the drive at the next cycle" in result.output
+    last = result.output.strip().splitlines()[-1]
+    assert last.startswith("error: host failure at t = ") and "SIGHUP received" in last
+    df = read_log(log)
+    assert df.t_s.iloc[-1] < 10.0 and df.reasons.iloc[-1] == "host-failure"
+    assert "stop: disable sent" in "|".join(df.events)
+    assert "stop: drive reports disabled" in df.events.iloc[-1]
+    assert df.drive_state.iloc[-1] == "disabled" and df.motor_velocity_cmd_rad_s.iloc[-1] == 0.0
 
 
 @pytest.mark.slow

@@ -99,7 +99,11 @@ def test_a_run_with_the_console_ends_in_the_safe_stop_its_estop_asked_for(tmp_pa
     took = df[df["cycle"] == ack["cycle"]].iloc[0]
     assert took["verdict"] == "safe-stop" and took["reasons"] == "estop"
     live = {m.body["cycle"]: m.body for m in fox.topic(CYCLE_TOPIC)}
-    assert len(live) > 10 and live.keys() <= set(df["cycle"])
+    # The feed drops cycles when its client falls behind (by design: the loop never waits for
+    # it), so how many arrive depends on the machine's load; what arrives is the log's rows.
+    assert live.keys() <= set(df["cycle"]) and max(live) > ack["cycle"]
+    logged = df.drop_duplicates("cycle").set_index("cycle")
+    assert all(body["t_s"] == pytest.approx(logged.t_s[c]) for c, body in live.items())
     if ack["cycle"] in live:  # unless the feed was full just then (dropped and counted)
         assert live[ack["cycle"]]["verdict"] == "safe-stop"
         assert "safe stop: estop" in [m.body["message"] for m in fox.topic(LOG_TOPIC)]
