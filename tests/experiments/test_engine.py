@@ -137,12 +137,12 @@ def test_the_velocity_limit_is_physical_for_the_as_built_reading():
 
 
 def test_as_built_impedance_runs_on_the_runtime_are_not_stopped_by_the_following_rule():
-    from kneesea.experiments.designs import make_designs
+    from kneesea.experiments.designs import make_design
     from kneesea.experiments.impedance_control import run_stiffness_control
 
     cfg = dataclasses.replace(ExperimentConfig.quick(), engine=Engine.RUNTIME)
     cfg = dataclasses.replace(cfg, operator=dataclasses.replace(cfg.operator, duration_s=30.0))
-    design = make_designs(cfg)[0][(3, LoopVariant.AS_BUILT)]
+    design = make_design(cfg, 3, LoopVariant.AS_BUILT)
     out = run_stiffness_control(cfg, 3, LoopVariant.AS_BUILT, design)
     assert all(r.supervision is None or r.supervision.stopped_at_s is None for r in out.runs)
 

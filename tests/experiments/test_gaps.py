@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Callable
+from typing import Any
 
 import pytest
 
 from kneesea.experiments.config import ExperimentConfig, apply_overrides
-from kneesea.experiments.designs import make_designs
 from kneesea.experiments.gaps import (
     MAX_REGIME_EXPONENT,
     TorqueTrend,
@@ -38,8 +39,10 @@ def quick() -> ExperimentConfig:
 
 
 @pytest.fixture(scope="module")
-def designs(quick: ExperimentConfig) -> Designs:
-    return make_designs(quick)[0]
+def designs(
+    quick: ExperimentConfig, designs_on_demand: Callable[[ExperimentConfig], Any]
+) -> Designs:
+    return designs_on_demand(quick)  # make_designs' loops, each made when first used
 
 
 def _paper_records(intrinsic_damping: float) -> list[ResultRecord]:

@@ -9,12 +9,13 @@ springs and backlash that the simulator was built with, the linear sampled loop 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
 
 from kneesea.experiments.config import ExperimentConfig, apply_overrides
-from kneesea.experiments.designs import make_designs
 from kneesea.experiments.impedance_control import run_stiffness_control
 from kneesea.experiments.loops import (
     LoopDesign,
@@ -39,8 +40,10 @@ def quick() -> ExperimentConfig:
 
 
 @pytest.fixture(scope="module")
-def designs(quick: ExperimentConfig) -> dict[tuple[int, LoopVariant], LoopDesign]:
-    return make_designs(quick)[0]
+def designs(
+    quick: ExperimentConfig, designs_on_demand: Callable[[ExperimentConfig], Any]
+) -> dict[tuple[int, LoopVariant], LoopDesign]:
+    return designs_on_demand(quick)  # make_designs' loops, each made when first used
 
 
 def test_spring_regression_recovers_table_2_and_the_backlash(quick: ExperimentConfig) -> None:

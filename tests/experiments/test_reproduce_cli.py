@@ -99,6 +99,7 @@ def test_reproduce_quick_writes_every_id_the_report_and_the_data(tmp_path: Path)
     ):
         assert f'id="{fig}"' in html, fig
     assert "torque_bandwidth.spring3" in html and "paper" in html
+    assert "The spring&#x27;s unpublished geometry" in html or "The spring's unpublished" in html
     files = sorted((out / "data").glob("*.parquet"))
     assert len(files) >= 40
     table = pq.read_table(files[0])
@@ -160,6 +161,8 @@ def test_a_runtime_reproduction_is_read_like_a_session(tmp_path: Path) -> None:
     assert all(by_id[i]["explanation"] == "Not run." for i in set(by_id) - ran)
     config = json.loads((out / "config.json").read_text())
     assert config["parameters"]["engine"] == "runtime"
+    # the spring-geometry section (four FEM solves) belongs to the spring experiments, not run
+    assert "unpublished geometry" not in (out / "index.html").read_text(encoding="utf-8")
     for rid in sorted(ran):
         d = by_id[rid]
         assert d["kneesea"] is not None or d["explanation"].strip()

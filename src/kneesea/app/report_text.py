@@ -250,7 +250,11 @@ def report_sections(
     config: ExperimentConfig,
     designs: Mapping[tuple[int, LoopVariant], LoopDesign],
 ) -> list[ReportSection]:
-    """The text sections between the table and the figures."""
+    """The text sections between the table and the figures (the spring-geometry section, four
+    FEM solves, only when the spring characterisation ran: not for a ``--only`` run of other
+    experiments)."""
+    from kneesea.experiments.registry import ExperimentId
+
     out = [_method(config), _synthesis(outcomes, designs), _findings(outcomes)]
     d = _design_table(outcomes)
     if d is not None:
@@ -258,5 +262,6 @@ def report_sections(
     out += [_unpublished(config), _known_issues()]
     from kneesea.app.report_gaps import gaps_sections  # issue 13 item 4
 
-    out += gaps_sections(records, outcomes, config, designs)
+    spring = any(o.task.experiment is ExperimentId.SPRING_CHARACTERISATION for o in outcomes)
+    out += gaps_sections(records, outcomes, config, designs, spring=spring)
     return out
