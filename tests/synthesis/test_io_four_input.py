@@ -8,6 +8,7 @@ import copy
 import dataclasses
 import functools
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -109,7 +110,7 @@ def test_round_trip_of_each_kind_is_bit_identical(tmp_path: Path, kind: Controll
 
 
 def test_error_form_files_of_today_stay_version_1_and_load_as_before(
-    tmp_path: Path, pi_designs: dict[int, ControllerDesign]
+    tmp_path: Path, pi_designs: Mapping[int, ControllerDesign]
 ) -> None:
     d = pi_designs[3]
     path = save_design(d, tmp_path / "pi.json")
