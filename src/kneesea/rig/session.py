@@ -3,10 +3,10 @@
 * :func:`open_sim_session` — an :class:`~kneesea.sim.plant.OrthosisPlant` with a
   :class:`~kneesea.sim.loads.HumanLeg` walking (:class:`~kneesea.sim.walk.Walk`), driven
   by the simulated EPOS (:class:`~kneesea.sim.epos_node.SimulatedEpos`) on python-can's
-  virtual bus, and the unchanged :class:`~kneesea.hardware.EposDrive` talking to it. Real time,
-  or lock-step (each SYNC advances the plant one loop period) for deterministic tests. The
-  real-time command line puts the node in its own process instead
-  (:mod:`kneesea.rig.process`).
+  virtual bus (with cheaper copies: :mod:`kneesea.sim.virtual_can`), and the unchanged
+  :class:`~kneesea.hardware.EposDrive` talking to it. Real time, or lock-step (each SYNC
+  advances the plant one loop period) for deterministic tests. The real-time command line
+  puts the node in its own process instead (:mod:`kneesea.rig.process`).
 * :func:`build_sim_orthosis` — the plant, the walking person and the node's settings, the
   one recipe of both (this process's session and the node's own process).
 * :func:`drive_config` — the driver's settings for the runtime (also those of a real EPOS).
@@ -170,6 +170,7 @@ def open_sim_session(
     """
     from kneesea.hardware import CanBusConfig, EposDrive, HeartbeatMode
     from kneesea.sim.epos_node import SimulatedEpos
+    from kneesea.sim.virtual_can import INTERFACE as VIRTUAL_CAN
 
     orthosis = build_sim_orthosis(
         sea=sea,
@@ -191,7 +192,8 @@ def open_sim_session(
             output_position_wait_s=lock_step_wait_s,
             sdo_timeout_s=max(lock_step_wait_s, 0.2),
         )
-    drive = EposDrive(CanBusConfig(interface="virtual", channel=channel), drive_cfg, clock=clock_s)
+    bus = CanBusConfig(interface=VIRTUAL_CAN, channel=channel)  # python-can's, cheaper copies
+    drive = EposDrive(bus, drive_cfg, clock=clock_s)
     node.start()
     try:
         drive.connect()

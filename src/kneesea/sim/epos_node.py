@@ -108,6 +108,7 @@ from kneesea.sim.epos_pdo import (
     read_tpdo_configs,
     split_payload,
 )
+from kneesea.sim.virtual_can import INTERFACE as VIRTUAL_CAN
 from kneesea.units import rad_s_to_rpm, rpm_to_rad_s
 
 __all__ = [
@@ -161,7 +162,9 @@ class SimulatedEpos:
     config
         Node parameters.
     interface, channel, bitrate
-        The python-can bus to join (virtual by default; ``"socketcan", "vcan0"`` for vcan).
+        The python-can bus to join: by default ``kneesea_virtual``, python-can's in-process
+        virtual bus with cheaper copies (:mod:`kneesea.sim.virtual_can`; it shares the channels
+        of plain ``virtual`` buses); ``"socketcan", "vcan0"`` for vcan.
     clock
         Monotonic clock (s) of the real-time mode.
     seed
@@ -178,7 +181,7 @@ class SimulatedEpos:
         plant: EposPlant,
         config: SimulatedEposConfig | None = None,
         *,
-        interface: str = "virtual",
+        interface: str = VIRTUAL_CAN,
         channel: str = "kneesea",
         bitrate: int = 1_000_000,
         clock: Callable[[], float] = time.monotonic,
