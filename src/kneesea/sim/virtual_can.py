@@ -35,6 +35,7 @@ import queue
 import time
 from typing import Any
 
+import can.interfaces
 from can import CanOperationError, Message
 from can.bus import BusABC, CanProtocol
 from can.interfaces.virtual import VirtualBus, channels, channels_lock
@@ -114,3 +115,9 @@ class FastVirtualBus(VirtualBus):
                 all_sent = False
         if not all_sent:
             raise CanOperationError("Could not send message to one or more recipients")
+
+
+# The entry point registers the interface when kneesea is installed; an environment installed
+# before it existed (an editable install keeps the metadata of its install) lacks it, so the
+# modules that open this bus by name (they import INTERFACE from here) register it as well.
+can.interfaces.BACKENDS.setdefault(INTERFACE, (__name__, FastVirtualBus.__name__))
