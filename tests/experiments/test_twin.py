@@ -61,6 +61,34 @@ def test_the_fit_recovers_hidden_values_within_its_uncertainty(recordings: Path)
     assert 0.5 <= sd / fit.std_gauss_newton["peak_current"] <= 2.0
 
 
+@pytest.mark.parametrize("other", [7.0, 7.5])
+def test_sessions_that_disagree_widen_the_interval_to_their_spread(
+    recordings: Path, tmp_path: Path, other: float
+) -> None:
+    """The fixture's chirp (peak current 7 A) beside a second one made with ``other``: sessions
+    that agree leave the interval as it is (random-effects τ = 0); a device whose parameter
+    differs between the sessions — a model difference that looks like a change of the
+    parameter, which no one session's residual shows — gives an interval that covers both
+    values, not the sandwich's, which does not."""
+    import shutil
+
+    shutil.copytree(recordings / "chirp", tmp_path / "a")
+    (like,) = read_sessions(recordings)
+    hidden = apply_unpublished(ExperimentConfig(), {**HIDDEN, "peak_current": other})
+    write_recording(tmp_path / "b", simulate_session(like, hidden), like, noise_nm=NOISE_NM, seed=8)
+    fit = fit_twin(read_sessions(tmp_path), parameters=("peak_current",), delays=(2,))
+    value, sd = fit.values["peak_current"], fit.std["peak_current"]
+    pooled = fit.between_sessions["peak_current"]
+    if other == HIDDEN["peak_current"]:
+        assert pooled["tau"] == 0.0 and not fit.notes
+        assert abs(value - other) <= 3 * sd < 0.05
+    else:
+        assert pooled["tau"] > 0.1 and sd == pooled["std"]
+        assert all(abs(value - v) <= 2 * sd for v in (7.0, other))
+        assert sd < other - 7.0  # as wide as the spread, not wider
+        assert fit.std_gauss_newton["peak_current"] < 0.05  # which would not cover
+
+
 def test_calibrate_command_writes_a_config_reproduce_reads(
     recordings: Path, tmp_path: Path
 ) -> None:

@@ -120,7 +120,9 @@ MIN_COHERENCE = 0.9
 UNCERTAINTY_ESTIMATOR = (
     "Newey-West sandwich (J'J)^-1 Omega (J'J)^-1 of the least-squares estimate, Bartlett "
     "weights, Andrews (1991) AR(1) bandwidth per residual group (each session's time series "
-    "and frequency response); linearised at the solution"
+    "and frequency response); linearised at the solution; with two sessions or more, widened "
+    "to the DerSimonian-Laird random-effects interval of the sessions fitted one by one where "
+    "they disagree beyond their own intervals"
 )
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
 
@@ -634,6 +636,10 @@ class TwinFit:
     bandwidths
         Residual group (``session:time`` or ``session:frf``) → the sandwich's Bartlett
         bandwidth (lags) there.
+    between_sessions
+        Parameter → the DerSimonian–Laird pooling of the sessions fitted one by one
+        (``tau``: their spread beyond their own intervals; ``std``: the pooled interval,
+        which :attr:`std` takes when it is wider; ``q``, ``n``); with two sessions or more.
     reproducible
         Session → the fraction of its samples where its replay is reproducible
         (:func:`reproducible_samples`, at the start values); only those are time-series
@@ -656,6 +662,7 @@ class TwinFit:
     std_gauss_newton: dict[str, float] = field(default_factory=dict)
     bandwidths: dict[str, int] = field(default_factory=dict)
     reproducible: dict[str, float] = field(default_factory=dict)
+    between_sessions: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -666,6 +673,7 @@ class TwinFit:
                 "estimator": UNCERTAINTY_ESTIMATOR,
                 "std_gauss_newton": self.std_gauss_newton,
                 "bandwidths": self.bandwidths,
+                "between_sessions": self.between_sessions,
             },
             "units": {n: unpublished(n).unit for n in self.values},
             "paths": {n: unpublished(n).path for n in self.values},
@@ -689,6 +697,50 @@ def _unit_jacobian_scale(p: UnpublishedParameter, u: float) -> float:
     if p.log_scale:
         return p.from_unit(u) * math.log(p.high / p.low)
     return p.high - p.low
+
+
+def _between_sessions(
+    sessions: Sequence[Session],
+    *,
+    base: ExperimentConfig | None,
+    parameters: Sequence[str],
+    delay: int | None,
+    start: Mapping[str, float],
+    max_iterations: int,
+    diff_step: float,
+) -> dict[str, Any]:
+    """Each session fitted alone from the joint solution (at its delay), pooled per parameter
+    by :func:`kneesea.identification.random_effects`: a difference between model and device
+    that looks like a change of a parameter leaves no trace in one session's residual, but
+    moves the parameter differently in sessions of another kind (excitation, operating
+    point). Sessions that do not determine a parameter are left out of its pooling."""
+    from kneesea.identification import random_effects
+
+    if len(sessions) < 2 or not parameters:
+        return {}
+    alone = [
+        fit_twin(
+            [s],
+            base=base,
+            parameters=parameters,
+            delays=None if delay is None else (delay,),
+            start=start,
+            max_iterations=max_iterations,
+            diff_step=diff_step,
+            search=0,
+        )
+        for s in sessions
+    ]
+    out: dict[str, Any] = {}
+    for name in parameters:
+        got = [
+            (f.values[name], f.std[name] ** 2)
+            for f in alone
+            if math.isfinite(f.std[name]) and f.std[name] > 0 and name not in f.at_bound
+        ]
+        if len(got) >= 2:
+            out[name] = random_effects([g[0] for g in got], [g[1] for g in got])
+    return out
 
 
 def fit_twin(
@@ -853,6 +905,23 @@ def fit_twin(
                 "difference); those are not residuals; rms torque error on the rest "
                 f"{float(np.sqrt(np.mean(np.square(err[tg.reproducible])))):.3g} N m"
             )
+    between = _between_sessions(
+        sessions,
+        base=base,
+        parameters=parameters,
+        delay=best_delay,
+        start={n: values[n] for n in parameters},
+        max_iterations=max_iterations,
+        diff_step=diff_step,
+    )
+    for name, pooled in between.items():
+        if pooled.tau > 0 and pooled.std > std[name]:
+            notes.append(
+                f"{name}: the sessions alone disagree beyond their intervals (between-sessions "
+                f"sd {pooled.tau:.3g}): the interval is the random-effects one, "
+                f"{pooled.std:.3g} (sandwich {std[name]:.3g})"
+            )
+            std[name] = pooled.std
     return TwinFit(
         values=values,
         std=std,
@@ -869,5 +938,8 @@ def fit_twin(
         notes=tuple(notes),
         std_gauss_newton=std_gn,
         reproducible=reproducible,
+        between_sessions={
+            n: {"tau": b.tau, "std": b.std, "q": b.q, "n": float(b.n)} for n, b in between.items()
+        },
         bandwidths={n: b for n, b, g in zip(group_names, hac.bandwidths, groups, strict=True) if g},
     )

@@ -41,9 +41,11 @@ from kneesea.identification.regression import (
     DampingFit,
     HACCovariance,
     LineFit,
+    RandomEffects,
     fit_intrinsic_damping,
     fit_line,
     hac_covariance,
+    random_effects,
 )
 from kneesea.model.signals import (  # the excitation specs live below sim and here
     ChirpShape,
@@ -78,6 +80,7 @@ __all__ = [
     "LineFit",
     "MultisineSpec",
     "NonUniformSamplingError",
+    "RandomEffects",
     "RandomSpec",
     "RecordTooShortError",
     "RecordingError",
@@ -94,6 +97,7 @@ __all__ = [
     "identify",
     "low_frequency_gain",
     "per_input_derivative",
+    "random_effects",
     "sampling",
     "sampling_rate",
     "schroeder_phases",

@@ -13,6 +13,9 @@
   residuals are not independent white noise (a model that is not the process that made the
   data leaves a residual correlated in time): the Newey–West sandwich with Andrews' automatic
   bandwidth, per group of residuals (the digital twin's, :mod:`kneesea.experiments.twin`).
+* :func:`random_effects` — estimates of one quantity from several records pooled with their
+  heterogeneity (DerSimonian–Laird): the spread between records that their own intervals do
+  not explain widens the pooled interval.
 
 Examples
 --------
@@ -39,9 +42,11 @@ __all__ = [
     "DampingFit",
     "HACCovariance",
     "LineFit",
+    "RandomEffects",
     "fit_intrinsic_damping",
     "fit_line",
     "hac_covariance",
+    "random_effects",
 ]
 
 
@@ -286,4 +291,69 @@ def hac_covariance(
         gauss_newton=s2 * bread,
         bandwidths=tuple(lags_of),
         ar1=tuple(rho_of),
+    )
+
+
+@dataclass(frozen=True)
+class RandomEffects:
+    """Estimates pooled by :func:`random_effects`.
+
+    Attributes
+    ----------
+    mean, std
+        The pooled estimate and its standard deviation (the estimates' unit).
+    tau
+        The between-records standard deviation beyond the estimates' own (0: they agree).
+    q
+        Cochran's Q, Σ wᵢ (θᵢ − θ̄)² with wᵢ = 1/vᵢ (≈ n − 1 when they agree).
+    n
+        The estimates pooled.
+    """
+
+    mean: float
+    std: float
+    tau: float
+    q: float
+    n: int
+
+
+def random_effects(estimates: ArrayLike, variances: ArrayLike) -> RandomEffects:
+    """Pool estimates θᵢ of one quantity with variances vᵢ, allowing a spread between them.
+
+    DerSimonian & Laird (1986, Controlled Clinical Trials 7:177): τ² = max(0, (Q − (n − 1))
+    / (Σw − Σw²/Σw)), the pooled estimate Σ wᵢ* θᵢ / Σ wᵢ* with wᵢ* = 1/(vᵢ + τ²), its
+    variance 1/Σ wᵢ*. Estimates that agree within their intervals give τ = 0 and the
+    inverse-variance mean; ones that disagree widen the pooled interval to their spread.
+
+    Examples
+    --------
+    >>> round(random_effects([1.0, 1.0], [0.01, 0.01]).std, 4)   # agree: √(0.01/2)
+    0.0707
+    >>> r = random_effects([1.0, 2.0], [0.01, 0.01])             # they do not
+    >>> round(r.mean, 3), round(r.tau, 3), round(r.std, 3)
+    (1.5, 0.7, 0.5)
+    """
+    th = np.asarray(estimates, dtype=float).ravel()
+    v = np.asarray(variances, dtype=float).ravel()
+    if th.size != v.size or th.size == 0 or not np.all(np.isfinite(th)):
+        raise ParameterError(
+            "random_effects",
+            "estimates",
+            th.size,
+            f"must be finite, as many as variances ({v.size})",
+        )
+    if not np.all(np.isfinite(v) & (v > 0)):
+        raise ParameterError("random_effects", "variances", v.tolist(), "must be finite and > 0")
+    w = 1.0 / v
+    fixed = float(w @ th / w.sum())
+    q = float(w @ np.square(th - fixed))
+    denom = float(w.sum() - (w @ w) / w.sum())
+    tau2 = max(0.0, (q - (th.size - 1)) / denom) if denom > 0 else 0.0
+    ws = 1.0 / (v + tau2)
+    return RandomEffects(
+        mean=float(ws @ th / ws.sum()),
+        std=float(math.sqrt(1.0 / ws.sum())),
+        tau=math.sqrt(tau2),
+        q=q,
+        n=int(th.size),
     )
