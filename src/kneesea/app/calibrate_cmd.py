@@ -104,7 +104,10 @@ def _twin(recordings: Path, parameters: str | None, json_out: bool, out: Path | 
         sd = fit.std.get(n)
         pm = "" if sd is None else ("  (not determined)" if sd != sd else f" ± {sd:.3g}")
         typer.echo(f"  {n:24s} {v:.4g}{pm} {p.unit}   [{p.path}]")
-    typer.echo("  (± one standard deviation: Newey–West sandwich, linearised)")
+    typer.echo(
+        "  (± one standard deviation: Newey–West sandwich, linearised; the sessions' "
+        "random-effects interval where they disagree, see the notes)"
+    )
     for note in fit.notes:
         typer.echo(f"  note: {note}")
     for s, e in fit.sessions.items():
