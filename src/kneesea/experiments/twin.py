@@ -20,7 +20,9 @@ profiled). The operator's and wearer's impedances do not enter a replay.
 The fit (:func:`fit_twin`) is a bounded least-squares problem in the unit cube of the
 parameters on two kinds of residual per session: the time series of the measured torque
 ``torque_measured_nm`` (every :data:`DECIMATE`-th sample after the first second, divided by
-the recording's torque rms), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
+the recording's torque rms, where the replay is reproducible: :func:`reproducible_samples` —
+a loop held at its current limit amplifies a 10⁻⁴ N m difference to a newton-metre, and no
+replay matches it there sample by sample), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
 the bins where the recording's coherence is at least :data:`MIN_COHERENCE`.
 
 The replay's encoders are **not quantised** (:func:`replay_config`). With them, the loop feeds
@@ -81,6 +83,9 @@ from kneesea.model.validation import NO_VALUE, InputError
 __all__ = [
     "DECIMATE",
     "MIN_COHERENCE",
+    "PERTURBATION_RAD",
+    "SENSITIVE_MARGIN_S",
+    "SENSITIVE_NM",
     "TWIN_PARAMETERS",
     "UNCERTAINTY_ESTIMATOR",
     "RecordingSetError",
@@ -91,6 +96,7 @@ __all__ = [
     "read_session",
     "read_sessions",
     "replay_config",
+    "reproducible_samples",
     "simulate_session",
     "write_recording",
 ]
@@ -114,9 +120,26 @@ MIN_COHERENCE = 0.9
 UNCERTAINTY_ESTIMATOR = (
     "Newey-West sandwich (J'J)^-1 Omega (J'J)^-1 of the least-squares estimate, Bartlett "
     "weights, Andrews (1991) AR(1) bandwidth per residual group (each session's time series "
-    "and frequency response); linearised at the solution"
+    "and frequency response); linearised at the solution; with two sessions or more, widened "
+    "to the DerSimonian-Laird random-effects interval of the sessions fitted one by one where "
+    "they disagree beyond their own intervals"
 )
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
+
+PERTURBATION_RAD = 1e-6
+"""rms of the white output-angle noise of :func:`reproducible_samples` (rad; an output count
+is 3·10⁻³ rad)."""
+
+SENSITIVE_NM = 1e-2
+"""A replay that moves by more than this (N m) under :data:`PERTURBATION_RAD` is not
+reproducible there (100 × the perturbation's direct effect)."""
+
+SENSITIVE_MARGIN_S = 0.25
+"""Samples this close (s) to one that is not reproducible are not either (the difference of
+two diverged replays crosses zero now and then)."""
+
+_MASK_PASSES = 5
+"""Refits from the solution with the samples reproducible there, at most."""
 
 _SKIP_S = 1.0
 """The first second of a session (the loop starting) is not a residual."""
@@ -364,10 +387,36 @@ def read_sessions(directory: Path) -> tuple[Session, ...]:
 # --------------------------------------------------------------------------------------------
 
 
+_DESIGNS: dict[tuple[Any, ...], Any] = {}
+_DESIGNS_KEPT = 8
+
+
 def _loop_for(config: ExperimentConfig, session: Session) -> Any:
+    """The torque loop ``session`` ran, of ``config`` (:func:`~kneesea.experiments.designs.
+    make_design`: an H∞ synthesis, seconds). Kept for the last few keys: the key is all the
+    design reads — the loop, the clamp, the linear plant, the spring and backlash (the
+    estimate), the gear ratio and motor speed — none of which a fitted drive parameter
+    (:data:`TWIN_PARAMETERS`) changes, so a fit builds one design per delay, and a second fit
+    none."""
     from kneesea.experiments.designs import make_design
 
-    return make_design(config, session.spring, session.variant)
+    sea = config.sea_with(session.spring)
+    key = (
+        config.loop,
+        config.command_clamp,
+        sea.linear(),
+        sea.spring,
+        sea.gear.ratio,
+        sea.gear.backlash_rad,
+        sea.motor.max_speed_rad_s,
+        session.spring,
+        session.variant,
+    )
+    if key not in _DESIGNS:
+        while len(_DESIGNS) >= _DESIGNS_KEPT:
+            del _DESIGNS[next(iter(_DESIGNS))]
+        _DESIGNS[key] = make_design(config, session.spring, session.variant)
+    return _DESIGNS[key]
 
 
 def replay_config(config: ExperimentConfig) -> ExperimentConfig:
@@ -479,10 +528,11 @@ class _Target:
     """What one session's residuals compare with (computed once from the recording)."""
 
     scale: float
-    skip: int
+    samples: NDArray[np.intp]
     bins: NDArray[np.intp]
     log_mag: NDArray[np.float64]
     settings: Any
+    reproducible: NDArray[np.bool_]
 
 
 def _frf(session: Session, tau: NDArray[np.float64]) -> Any:
@@ -495,21 +545,53 @@ def _frf(session: Session, tau: NDArray[np.float64]) -> Any:
     return estimate_frf(x, tau, session.rate_hz, settings), settings
 
 
-def _target(session: Session) -> _Target:
+def reproducible_samples(
+    session: Session, config: ExperimentConfig, design: Any | None = None
+) -> NDArray[np.bool_]:
+    """Where the replay of ``session`` is reproducible.
+
+    The replay is run again with white noise of :data:`PERTURBATION_RAD` rms (seeded) added to
+    the recorded angle — a direct effect on the torque of k_s × 10⁻⁶ rad ≈ 10⁻⁴ N m a sample,
+    the size of the difference between two simulators of the same device (the EPOS node's
+    whole-rpm set-point, the encoders' counts). Where the two replays differ by more than
+    :data:`SENSITIVE_NM`, and within :data:`SENSITIVE_MARGIN_S` of such a sample, the loop
+    amplifies the difference a hundredfold and more: a loop held at its current limit does
+    (docs/calibration.md, "Why a saturated chirp replays poorly"), and there no replay matches
+    a recording sample by sample, whatever its parameters. Those samples are not time-series
+    residuals.
+    """
+    a = simulate_session(session, config, design)
+    rng = np.random.default_rng(0)
+    shift = PERTURBATION_RAD * rng.standard_normal(len(session.angle_rad))
+    b = simulate_session(
+        dataclasses.replace(session, angle_rad=session.angle_rad + shift), config, design
+    )
+    diff = np.abs(
+        np.asarray(a.column("torque_measured_nm"), dtype=float)
+        - np.asarray(b.column("torque_measured_nm"), dtype=float)
+    )
+    margin = round(SENSITIVE_MARGIN_S * session.rate_hz)
+    near = np.convolve((diff > SENSITIVE_NM).astype(float), np.ones(2 * margin + 1), "same")
+    return np.asarray(near < 0.5)
+
+
+def _target(session: Session, config: ExperimentConfig, design: Any) -> _Target:
     tau = session.torque_measured_nm
     skip = int(_SKIP_S * session.rate_hz)
     scale = float(np.sqrt(np.mean(np.square(tau[skip:])))) or 1.0
     frf, settings = _frf(session, tau)
     good = (frf.coherence >= MIN_COHERENCE) & (frf.frequency_hz > 0)
     bins = np.flatnonzero(good)
-    return _Target(scale, skip, bins, np.log(np.abs(frf.h1[bins])), settings)
+    ok = reproducible_samples(session, config, design)
+    samples = np.arange(skip, len(tau), DECIMATE)
+    return _Target(scale, samples[ok[samples]], bins, np.log(np.abs(frf.h1[bins])), settings, ok)
 
 
 def _session_residual(session: Session, target: _Target, result: Any) -> NDArray[np.float64]:
     from kneesea.identification import estimate_frf
 
     tau = np.asarray(result.column("torque_measured_nm"), dtype=float)
-    ts = (tau - session.torque_measured_nm)[target.skip :: DECIMATE] / target.scale
+    ts = (tau - session.torque_measured_nm)[target.samples] / target.scale
     x = session.torque_reference_nm if session.kind is SessionKind.TORQUE else session.angle_rad
     frf = estimate_frf(x, tau, session.rate_hz, target.settings)
     mag = np.abs(frf.h1[target.bins])
@@ -554,6 +636,14 @@ class TwinFit:
     bandwidths
         Residual group (``session:time`` or ``session:frf``) → the sandwich's Bartlett
         bandwidth (lags) there.
+    between_sessions
+        Parameter → the DerSimonian–Laird pooling of the sessions fitted one by one
+        (``tau``: their spread beyond their own intervals; ``std``: the pooled interval,
+        which :attr:`std` takes when it is wider; ``q``, ``n``); with two sessions or more.
+    reproducible
+        Session → the fraction of its samples where its replay is reproducible
+        (:func:`reproducible_samples`, at the start values); only those are time-series
+        residuals.
     """
 
     values: dict[str, float]
@@ -571,6 +661,8 @@ class TwinFit:
     notes: tuple[str, ...] = field(default=())
     std_gauss_newton: dict[str, float] = field(default_factory=dict)
     bandwidths: dict[str, int] = field(default_factory=dict)
+    reproducible: dict[str, float] = field(default_factory=dict)
+    between_sessions: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -581,6 +673,7 @@ class TwinFit:
                 "estimator": UNCERTAINTY_ESTIMATOR,
                 "std_gauss_newton": self.std_gauss_newton,
                 "bandwidths": self.bandwidths,
+                "between_sessions": self.between_sessions,
             },
             "units": {n: unpublished(n).unit for n in self.values},
             "paths": {n: unpublished(n).path for n in self.values},
@@ -592,6 +685,7 @@ class TwinFit:
             "n_residuals": self.n_residuals,
             "residual_std": self.residual_std,
             "sessions_rms_error_nm": self.sessions,
+            "sessions_reproducible_fraction": self.reproducible,
             "n_evaluations": self.n_evaluations,
             "elapsed_s": self.elapsed_s,
             "notes": list(self.notes),
@@ -603,6 +697,50 @@ def _unit_jacobian_scale(p: UnpublishedParameter, u: float) -> float:
     if p.log_scale:
         return p.from_unit(u) * math.log(p.high / p.low)
     return p.high - p.low
+
+
+def _between_sessions(
+    sessions: Sequence[Session],
+    *,
+    base: ExperimentConfig | None,
+    parameters: Sequence[str],
+    delay: int | None,
+    start: Mapping[str, float],
+    max_iterations: int,
+    diff_step: float,
+) -> dict[str, Any]:
+    """Each session fitted alone from the joint solution (at its delay), pooled per parameter
+    by :func:`kneesea.identification.random_effects`: a difference between model and device
+    that looks like a change of a parameter leaves no trace in one session's residual, but
+    moves the parameter differently in sessions of another kind (excitation, operating
+    point). Sessions that do not determine a parameter are left out of its pooling."""
+    from kneesea.identification import random_effects
+
+    if len(sessions) < 2 or not parameters:
+        return {}
+    alone = [
+        fit_twin(
+            [s],
+            base=base,
+            parameters=parameters,
+            delays=None if delay is None else (delay,),
+            start=start,
+            max_iterations=max_iterations,
+            diff_step=diff_step,
+            search=0,
+        )
+        for s in sessions
+    ]
+    out: dict[str, Any] = {}
+    for name in parameters:
+        got = [
+            (f.values[name], f.std[name] ** 2)
+            for f in alone
+            if math.isfinite(f.std[name]) and f.std[name] > 0 and name not in f.at_bound
+        ]
+        if len(got) >= 2:
+            out[name] = random_effects([g[0] for g in got], [g[1] for g in got])
+    return out
 
 
 def fit_twin(
@@ -654,10 +792,10 @@ def fit_twin(
             "--parameters", ",".join(parameters), "must name each parameter once"
         )
     ps = [unpublished(n) for n in parameters]
-    targets = [_target(s) for s in sessions]
     u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)
+    cfg_start = apply_unpublished(cfg0, from_unit(u_start, ps))
+    targets = [_target(s, cfg_start, _loop_for(cfg_start, s)) for s in sessions]
     n_eval = 0
-    designs: dict[Any, Any] = {}
 
     def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
         nonlocal n_eval
@@ -668,10 +806,7 @@ def fit_twin(
         cfg = apply_unpublished(cfg0, vals)
         parts = []
         for s, tg in zip(sessions, targets, strict=True):
-            key = (cfg.loop, s.spring, s.variant)
-            if key not in designs:
-                designs[key] = _loop_for(cfg, s)
-            parts.append(_session_residual(s, tg, simulate_session(s, cfg, designs[key])))
+            parts.append(_session_residual(s, tg, simulate_session(s, cfg, _loop_for(cfg, s))))
         return np.concatenate(parts)
 
     n_search = 2 * len(ps) + 2 if search is None else int(search)
@@ -682,19 +817,40 @@ def fit_twin(
         from scipy.stats import qmc
 
         candidates += list(qmc.LatinHypercube(d=len(ps), seed=seed).random(n_search))
-    fits: dict[int | None, Any] = {}
-    for delay in delays if delays is not None else (None,):
-        costs = [float(np.sum(np.square(residual(c, delay)))) for c in candidates]
-        fits[delay] = least_squares(
-            residual,
-            candidates[int(np.argmin(costs))],
-            args=(delay,),
-            bounds=(np.zeros(len(ps)), np.ones(len(ps))),
-            method="trf",
-            diff_step=diff_step,
-            max_nfev=max_iterations,
-            x_scale=1.0,
-        )
+
+    def solve(starts: Sequence[NDArray[np.float64]]) -> dict[int | None, Any]:
+        out: dict[int | None, Any] = {}
+        for delay in delays if delays is not None else (None,):
+            costs = [float(np.sum(np.square(residual(c, delay)))) for c in starts]
+            out[delay] = least_squares(
+                residual,
+                starts[int(np.argmin(costs))],
+                args=(delay,),
+                bounds=(np.zeros(len(ps)), np.ones(len(ps))),
+                method="trf",
+                diff_step=diff_step,
+                max_nfev=max_iterations,
+                x_scale=1.0,
+            )
+        return out
+
+    fits = solve(candidates)
+    for _ in range(_MASK_PASSES):
+        # where the replay is reproducible depends on the parameters (a lower current limit
+        # saturates more): the samples left out are those of the solution's replay
+        best_delay = min(fits, key=lambda d: fits[d].cost)
+        at = from_unit(np.asarray(fits[best_delay].x), ps)
+        if best_delay is not None:
+            at["delay"] = float(best_delay)
+        cfg_at = apply_unpublished(cfg0, at)
+        again = [_target(s, cfg_at, _loop_for(cfg_at, s)) for s in sessions]
+        if all(
+            np.array_equal(a.reproducible, b.reproducible)
+            for a, b in zip(again, targets, strict=True)
+        ):
+            break
+        targets = again
+        fits = solve([np.asarray(fits[best_delay].x)])
     best_delay = min(fits, key=lambda d: fits[d].cost)
     sol = fits[best_delay]
     u = np.asarray(sol.x)
@@ -704,7 +860,7 @@ def fit_twin(
     groups: list[int] = []
     group_names: list[str] = []
     for sess, tg in zip(sessions, targets, strict=True):
-        groups += [len(range(tg.skip, len(sess.torque_measured_nm), DECIMATE)), len(tg.bins)]
+        groups += [len(tg.samples), len(tg.bins)]
         group_names += [f"{sess.name}:time", f"{sess.name}:frf"]
     s2 = float(r @ r) / max(m - p, 1)
     notes: list[str] = []
@@ -735,10 +891,37 @@ def fit_twin(
         values["delay"] = float(best_delay)
     final_cfg = apply_unpublished(cfg0, values)
     rms = {}
-    for s in sessions:
+    reproducible = {}
+    for s, tg in zip(sessions, targets, strict=True):
         res = simulate_session(s, final_cfg)
         err = np.asarray(res.column("torque_measured_nm"), dtype=float) - s.torque_measured_nm
         rms[s.name] = float(np.sqrt(np.mean(np.square(err))))
+        reproducible[s.name] = float(np.mean(tg.reproducible))
+        if not tg.reproducible.all():
+            notes.append(
+                f"{s.name}: the replay is not reproducible at {1 - reproducible[s.name]:.0%} of "
+                f"its samples (noise of {PERTURBATION_RAD:g} rad on the angle moves it by more "
+                f"than {SENSITIVE_NM:g} N m: a loop at its current limit amplifies any "
+                "difference); those are not residuals; rms torque error on the rest "
+                f"{float(np.sqrt(np.mean(np.square(err[tg.reproducible])))):.3g} N m"
+            )
+    between = _between_sessions(
+        sessions,
+        base=base,
+        parameters=parameters,
+        delay=best_delay,
+        start={n: values[n] for n in parameters},
+        max_iterations=max_iterations,
+        diff_step=diff_step,
+    )
+    for name, pooled in between.items():
+        if pooled.tau > 0 and pooled.std > std[name]:
+            notes.append(
+                f"{name}: the sessions alone disagree beyond their intervals (between-sessions "
+                f"sd {pooled.tau:.3g}): the interval is the random-effects one, "
+                f"{pooled.std:.3g} (sandwich {std[name]:.3g})"
+            )
+            std[name] = pooled.std
     return TwinFit(
         values=values,
         std=std,
@@ -754,5 +937,9 @@ def fit_twin(
         elapsed_s=time.perf_counter() - t0,
         notes=tuple(notes),
         std_gauss_newton=std_gn,
+        reproducible=reproducible,
+        between_sessions={
+            n: {"tau": b.tau, "std": b.std, "q": b.q, "n": float(b.n)} for n, b in between.items()
+        },
         bandwidths={n: b for n, b, g in zip(group_names, hac.bandwidths, groups, strict=True) if g},
     )
