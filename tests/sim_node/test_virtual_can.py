@@ -56,6 +56,7 @@ def test_own_messages_and_a_bounded_queue_as_python_can_does() -> None:
         FastVirtualBus(channel, rx_queue_size=1) as bounded,
     ):
         assert isinstance(own.queue, queue.SimpleQueue)
+        assert isinstance(bounded.queue, queue.Queue)
         own.send(_frame(0x80, b""))
         echo = own.recv(1.0)
         assert echo is not None and not echo.is_rx and echo.channel == channel
