@@ -402,3 +402,19 @@ def test_a_saturated_chirp_replays_only_where_the_loop_is_reproducible() -> None
     diff = np.asarray(a.column("torque_measured_nm")) - np.asarray(b.column("torque_measured_nm"))
     late = np.sqrt(np.mean(np.square(diff[1000:])))
     assert late > 10 * SENSITIVE_NM
+
+
+def test_a_recording_no_replay_reproduces_is_one_line_exit_2(
+    recordings: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """No sample a replay reproduces and no coherent bin: nothing to fit, said in one line."""
+    from kneesea.experiments import twin
+
+    monkeypatch.setattr(twin, "MIN_COHERENCE", 1.1)
+    monkeypatch.setattr(
+        twin, "reproducible_samples", lambda s, *_: np.zeros(len(s.angle_rad), dtype=bool)
+    )
+    result = CliRunner().invoke(build_app(), ["calibrate", "--recordings", str(recordings)])
+    assert result.exit_code == 2, (result.output, result.exception)
+    assert result.stderr.count("\n") == 1
+    assert "every replay here diverges at the current limit" in result.stderr

@@ -699,6 +699,25 @@ def _unit_jacobian_scale(p: UnpublishedParameter, u: float) -> float:
     return p.high - p.low
 
 
+def _checked(targets: list[_Target]) -> list[_Target]:
+    """``targets``, unless they leave no residual at all.
+
+    Raises
+    ------
+    RecordingSetError
+        No session has a reproducible sample or a coherent frequency-response bin.
+    """
+    if not any(len(t.samples) or len(t.bins) for t in targets):
+        raise RecordingSetError(
+            "--recordings",
+            NO_VALUE,
+            "must hold a session with samples a replay reproduces or a frequency-response "
+            f"bin of coherence >= {MIN_COHERENCE} (every replay here diverges at the current "
+            "limit)",
+        )
+    return targets
+
+
 def _between_sessions(
     sessions: Sequence[Session],
     *,
@@ -794,7 +813,7 @@ def fit_twin(
     ps = [unpublished(n) for n in parameters]
     u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)
     cfg_start = apply_unpublished(cfg0, from_unit(u_start, ps))
-    targets = [_target(s, cfg_start, _loop_for(cfg_start, s)) for s in sessions]
+    targets = _checked([_target(s, cfg_start, _loop_for(cfg_start, s)) for s in sessions])
     n_eval = 0
 
     def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
@@ -849,7 +868,7 @@ def fit_twin(
             for a, b in zip(again, targets, strict=True)
         ):
             break
-        targets = again
+        targets = _checked(again)
         fits = solve([np.asarray(fits[best_delay].x)])
     best_delay = min(fits, key=lambda d: fits[d].cost)
     sol = fits[best_delay]
