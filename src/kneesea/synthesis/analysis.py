@@ -213,14 +213,19 @@ def _margins(
     mag = np.abs(lv)
     gms: list[tuple[float, float]] = []
     pms: list[tuple[float, float]] = []
-    im = lv.imag
-    for i in range(f.size - 1):
-        if (im[i] > 0) != (im[i + 1] > 0) and max(mag[i], mag[i + 1]) > _NEGLIGIBLE_LOOP_GAIN:
+    up = lv.imag > 0
+    above = mag > 1.0
+    # the grid intervals where Im L changes sign (L not negligible) or |L| crosses 1, found on
+    # the whole grid at once; each is then refined in the interval's order as before
+    sign_change = (up[:-1] != up[1:]) & (np.maximum(mag[:-1], mag[1:]) > _NEGLIGIBLE_LOOP_GAIN)
+    unit_crossing = above[:-1] != above[1:]
+    for i in np.flatnonzero(sign_change | unit_crossing).tolist():
+        if sign_change[i]:
             fc = _bisect(lambda x: float(loop_fn(np.array([x]))[0].imag), f[i], f[i + 1])
             lc = loop_fn(np.array([fc]))[0]
             if lc.real < 0.0 and abs(lc) > _NEGLIGIBLE_LOOP_GAIN:
                 gms.append((float(fc), float(-20.0 * math.log10(abs(lc)))))
-        if (mag[i] > 1.0) != (mag[i + 1] > 1.0):
+        if unit_crossing[i]:
             fc = _bisect(lambda x: float(abs(loop_fn(np.array([x]))[0]) - 1.0), f[i], f[i + 1])
             lc = loop_fn(np.array([fc]))[0]
             pms.append((float(fc), float(180.0 - abs(math.degrees(np.angle(lc))))))
