@@ -23,6 +23,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from collections.abc import Callable
@@ -107,32 +108,75 @@ class Walk:
             self._perturbations.append(_Perturbation(plant_time_s, amplitude_rad, duration_s))
         self._changed()
 
+    @functools.cached_property
+    def _harmonics(
+        self,
+    ) -> tuple[float, float, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """The gait's constants: θ at its first point, a_0, and columns of k w, (k w)², a_k,
+        −a_k, b_k (k ≥ 1, w = 2π/T), each the number a sum harmonic by harmonic computes."""
+        w = 2.0 * math.pi / self.gait.cycle_s
+        rest = self.gait.coefficients_rad[1:]
+        kw = [k * w for k in range(1, len(rest) + 1)]
+        column = [np.array(v, dtype=np.float64).reshape(-1, 1) for v in zip(*rest, strict=True)]
+        return (
+            self.gait.at(0.0).angle_rad,
+            self.gait.coefficients_rad[0][0],
+            np.array(kw).reshape(-1, 1),
+            np.array([v**2 for v in kw]).reshape(-1, 1),
+            column[0],
+            -column[0],
+            column[1],
+        )
+
     def _base(self, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """θ, θ̇, θ̈ of the intended walk without perturbations."""
+        """θ, θ̇, θ̈ of the intended walk without perturbations.
+
+        Called every loop cycle with one time (the orthosis's trajectory), and by the plant
+        with a block of 4097 fine steps every 2 s.
+        """
         out = np.zeros((3, t.size))
         if self.start_plant_s is None:
             return out[0], out[1], out[2]
         t0 = self.start_plant_s
-        first = self.gait.at(0.0).angle_rad
-        w = 2.0 * math.pi / self.gait.cycle_s
+        first = self._harmonics[0]
         ramp = (t >= t0 - self.ramp_s) & (t < t0)
-        x = (t[ramp] - (t0 - self.ramp_s)) / self.ramp_s
-        r = self.ramp_s
-        out[0, ramp] = first * 0.5 * (1.0 - np.cos(np.pi * x))
-        out[1, ramp] = first * 0.5 * np.pi * np.sin(np.pi * x) / r
-        out[2, ramp] = first * 0.5 * np.pi**2 * np.cos(np.pi * x) / r**2
+        if ramp.any():
+            x = (t[ramp] - (t0 - self.ramp_s)) / self.ramp_s
+            r = self.ramp_s
+            out[0, ramp] = first * 0.5 * (1.0 - np.cos(np.pi * x))
+            out[1, ramp] = first * 0.5 * np.pi * np.sin(np.pi * x) / r
+            out[2, ramp] = first * 0.5 * np.pi**2 * np.cos(np.pi * x) / r**2
         on = t >= t0
-        s = t[on] - t0
-        th = np.full(s.shape, self.gait.coefficients_rad[0][0])
-        dth = np.zeros(s.shape)
-        ddth = np.zeros(s.shape)
-        for k, (a, b) in enumerate(self.gait.coefficients_rad[1:], start=1):
-            c, sn = np.cos(k * w * s), np.sin(k * w * s)
-            th += a * c + b * sn
-            dth += k * w * (-a * sn + b * c)
-            ddth += (k * w) ** 2 * (-a * c - b * sn)
-        out[0, on], out[1, on], out[2, on] = th, dth, ddth
+        if on.any():
+            out[:, on] = self._gait_sums(t[on] - t0)
         return out[0], out[1], out[2]
+
+    def _gait_sums(self, s: FloatArray) -> FloatArray:
+        """θ, θ̇, θ̈ of the gait at ``s`` (s) from its start, rows of a (3, len(s)) array.
+
+        The harmonics are evaluated as one (harmonic × time) array, then summed in order of k:
+        the same operations on the same numbers as a sum harmonic by harmonic (θ = a_0 + …,
+        θ̇ = 0 + …; bit for bit), in a dozen array operations whatever the number of harmonics
+        (with one time, a quarter of the cost of a loop of array operations per harmonic).
+        """
+        _, a0, kw, kw2, a, minus_a, b = self._harmonics
+        arg = kw * s
+        c, sn = np.cos(arg), np.sin(arg)
+        terms = np.empty((3, kw.shape[0], s.size))  # per harmonic: θ, θ̇, θ̈ terms
+        th, dth, ddth = terms
+        np.multiply(a, c, out=th)
+        th += b * sn  # a c + b s
+        np.multiply(minus_a, sn, out=dth)
+        dth += b * c
+        dth *= kw  # k w (−a s + b c)
+        np.multiply(minus_a, c, out=ddth)
+        ddth -= b * sn
+        ddth *= kw2  # (k w)² (−a c − b s)
+        total = np.empty((3, s.size))
+        total[0], total[1:] = a0, 0.0
+        for k in range(kw.shape[0]):
+            total += terms[:, k]
+        return total
 
     def angle(self, t_s: FloatArray) -> FloatArray:
         """θ_h at plant times ``t_s`` (rad), perturbations included."""
