@@ -47,7 +47,7 @@ from kneesea.hal.drive import (
     DriveFeedback,
     DriveUnavailableError,
 )
-from kneesea.hal.epos import eds_path
+from kneesea.hal.epos import eds_path, parsed_once
 from kneesea.hal.epos.emcy import EmcyMessage
 from kneesea.hal.epos.od import (
     CONSUMER_HEARTBEAT_TIME_1,
@@ -297,7 +297,7 @@ class EposDrive:
                     f"cannot open CAN bus {self._bus_config}: {exc}"
                 ) from exc
         self._network = network
-        od = canopen.import_od(str(self._eds), node_id=cfg.node_id)
+        od = parsed_once(self._eds, cfg.node_id, canopen.import_od)  # a copy of one parse
         node = canopen.RemoteNode(cfg.node_id, od)
         node.sdo.RESPONSE_TIMEOUT = cfg.sdo_timeout_s
         network.add_node(node)

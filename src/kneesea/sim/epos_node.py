@@ -44,7 +44,7 @@ from typing import Any
 import canopen
 from canopen.sdo import SdoAbortedError
 
-from kneesea.hal.epos import eds_path
+from kneesea.hal.epos import eds_path, parsed_once
 from kneesea.hal.epos.emcy import (
     EMCY_CODES,
     ERRORS_CLEARED,
@@ -308,7 +308,7 @@ class SimulatedEpos:
         self._plant.warm_up()  # a compiled plant compiles here, not inside a SYNC or SDO answer
         network = GatedNetwork(self)
         network.connect(interface=self._interface, channel=self._channel, bitrate=self._bitrate)
-        od = canopen.import_od(str(eds_path()), node_id=self._config.node_id)
+        od = parsed_once(eds_path(), self._config.node_id, canopen.import_od)  # a copy of one parse
         node = canopen.LocalNode(self._config.node_id, od)
         node.add_read_callback(self._on_read)
         node.add_write_callback(self._on_write)
