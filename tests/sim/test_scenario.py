@@ -251,7 +251,6 @@ def test_velocity_command_as_built_reading():
     assert r.motor_velocity_rad_s[-1] == pytest.approx(2 * math.pi, rel=0.02)
 
 
-@pytest.mark.slow
 def test_reference_io_anchor_is_the_same_physics():
     """The benchmark's python-control anchor (continuous controller, Padé delay) and the
     kernel (sampled controller, ZOH, exact delay) agree on a slow torque sine to within the
@@ -264,7 +263,12 @@ def test_reference_io_anchor_is_the_same_physics():
     loop = paper_control_loop()
     t = np.arange(0.0, 0.6, 1.0 / loop.rate_hz)
     ref = Sine(amplitude=5.0, frequency_hz=2.0)
-    io = control.input_output_response(closed_loop_io_system(SEA, loop), t, ref(t))
+    # the loop is stiff (the spring's and the current loop's fast modes beside a 2 Hz sine):
+    # LSODA switches to a stiff method and takes 0.4 s where the default RK45 takes 8 s; the two
+    # agree to 0.1 % of the amplitude, far inside this test's 10 %
+    io = control.input_output_response(
+        closed_loop_io_system(SEA, loop), t, ref(t), solve_ivp_method="LSODA"
+    )
     opts = dataclasses.replace(
         SimOptions().with_only("current_limit", "backlash", "asymmetric_spring"),
         damping=DampingModel.MOTOR_DATASHEET,

@@ -147,9 +147,12 @@ def run_tasks(
 ) -> list[TaskOutcome]:
     """Run ``tasks`` (longest first), in ``workers`` processes; outcomes in ``tasks`` order.
 
-    A task that raises gives an outcome whose values are ``None`` with the error as the
-    explanation, so one failing experiment does not lose the others.
+    No more processes than tasks are started, and a single task runs in this process (each
+    worker process costs an interpreter and kneesea's imports, a few CPU-seconds). A task that
+    raises gives an outcome whose values are ``None`` with the error as the explanation, so
+    one failing experiment does not lose the others.
     """
+    workers = min(workers, len(tasks))
 
     def design_of(t: Task) -> LoopDesign | None:
         if t.spring is None or t.variant is None:
