@@ -27,8 +27,13 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check src tests bench
 	$(BIN)/mypy
 
+# Every process of the suite (two pytest workers, the worker pools, Dask workers and the
+# child processes some tests start: a few dozen) imports kneesea: its bytecode is compiled once
+# here, and written where an environment that sets PYTHONDONTWRITEBYTECODE would not let pytest
+# keep its rewritten test modules (a collection costs about half as much the second time).
 test: lint
-	$(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",)
+	$(BIN)/python -m compileall -q -j 0 src
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",)
 
 # A few minutes; writes the untracked bench/results.local.json. The 147-design spring sweep
 # (5 minutes more) runs in bench-full; bench-update rewrites the tracked bench/results.json.
