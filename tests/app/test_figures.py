@@ -122,3 +122,47 @@ def test_fig21_legends_lie_beside_the_data_and_symbols_are_mathtext(
         for ax in fig.axes:  # type: ignore[attr-defined]
             assert not box.overlaps(ax.get_window_extent(renderer))
     assert _raw_symbols(fig) == []
+
+
+def _log_figure(x_max: float) -> object:
+    from kneesea.app.figures import new_figure
+
+    fig = new_figure(3.0, 2.4)
+    ax_a, ax_b = fig.subplots(2, 1, sharex=True)
+    x = np.geomspace(0.01, x_max, 50)
+    ax_a.loglog(x, 1.0 / (1.0 + x), label="a")
+    ax_b.semilogx(x, np.sin(x))
+    for ax in (ax_a, ax_b):
+        ax.grid(True, which="both", lw=0.3)
+    ax_a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def test_minor_ticks_as_lines_draws_the_pixels_matplotlib_draws() -> None:
+    """The report's cheap minor ticks and grid (two lines per axis instead of a Tick object
+    per tick) give the same image as matplotlib's own, on log axes sharing x."""
+    from matplotlib.ticker import NullLocator
+
+    from kneesea.app.minor_ticks import minor_ticks_as_lines
+
+    def image(fig: object, dpi: int = 60) -> np.ndarray:
+        fig.canvas.draw()  # type: ignore[attr-defined]
+        return np.asarray(fig.canvas.buffer_rgba()).copy()  # type: ignore[attr-defined]
+
+    mpl_own, ours = _log_figure(10.0), _log_figure(10.0)
+    for fig in (mpl_own, ours):
+        fig.set_dpi(60)  # type: ignore[attr-defined]
+    minor_ticks_as_lines(ours)
+    assert all(
+        isinstance(axis.get_minor_locator(), NullLocator)
+        for ax in ours.axes  # type: ignore[attr-defined]
+        for axis in (ax.xaxis, ax.yaxis)
+    )
+    # the same image, up to the antialiasing of a mark's end (the report's figures: identical)
+    diff = np.abs(image(mpl_own).astype(int) - image(ours).astype(int)).max(axis=-1)
+    assert diff.max() <= 8 and np.count_nonzero(diff) <= 20
+    # minor ticks that carry labels (a log axis spanning under a decade) stay matplotlib's
+    short = _log_figure(0.05)
+    minor_ticks_as_lines(short)
+    ax = short.axes[0]  # type: ignore[attr-defined]
+    assert not isinstance(ax.xaxis.get_minor_locator(), NullLocator)

@@ -79,7 +79,11 @@ def new_figure(width_in: float = 7.0, height_in: float = 4.5) -> Figure:
 
 
 def png_bytes(fig: Figure, dpi: int = 96) -> bytes:
-    """The figure as PNG bytes."""
+    """The figure as PNG bytes (its minor ticks drawn the cheap way, same image:
+    :func:`kneesea.app.minor_ticks.minor_ticks_as_lines`)."""
+    from kneesea.app.minor_ticks import minor_ticks_as_lines
+
+    minor_ticks_as_lines(fig)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
