@@ -11,6 +11,7 @@ synthetic package with violations.
 from __future__ import annotations
 
 import ast
+import functools
 import re
 import sys
 from collections.abc import Iterator, Mapping
@@ -62,10 +63,26 @@ def modules_of(src: Path, top: str = "kneesea") -> dict[str, Path]:
     return {module_name(p, src): p for p in sorted((src / top).rglob("*.py"))}
 
 
+@functools.cache
+def _import_statements(text: str, filename: str) -> tuple[ast.Import | ast.ImportFrom, ...]:
+    """Every import statement of a module's source, at any depth (parsed and walked once per
+    source text: three checks read the same 200 modules)."""
+    return tuple(
+        node
+        for node in ast.walk(ast.parse(text, filename))
+        if isinstance(node, ast.Import | ast.ImportFrom)
+    )
+
+
+def import_statements(path: Path) -> tuple[ast.Import | ast.ImportFrom, ...]:
+    """:func:`_import_statements` of the file as it is now."""
+    return _import_statements(path.read_text(encoding="utf-8"), str(path))
+
+
 def imports_in(path: Path, module: str, modules: Mapping[str, Path]) -> Iterator[Import]:
     """The kneesea modules ``path`` imports, from every import statement at any depth."""
     is_package = path.name == "__init__.py"
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+    for node in import_statements(path):
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -87,7 +104,7 @@ def imports_in(path: Path, module: str, modules: Mapping[str, Path]) -> Iterator
 
 def third_party_in(path: Path) -> Iterator[tuple[int, str]]:
     """(line, top-level module) of every absolute import of a module outside kneesea."""
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+    for node in import_statements(path):
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
