@@ -151,6 +151,10 @@ class FrameDecision:
     delay_s: float = 0.0
 
 
+_SEND_NOW = FrameDecision()
+_DROP = FrameDecision(drop=True)
+
+
 @dataclass
 class _EncoderState:
     frozen_value: int | None = None
@@ -260,26 +264,32 @@ class FaultInjector:
 
     # -- frames -------------------------------------------------------------------------------
 
+    # Each frame asks these: with no fault active they answer before any look-up (the
+    # look-ups hash the SimFault, a Python-level Enum.__hash__).
+
     @property
     def isolated(self) -> bool:
         """The node neither sends nor receives (silent node or supply lost)."""
-        return SimFault.SILENT_NODE in self._active or SimFault.SUPPLY_LOSS in self._active
+        active = self._active
+        return bool(active) and (SimFault.SILENT_NODE in active or SimFault.SUPPLY_LOSS in active)
 
     def transmit(self, kind: FrameKind) -> FrameDecision:
         """Decide the fate of a frame of ``kind`` the node is about to transmit."""
+        if not self._active:
+            return _SEND_NOW
         if self.isolated:
-            return FrameDecision(drop=True)
+            return _DROP
         drop = self._active.get(SimFault.DROP_FRAMES)
         if (
             drop is not None
             and kind in drop.kinds
             and self._rng.random() < drop.params["probability"]
         ):
-            return FrameDecision(drop=True)
+            return _DROP
         late = self._active.get(SimFault.LATE_FRAMES)
         if late is not None and kind in late.kinds:
             return FrameDecision(delay_s=late.params["delay_s"])
-        return FrameDecision()
+        return _SEND_NOW
 
     # -- encoders -----------------------------------------------------------------------------
 
@@ -292,10 +302,12 @@ class FaultInjector:
     @property
     def motor_encoder_frozen(self) -> bool:
         """The motor encoder is frozen (the drive's velocity measurement reads 0)."""
-        return SimFault.FROZEN_MOTOR_ENCODER in self._active
+        return bool(self._active) and SimFault.FROZEN_MOTOR_ENCODER in self._active
 
     def output_counts(self, true_counts: int, *, now_s: float) -> int:
         """What 0x2300:01 reads for a true output position (consumes one spike sample)."""
+        if not self._active:
+            return true_counts
         value = self._encoder(
             self._output, true_counts, SimFault.FROZEN_OUTPUT_ENCODER, SimFault.SPIKE_OUTPUT_ENCODER
         )
@@ -308,6 +320,8 @@ class FaultInjector:
     def _encoder(
         self, state: _EncoderState, true_counts: int, frozen: SimFault, spike: SimFault
     ) -> int:
+        if not self._active:
+            return true_counts
         value = true_counts
         if frozen in self._active:
             if state.frozen_value is None:

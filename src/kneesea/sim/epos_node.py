@@ -189,6 +189,13 @@ class SimulatedEpos:
     ) -> None:
         self._plant = plant
         self._config = config if config is not None else SimulatedEposConfig()
+        node_id = self._config.node_id
+        self._fixed_kinds = {  # the predefined connection set's frames it sends, by COB-ID
+            cob_id(HEARTBEAT_COB_BASE, node_id): FrameKind.HEARTBEAT,
+            cob_id(EMCY_COB_BASE, node_id): FrameKind.EMCY,
+            cob_id(SDO_RESPONSE_COB_BASE, node_id): FrameKind.SDO,
+        }
+        self._sdo_request_cob = cob_id(SDO_REQUEST_COB_BASE, node_id)
         self._interface = interface
         self._channel = channel
         self._bitrate = bitrate
@@ -563,13 +570,9 @@ class SimulatedEpos:
     # ------------------------------------------------------------------ frames in and out
 
     def _kind(self, can_id: int) -> FrameKind | None:
-        node_id = self._config.node_id
-        if can_id == cob_id(HEARTBEAT_COB_BASE, node_id):
-            return FrameKind.HEARTBEAT
-        if can_id == cob_id(EMCY_COB_BASE, node_id):
-            return FrameKind.EMCY
-        if can_id == cob_id(SDO_RESPONSE_COB_BASE, node_id):
-            return FrameKind.SDO
+        kind = self._fixed_kinds.get(can_id)
+        if kind is not None:
+            return kind
         if can_id in self._tpdo_cobs:
             return FrameKind.TPDO
         return None
@@ -600,7 +603,7 @@ class SimulatedEpos:
         with self._lock:
             if self._injector.isolated:
                 return False
-            sdo_request = can_id == cob_id(SDO_REQUEST_COB_BASE, self._config.node_id)
+            sdo_request = can_id == self._sdo_request_cob
             return not (sdo_request and self._nmt_state() is NmtState.STOPPED)
 
     def _before_dispatch(self, can_id: int, data: bytearray, timestamp: float = 0.0) -> None:
