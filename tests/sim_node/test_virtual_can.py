@@ -64,3 +64,14 @@ def test_own_messages_and_a_bounded_queue_as_python_can_does() -> None:
             own.send(_frame(0x80, b""), timeout=0.0)  # bounded's queue holds one frame
     with pytest.raises(can.CanOperationError):
         own.send(_frame(0x80, b""))
+
+
+def test_software_filters_as_python_can_does() -> None:
+    channel = unique_channel()
+    only = [{"can_id": 0x181, "can_mask": 0x7FF, "extended": False}]
+    with FastVirtualBus(channel) as sender, FastVirtualBus(channel, can_filters=only) as rx:
+        for can_id in (0x281, 0x181, 0x381):
+            sender.send(_frame(can_id, b"\x01"))
+        got = rx.recv(1.0)
+        assert got is not None and got.arbitration_id == 0x181
+        assert rx.recv(0.05) is None

@@ -37,6 +37,7 @@ from typing import Any
 
 import can.interfaces
 from can import CanOperationError, Message
+from can.bus import LOG as BUS_LOG
 from can.bus import BusABC, CanProtocol
 from can.interfaces.virtual import VirtualBus, channels, channels_lock
 
@@ -79,6 +80,24 @@ class FastVirtualBus(VirtualBus):
             self.channel = channels.setdefault(self.channel_id, [])
             self.queue = rx
             self.channel.append(self.queue)
+
+    def recv(self, timeout: float | None = None) -> Message | None:
+        """The next frame (``None`` after ``timeout`` s; ``None`` waits for ever).
+
+        :meth:`BusABC.recv <can.BusABC.recv>` without its per-frame bookkeeping when no
+        software filter is set (its own loop otherwise): the same frames, the same debug log.
+        """
+        if self._filters is not None:
+            return super().recv(timeout)
+        if not self._open:
+            raise CanOperationError("Cannot operate on a closed bus")
+        try:
+            msg: Message = self.queue.get(True, timeout)
+        except queue.Empty:
+            return None
+        if BUS_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
+            BUS_LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
+        return msg
 
     def send(self, msg: Message, timeout: float | None = None) -> None:
         """Put a copy of ``msg`` in every other receiver's queue (and this one's, if asked).
