@@ -27,7 +27,7 @@ from kneesea.experiments.records import ResultRecord
 from kneesea.experiments.registry import ExperimentId, LoopVariant
 from kneesea.synthesis.weights import PAPER_GAMMA
 
-__all__ = ["gaps_sections"]
+__all__ = ["gaps_sections", "spring_geometry_section"]
 
 
 def _f(x: float, fmt: str = ".2f") -> str:
@@ -221,8 +221,10 @@ def _fig21(
     ]
 
 
-def _spring() -> ReportSection:
-    """Default vs fitted spring geometry (issue 13 item 6), two FEM solves and Fig. 5's ends."""
+def spring_geometry_section() -> ReportSection:
+    """Default vs fitted spring geometry (issue 13 item 6), two FEM solves and Fig. 5's ends
+    per geometry (four gmsh meshes and solves, several CPU-seconds; it depends on no run, so
+    ``kneesea reproduce`` computes it in a process of its own beside the experiments)."""
     from kneesea.spring.analysis import CONVERGED_MESH
     from kneesea.spring.geometry import table1_geometry
     from kneesea.spring.inverse import (
@@ -302,10 +304,10 @@ def gaps_sections(
     config: ExperimentConfig,
     designs: Mapping[tuple[int, LoopVariant], LoopDesign],
     *,
-    spring: bool = True,
+    spring: ReportSection | None = None,
 ) -> list[ReportSection]:
-    """The sections on the named gaps and on the spring's geometry (``spring``: 4 FEM solves,
-    a few seconds); empty where the reproduction lacks what they need."""
+    """The sections on the named gaps, then ``spring`` (:func:`spring_geometry_section`) if
+    given; empty where the reproduction lacks what they need."""
     paras: list[str] = []
     paras += _torque(records, designs, outcomes, config)
     stiff, table = _stiffness(records, designs, config)
@@ -322,6 +324,6 @@ def gaps_sections(
                 table=table,
             )
         )
-    if spring:
-        out.append(_spring())
+    if spring is not None:
+        out.append(spring)
     return out

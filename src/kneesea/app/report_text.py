@@ -249,12 +249,12 @@ def report_sections(
     outcomes: Sequence[TaskOutcome],
     config: ExperimentConfig,
     designs: Mapping[tuple[int, LoopVariant], LoopDesign],
+    *,
+    spring: ReportSection | None = None,
 ) -> list[ReportSection]:
-    """The text sections between the table and the figures (the spring-geometry section, four
-    FEM solves, only when the spring characterisation ran: not for a ``--only`` run of other
-    experiments)."""
-    from kneesea.experiments.registry import ExperimentId
-
+    """The text sections between the table and the figures, ending with ``spring``, the
+    spring-geometry section (:func:`kneesea.app.report_gaps.spring_geometry_section`), when
+    given."""
     out = [_method(config), _synthesis(outcomes, designs), _findings(outcomes)]
     d = _design_table(outcomes)
     if d is not None:
@@ -262,6 +262,5 @@ def report_sections(
     out += [_unpublished(config), _known_issues()]
     from kneesea.app.report_gaps import gaps_sections  # issue 13 item 4
 
-    spring = any(o.task.experiment is ExperimentId.SPRING_CHARACTERISATION for o in outcomes)
     out += gaps_sections(records, outcomes, config, designs, spring=spring)
     return out

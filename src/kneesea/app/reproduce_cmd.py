@@ -30,7 +30,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -40,6 +40,7 @@ from kneesea.app import options as K
 from kneesea.model.validation import InputError
 
 if TYPE_CHECKING:
+    from kneesea.app.report import ReportSection
     from kneesea.experiments.config import ExperimentConfig
     from kneesea.experiments.outcome import TaskOutcome
     from kneesea.experiments.records import ResultRecord
@@ -135,17 +136,21 @@ def reproduce(
     only: Sequence[str] = (),
 ) -> ReproduceSummary:
     """Run every registry task and write results.json, index.html, data/, config.json, designs/."""
+    import concurrent.futures as cf
+    import contextlib
+
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from kneesea.app.report import write_report
     from kneesea.app.report_calibration import calibration_report
     from kneesea.app.report_comparison import comparison_report
     from kneesea.app.report_figures import build_figures
+    from kneesea.app.report_gaps import spring_geometry_section
     from kneesea.app.report_limits import limiting_factors
     from kneesea.app.report_text import report_preamble, report_sections
     from kneesea.experiments.designs import make_designs
     from kneesea.experiments.records import check_complete, write_records
-    from kneesea.experiments.registry import tasks, tasks_for_prefixes
+    from kneesea.experiments.registry import ExperimentId, tasks, tasks_for_prefixes
     from kneesea.experiments.runner import records_from_outcomes, run_tasks
 
     t0 = time.perf_counter()
@@ -154,14 +159,25 @@ def reproduce(
     design_dir = out_dir / "designs"
     design_dir.mkdir(exist_ok=True)
     all_tasks = list(tasks_for_prefixes(only) if only else tasks())
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total}"),
-        TimeElapsedColumn(),
-        disable=not progress,
-        transient=False,
-    ) as bar:
+    with (
+        contextlib.ExitStack() as stack,
+        Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.completed}/{task.total}"),
+            TimeElapsedColumn(),
+            disable=not progress,
+            transient=False,
+        ) as bar,
+    ):
+        # the spring-geometry section (four FEM solves) belongs to the spring experiments; it
+        # depends on no run, so with workers it is computed beside the syntheses and experiments
+        spring_section: Callable[[], ReportSection] | None = None
+        if any(t.experiment is ExperimentId.SPRING_CHARACTERISATION for t in all_tasks):
+            spring_section = spring_geometry_section
+            if workers > 1:
+                side = stack.enter_context(cf.ProcessPoolExecutor(max_workers=1))
+                spring_section = side.submit(spring_geometry_section).result
         syn = bar.add_task("synthesising torque controllers", total=1)
         designs, synthesis = make_designs(config, save_dir=design_dir)
         bar.update(syn, completed=1)
@@ -191,7 +207,13 @@ def reproduce(
             out_dir / "index.html",
             records,
             figures + list(calib.figures) + list(cmp.figures),
-            report_sections(records, outcomes, config, designs)
+            report_sections(
+                records,
+                outcomes,
+                config,
+                designs,
+                spring=spring_section() if spring_section else None,
+            )
             + list(calib.sections)
             + list(cmp.sections),
             preamble=report_preamble(records, quick=quick),
