@@ -1,6 +1,7 @@
 # kneesea — every target creates or reuses the local virtual environment .venv
 # (pip byte-compiles what it installs one file after another, 45 s of a fresh set-up; compileall
-# does the same on every core, 18 s. Not compiling at all is no option: the first `kneesea run`
+# does the same on every core, 18 s, and less without the libraries' own test suites, a third of
+# their source that nothing imports. Not compiling at all is no option: the first `kneesea run`
 # would compile its imports after the drive is connected and miss the node's heartbeat. The
 # venv's own pip installs the editable project, PEP 660, so it is not upgraded first.)
 PYTHON ?= python3
@@ -14,7 +15,7 @@ OUT    ?= out
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --no-compile -e '.[dev]'
-	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib
+	$(BIN)/python -m compileall -q -j 0 -x '/tests?/' $(VENV)/lib
 	touch $(STAMP)
 
 venv: $(STAMP)
