@@ -128,12 +128,12 @@ def test_log_summary_of_a_missing_path():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path, sig):
-    """A real-time ``kneesea run`` in a child process. SIGINT: a clean stop (exit 0; 3 if the
-    loaded machine made the run latch a stop first). SIGTERM: a host failure (exit 4). Either
-    way the drive is stopped and disabled, and the log's last rows say so. (SIGHUP takes
-    SIGTERM's path; it is shown on the simulated clock below, without a child process.)"""
+def test_sigterm_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path):
+    """A real-time ``kneesea run`` in a child process, SIGTERM: a host failure (exit 4); the
+    drive is stopped and disabled, and the log's last rows say so. SIGINT and SIGHUP
+    (SIGTERM's path) are shown on the simulated clock below, without a child process (each
+    child is two interpreters: the run and its simulated node)."""
+    sig = signal.SIGTERM
     log = tmp_path / "log"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
     cmd = [sys.executable, "-m", "kneesea", "run", "--backend", "sim", "--duration", "60"]
@@ -152,15 +152,8 @@ def test_a_signal_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path, s
             if p.poll() is None:
                 p.kill()
     last = out.strip().splitlines()[-1]
-    if sig == signal.SIGINT:
-        assert p.returncode in (0, 3), out
-        assert "stopping safely" in out
-        if p.returncode == 0:
-            assert "ended by operator" in out and last.endswith("clean stop (exit 0)")
-    else:
-        assert p.returncode == 4, out
-        name = signal.Signals(sig).name
-        assert last.startswith("error: host failure at t = ") and f"{name} received" in last
+    assert p.returncode == 4, out
+    assert last.startswith("error: host failure at t = ") and "SIGTERM received" in last
     df = read_log(log)  # closed cleanly: every row up to the stop is there
     assert df.t_s.iloc[-1] < 30.0 and (df.cycle.diff().dropna() >= 1).all()
     assert (
@@ -172,35 +165,45 @@ def test_a_signal_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path, s
     assert "failed" not in "|".join(df.events)
 
 
-def test_sighup_during_a_run_is_a_host_failure_that_stops_the_drive(tmp_path, monkeypatch):
-    """``kneesea run`` on the simulated clock, SIGHUP delivered to the process once the
-    calibration is done: the handler ``run`` installs turns it into a host failure — exit 4,
-    the last line names the signal — and the drive is stopped and disabled first."""
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP])
+def test_a_signal_during_a_run_on_the_simulated_clock_stops_the_drive(tmp_path, monkeypatch, sig):
+    """``kneesea run`` on the simulated clock, the signal delivered to this process once the
+    calibration is done, to the handler ``run`` installs. SIGINT: a clean stop by the operator
+    (exit 0). SIGHUP: a host failure (exit 4), the last line names the signal. Either way the
+    drive is stopped and disabled first. (The child-process test above shows the real
+    delivery to a real-time run, with SIGTERM; SIGHUP takes SIGTERM's path.)"""
     import kneesea.app.run_backend as run_backend
 
     real = run_backend.execute_run
 
-    def hangup_after_calibration(opts, *, echo, **kw):
+    def signal_after_calibration(opts, *, echo, **kw):
         sent: list[str] = []
 
-        def echo_then_hang_up(line: str) -> None:
+        def echo_then_signal(line: str) -> None:
             echo(line)
             if "calibrated" in line and not sent:
                 sent.append(line)
-                os.kill(os.getpid(), signal.SIGHUP)
+                os.kill(os.getpid(), sig)
 
-        return real(opts, lock_step=True, echo=echo_then_hang_up, **kw)
+        return real(opts, lock_step=True, echo=echo_then_signal, **kw)
 
-    monkeypatch.setattr(run_backend, "execute_run", hangup_after_calibration)
+    monkeypatch.setattr(run_backend, "execute_run", signal_after_calibration)
     log = tmp_path / "log"
     argv = ["run", "--duration", "30", "--design", str(design_file()), "--log", str(log)]
     result = CliRunner().invoke(build_app(), argv)
-    assert result.exit_code == 4, result.output
-    assert "SIGHUP: stopping the drive at the next cycle" in result.output
     last = result.output.strip().splitlines()[-1]
-    assert last.startswith("error: host failure at t = ") and "SIGHUP received" in last
     df = read_log(log)
-    assert df.t_s.iloc[-1] < 10.0 and df.reasons.iloc[-1] == "host-failure"
+    if sig == signal.SIGINT:
+        assert result.exit_code == 0, result.output
+        assert "Ctrl-C: stopping safely at the next cycle" in result.output
+        assert "ended by operator" in result.output and last.endswith("clean stop (exit 0)")
+        assert (df.verdict == "ok").all()
+    else:
+        assert result.exit_code == 4, result.output
+        assert "SIGHUP: stopping the drive at the next cycle" in result.output
+        assert last.startswith("error: host failure at t = ") and "SIGHUP received" in last
+        assert df.reasons.iloc[-1] == "host-failure"
+    assert df.t_s.iloc[-1] < 10.0
     assert "stop: disable sent" in "|".join(df.events)
     assert "stop: drive reports disabled" in df.events.iloc[-1]
     assert df.drive_state.iloc[-1] == "disabled" and df.motor_velocity_cmd_rad_s.iloc[-1] == 0.0
