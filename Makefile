@@ -1,6 +1,7 @@
 # kneesea — every target creates or reuses the local virtual environment .venv
 # (pip byte-compiles what it installs one file after another, 45 s of a fresh set-up; compileall
-# does the same on every core, 18 s. Not compiling at all is no option: the first `kneesea run`
+# does the same on every core, 18 s, and less without the libraries' own test suites, a third of
+# their source that nothing imports. Not compiling at all is no option: the first `kneesea run`
 # would compile its imports after the drive is connected and miss the node's heartbeat. The
 # venv's own pip installs the editable project, PEP 660, so it is not upgraded first.)
 PYTHON ?= python3
@@ -14,7 +15,7 @@ OUT    ?= out
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --no-compile -e '.[dev]'
-	$(BIN)/python -m compileall -q -j 0 $(VENV)/lib
+	$(BIN)/python -m compileall -q -j 0 -x '/tests?/' $(VENV)/lib
 	touch $(STAMP)
 
 venv: $(STAMP)
@@ -27,8 +28,13 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check src tests bench
 	$(BIN)/mypy
 
+# Every process of the suite (two pytest workers, the worker pools, Dask workers and the
+# child processes some tests start: a few dozen) imports kneesea: its bytecode is compiled once
+# here, and written where an environment that sets PYTHONDONTWRITEBYTECODE would not let pytest
+# keep its rewritten test modules (a collection costs about half as much the second time).
 test: lint
-	$(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",)
+	$(BIN)/python -m compileall -q -j 0 src
+	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",)
 
 # A few minutes; writes the untracked bench/results.local.json. The 147-design spring sweep
 # (5 minutes more) runs in bench-full; bench-update rewrites the tracked bench/results.json.

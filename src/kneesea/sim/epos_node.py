@@ -44,7 +44,7 @@ from typing import Any
 import canopen
 from canopen.sdo import SdoAbortedError
 
-from kneesea.hal.epos import eds_path
+from kneesea.hal.epos import eds_path, parsed_once
 from kneesea.hal.epos.emcy import (
     EMCY_CODES,
     ERRORS_CLEARED,
@@ -108,6 +108,7 @@ from kneesea.sim.epos_pdo import (
     read_tpdo_configs,
     split_payload,
 )
+from kneesea.sim.virtual_can import INTERFACE as VIRTUAL_CAN
 from kneesea.units import rad_s_to_rpm, rpm_to_rad_s
 
 __all__ = [
@@ -161,7 +162,9 @@ class SimulatedEpos:
     config
         Node parameters.
     interface, channel, bitrate
-        The python-can bus to join (virtual by default; ``"socketcan", "vcan0"`` for vcan).
+        The python-can bus to join: by default ``kneesea_virtual``, python-can's in-process
+        virtual bus with cheaper copies (:mod:`kneesea.sim.virtual_can`; it shares the channels
+        of plain ``virtual`` buses); ``"socketcan", "vcan0"`` for vcan.
     clock
         Monotonic clock (s) of the real-time mode.
     seed
@@ -178,7 +181,7 @@ class SimulatedEpos:
         plant: EposPlant,
         config: SimulatedEposConfig | None = None,
         *,
-        interface: str = "virtual",
+        interface: str = VIRTUAL_CAN,
         channel: str = "kneesea",
         bitrate: int = 1_000_000,
         clock: Callable[[], float] = time.monotonic,
@@ -186,6 +189,13 @@ class SimulatedEpos:
     ) -> None:
         self._plant = plant
         self._config = config if config is not None else SimulatedEposConfig()
+        node_id = self._config.node_id
+        self._fixed_kinds = {  # the predefined connection set's frames it sends, by COB-ID
+            cob_id(HEARTBEAT_COB_BASE, node_id): FrameKind.HEARTBEAT,
+            cob_id(EMCY_COB_BASE, node_id): FrameKind.EMCY,
+            cob_id(SDO_RESPONSE_COB_BASE, node_id): FrameKind.SDO,
+        }
+        self._sdo_request_cob = cob_id(SDO_REQUEST_COB_BASE, node_id)
         self._interface = interface
         self._channel = channel
         self._bitrate = bitrate
@@ -305,7 +315,7 @@ class SimulatedEpos:
         self._plant.warm_up()  # a compiled plant compiles here, not inside a SYNC or SDO answer
         network = GatedNetwork(self)
         network.connect(interface=self._interface, channel=self._channel, bitrate=self._bitrate)
-        od = canopen.import_od(str(eds_path()), node_id=self._config.node_id)
+        od = parsed_once(eds_path(), self._config.node_id, canopen.import_od)  # a copy of one parse
         node = canopen.LocalNode(self._config.node_id, od)
         node.add_read_callback(self._on_read)
         node.add_write_callback(self._on_write)
@@ -560,13 +570,9 @@ class SimulatedEpos:
     # ------------------------------------------------------------------ frames in and out
 
     def _kind(self, can_id: int) -> FrameKind | None:
-        node_id = self._config.node_id
-        if can_id == cob_id(HEARTBEAT_COB_BASE, node_id):
-            return FrameKind.HEARTBEAT
-        if can_id == cob_id(EMCY_COB_BASE, node_id):
-            return FrameKind.EMCY
-        if can_id == cob_id(SDO_RESPONSE_COB_BASE, node_id):
-            return FrameKind.SDO
+        kind = self._fixed_kinds.get(can_id)
+        if kind is not None:
+            return kind
         if can_id in self._tpdo_cobs:
             return FrameKind.TPDO
         return None
@@ -597,7 +603,7 @@ class SimulatedEpos:
         with self._lock:
             if self._injector.isolated:
                 return False
-            sdo_request = can_id == cob_id(SDO_REQUEST_COB_BASE, self._config.node_id)
+            sdo_request = can_id == self._sdo_request_cob
             return not (sdo_request and self._nmt_state() is NmtState.STOPPED)
 
     def _before_dispatch(self, can_id: int, data: bytearray, timestamp: float = 0.0) -> None:
