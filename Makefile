@@ -32,8 +32,14 @@ lint: $(STAMP)
 # child processes some tests start: a few dozen) imports kneesea: its bytecode is compiled once
 # here, and written where an environment that sets PYTHONDONTWRITEBYTECODE would not let pytest
 # keep its rewritten test modules (a collection costs about half as much the second time).
-test: lint
+# The simulator's numba kernels (20 s of one core when the cache is cold, as in a fresh clone)
+# are compiled beside the lint (mypy: one core), not in pytest's controller before its workers
+# start; either failing fails the target.
+test: $(STAMP)
 	$(BIN)/python -m compileall -q -j 0 src
+	$(BIN)/python -c "from kneesea.sim.warm import compile_kernels; compile_kernels()" & \
+	  warm=$$!; $(MAKE) --no-print-directory lint; lint=$$?; wait $$warm; kernels=$$?; \
+	  test $$lint -eq 0 && test $$kernels -eq 0
 	PYTHONDONTWRITEBYTECODE= $(BIN)/python -m pytest -n 2 $(if $(FAST),-m "not slow",)
 
 # A few minutes; writes the untracked bench/results.local.json. The 147-design spring sweep
