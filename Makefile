@@ -1,21 +1,24 @@
 # kneesea — every target creates or reuses the local virtual environment .venv
 # (pip byte-compiles what it installs one file after another, 45 s of a fresh set-up; compileall
-# does the same on every core, 18 s, and less without the libraries' own test suites, a third of
-# their source that nothing imports. Not compiling at all is no option: the first `kneesea run`
-# would compile its imports after the drive is connected and miss the node's heartbeat. The
-# venv's own pip installs the editable project, PEP 660, so it is not upgraded first.)
+# does the same on every core, 18 s; 13 s without what no process of kneesea imports: the
+# libraries' own test suites (a third of their source), the installer and mypy (compiled by
+# mypyc), fontTools (fonts for PDF, the figures are PNG) and pygments. Not compiling at all is
+# no option: the first `kneesea run` would compile its imports after the drive is connected
+# and miss the node's heartbeat. The venv's own pip installs the editable project, PEP 660, so
+# it is not upgraded first.)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out
+NOT_COMPILED := /tests?/|/site-packages/(pip|setuptools|pkg_resources|mypy|mypyc|fontTools|pygments)/
 
 .PHONY: reproduce test lint bench bench-full bench-update soak clean venv
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --no-compile -e '.[dev]'
-	$(BIN)/python -m compileall -q -j 0 -x '/tests?/' $(VENV)/lib
+	$(BIN)/python -m compileall -q -j 0 -x '$(NOT_COMPILED)' $(VENV)/lib
 	touch $(STAMP)
 
 venv: $(STAMP)
