@@ -1,4 +1,5 @@
-"""Fixtures shared across test directories: a Dask scheduler and worker as separate processes."""
+"""Fixtures shared across test directories: a Dask scheduler and worker as separate processes,
+and mappings whose values are made on first use."""
 
 from __future__ import annotations
 
@@ -7,14 +8,49 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Hashable, Iterator, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import pytest
 
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 DASK = str(Path(sys.executable).with_name("dask"))
+
+
+K = TypeVar("K", bound=Hashable)
+V = TypeVar("V")
+
+
+class OnDemand(Mapping[K, V], Generic[K, V]):
+    """A mapping over fixed ``keys`` whose value for a key is ``make(key)``, made on its first
+    lookup and kept: a test worker that uses one of several costly designs makes only that
+    one. Iterating, ``values()`` or ``items()`` make them all (the mapping is never partial).
+    """
+
+    def __init__(self, keys: tuple[K, ...], make: Callable[[K], V]) -> None:
+        self._keys = keys
+        self._make = make
+        self._made: dict[K, V] = {}
+
+    def __getitem__(self, key: K) -> V:
+        if key not in self._keys:
+            raise KeyError(key)
+        if key not in self._made:
+            self._made[key] = self._make(key)
+        return self._made[key]
+
+    def __iter__(self) -> Iterator[K]:
+        return iter(self._keys)
+
+    def __len__(self) -> int:
+        return len(self._keys)
+
+
+@pytest.fixture(scope="session")
+def on_demand() -> type[OnDemand[Any, Any]]:
+    """:class:`OnDemand`: ``on_demand(keys, make)``."""
+    return OnDemand
 
 
 def free_port() -> int:

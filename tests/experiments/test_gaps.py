@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import statistics
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import pytest
@@ -26,7 +26,7 @@ from kneesea.experiments.walking import run_variable_impedance
 from kneesea.synthesis.design import synthesize
 from kneesea.synthesis.weights import PAPER_GAMMA
 
-Designs = dict[tuple[int, LoopVariant], LoopDesign]
+Designs = Mapping[tuple[int, LoopVariant], LoopDesign]
 
 
 @pytest.fixture(scope="module")

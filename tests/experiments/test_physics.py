@@ -9,7 +9,7 @@ springs and backlash that the simulator was built with, the linear sampled loop 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -42,7 +42,7 @@ def quick() -> ExperimentConfig:
 @pytest.fixture(scope="module")
 def designs(
     quick: ExperimentConfig, designs_on_demand: Callable[[ExperimentConfig], Any]
-) -> dict[tuple[int, LoopVariant], LoopDesign]:
+) -> Mapping[tuple[int, LoopVariant], LoopDesign]:
     return designs_on_demand(quick)  # make_designs' loops, each made when first used
 
 

@@ -133,7 +133,6 @@ def test_sigterm_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path):
     drive is stopped and disabled, and the log's last rows say so. SIGINT and SIGHUP
     (SIGTERM's path) are shown on the simulated clock below, without a child process (each
     child is two interpreters: the run and its simulated node)."""
-    sig = signal.SIGTERM
     log = tmp_path / "log"
     env = {**os.environ, "PYTHONPATH": str(SRC)}
     cmd = [sys.executable, "-m", "kneesea", "run", "--backend", "sim", "--duration", "60"]
@@ -146,7 +145,7 @@ def test_sigterm_stops_a_real_time_run_and_the_log_records_the_stop(tmp_path):
             while not (log / "part-000000.parquet").exists() and time.monotonic() < deadline:
                 time.sleep(0.2)
             time.sleep(1.0)
-            p.send_signal(sig)
+            p.send_signal(signal.SIGTERM)
             out, _ = p.communicate(timeout=60)
         finally:
             if p.poll() is None:

@@ -1,7 +1,8 @@
 """Designs shared by the synthesis tests, once per session and spring (each takes 0.02–2 s),
-each made when a test first looks it up."""
+each made when a test first looks it up (``on_demand``, tests/conftest.py)."""
 
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 import pytest
 
@@ -10,42 +11,19 @@ from kneesea.synthesis import ControllerDesign, synthesize, synthesize_sampled, 
 SPRINGS = (1, 2, 3)
 
 
-class PerSpring(Mapping[int, ControllerDesign]):
-    """spring → design for springs 1–3, ``make(spring)`` called on the first lookup of a spring
-    (iterating or ``values()`` makes them all): a worker whose tests use spring 1 only does
-    not synthesise springs 2 and 3."""
-
-    def __init__(self, make: Callable[[int], ControllerDesign]) -> None:
-        self._make = make
-        self._made: dict[int, ControllerDesign] = {}
-
-    def __getitem__(self, spring: int) -> ControllerDesign:
-        if spring not in SPRINGS:
-            raise KeyError(spring)
-        if spring not in self._made:
-            self._made[spring] = self._make(spring)
-        return self._made[spring]
-
-    def __iter__(self) -> Iterator[int]:
-        return iter(SPRINGS)
-
-    def __len__(self) -> int:
-        return len(SPRINGS)
-
-
 @pytest.fixture(scope="session")
-def paper_designs() -> PerSpring:
+def paper_designs(on_demand: Any) -> Mapping[int, ControllerDesign]:
     """The paper's H∞ design for springs 1–3 (default reading and inputs)."""
-    return PerSpring(synthesize)
+    return on_demand(SPRINGS, synthesize)
 
 
 @pytest.fixture(scope="session")
-def sampled_designs() -> PerSpring:
+def sampled_designs(on_demand: Any) -> Mapping[int, ControllerDesign]:
     """The sampled-safe H∞ design for springs 1–3 at 200 Hz, as designed."""
-    return PerSpring(synthesize_sampled)
+    return on_demand(SPRINGS, synthesize_sampled)
 
 
 @pytest.fixture(scope="session")
-def pi_designs() -> PerSpring:
+def pi_designs(on_demand: Any) -> Mapping[int, ControllerDesign]:
     """The PI baseline for springs 1–3 at 200 Hz, as designed."""
-    return PerSpring(tune_pi)
+    return on_demand(SPRINGS, tune_pi)
