@@ -73,6 +73,7 @@ def sim_rig(
         lock_step_wait_s=wait_s,
         cycle_s=cycle_s,
     )
+    clk.add_barrier(session.settle)
     cfg = config or RuntimeConfig(sensors=SensorModel.from_sea(sea))
     wd = HostWatchdog.for_limits(cfg.period_ns, cfg.limits, on_trip=session.drive.quick_stop)
     clk.call_every(cfg.period_ns // 2, wd.poll)

@@ -308,6 +308,8 @@ def execute_run(
                 cycle_s=opts.cycle_s,
                 cycle_mode=opts.cycle_mode,
             )
+        if sim_clock is not None:  # nothing the bus does races the simulated time
+            sim_clock.add_barrier(session.settle)
         drive = session.drive
         walk = session.walk
         where = "UDP-multicast CAN (own process)" if session.network is not None else "virtual CAN"

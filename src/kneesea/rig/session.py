@@ -5,8 +5,10 @@
   by the simulated EPOS (:class:`~kneesea.sim.epos_node.SimulatedEpos`) on python-can's
   virtual bus (with cheaper copies: :mod:`kneesea.sim.virtual_can`), and the unchanged
   :class:`~kneesea.hardware.EposDrive` talking to it. Real time, or lock-step (each SYNC
-  advances the plant one loop period) for deterministic tests. The real-time command line
-  puts the node in its own process instead (:mod:`kneesea.rig.process`).
+  advances the plant one loop period) for deterministic tests; lock-step, the runtime's
+  :class:`~kneesea.runtime.SimulatedClock` waits for :meth:`SimSession.settle` before time
+  moves on. The real-time command line puts the node in its own process instead
+  (:mod:`kneesea.rig.process`).
 * :func:`build_sim_orthosis` — the plant, the walking person and the node's settings, the
   one recipe of both (this process's session and the node's own process).
 * :func:`drive_config` — the driver's settings for the runtime (also those of a real EPOS).
@@ -15,6 +17,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 import uuid
 from collections.abc import Callable
@@ -30,6 +33,7 @@ if TYPE_CHECKING:
     from kneesea.sim.plant import OrthosisPlant
 
 __all__ = [
+    "SETTLE_LIMIT_S",
     "SimOrthosis",
     "SimSession",
     "build_sim_orthosis",
@@ -37,6 +41,15 @@ __all__ = [
     "open_sim_session",
     "wearer_leg",
 ]
+
+
+logger = logging.getLogger(__name__)
+
+SETTLE_LIMIT_S = 2.0
+"""Wall time :meth:`SimSession.settle` waits for the bus at most. Settling takes a thread
+hand-over or two (well under a millisecond); this bound is only reached if a thread is starved
+for that long (the session is then no longer deterministic: said in the log) or a receiver
+stopped reading."""
 
 
 def wearer_leg() -> LegParams:
@@ -111,10 +124,34 @@ class SimSession:
     network: Any = None
     """A bus the session opened itself (the multi-process session), closed last."""
 
+    unsettled: int = 0
+    """Times :meth:`settle` gave up after :data:`SETTLE_LIMIT_S`."""
+
     @property
     def plant_time_s(self) -> float:
         """The node's (plant's) time (s)."""
         return float(self.node.time_s)
+
+    def settle(self) -> None:
+        """Return once every frame sent on the session's bus has been handled, the answers
+        to it included (:func:`kneesea.sim.virtual_can.wait_until_settled`).
+
+        The barrier of a lock-step session's simulated clock
+        (:meth:`~kneesea.runtime.SimulatedClock.add_barrier`): the node answers a frame at
+        the simulated time it was sent at, and the driver dates what it receives (a TPDO
+        pair, a heartbeat, an EMCY, an SDO answer) by that time, whatever the threads'
+        scheduling. On hardware and in real time there is no such barrier: the driver dates
+        a frame by the host clock when it arrives.
+        """
+        from kneesea.sim.virtual_can import wait_until_settled
+
+        if not wait_until_settled(self.channel, SETTLE_LIMIT_S):
+            self.unsettled += 1
+            logger.warning(
+                "lock-step bus %r not settled after %g s (wall): frames may be dated late",
+                self.channel,
+                SETTLE_LIMIT_S,
+            )
 
     def close(self) -> None:
         """Disconnect the driver (and its bus), stop the node."""
@@ -150,7 +187,8 @@ def open_sim_session(
         Loop rate and the drive's velocity-unit reading (the "as built" variant).
     clock_s
         The driver's clock (s): ``time.monotonic`` in real time; the runtime's simulated clock
-        in lock-step.
+        in lock-step, which must then wait for the session's :meth:`SimSession.settle` before
+        it moves on (``clock.add_barrier(session.settle)``).
     lock_step
         Lock-step node (deterministic tests) instead of real time.
     human_stiffness_nm_per_rad, human_damping_nm_s_per_rad

@@ -7,6 +7,14 @@ discrete-event clock: time moves only when someone sleeps or calls :meth:`advanc
 timers registered with :meth:`SimulatedClock.call_every` fire at their exact simulated times
 on the way (the host watchdog and the simulated plant use them in tests).
 
+**Peers on other threads.** In a lock-step session the simulated EPOS and the driver's
+receive thread act on the CAN frames the loop sends, on their own threads, and read this
+clock (the driver dates what it receives by it). Time must not move on while they are still
+at it, or what they date depends on how the OS schedules the threads. So a barrier
+registered with :meth:`SimulatedClock.add_barrier` — the session's "wait until every frame
+sent has been handled" — is called, and waited for, every time before simulated time moves
+on: whatever a frame sent at time t causes happens at t.
+
 Examples
 --------
 >>> clk = SimulatedClock()
@@ -94,6 +102,7 @@ class SimulatedClock:
     def __init__(self, start_ns: int = 0) -> None:
         self._now = int(start_ns)
         self._timers: list[_Timer] = []
+        self._barriers: list[Callable[[], object]] = []
 
     def now_ns(self) -> int:
         """Current simulated time (ns)."""
@@ -111,6 +120,16 @@ class SimulatedClock:
         start = self._now + period_ns if first_ns is None else int(first_ns)
         self._timers.append(_Timer(int(period_ns), start, callback))
 
+    def add_barrier(self, barrier: Callable[[], object]) -> None:
+        """Call ``barrier()`` (blocking) every time before simulated time moves on.
+
+        It returns once what happened at the current simulated time on other threads is
+        over (the module docstring); the barriers run on the thread that moves the time, in
+        the order they were added, and not when a sleep or advance leaves the time where it
+        is.
+        """
+        self._barriers.append(barrier)
+
     def advance_ns(self, duration_ns: int) -> None:
         """Let ``duration_ns`` of simulated time pass (e.g. a cycle's compute time or a stall)."""
         if duration_ns < 0:
@@ -127,7 +146,13 @@ class SimulatedClock:
             timer = min(self._timers, key=lambda t: t.next_ns)
             if timer.next_ns > end_ns:
                 break
-            self._now = max(self._now, timer.next_ns)
+            self._move_to(timer.next_ns)
             timer.next_ns += timer.period_ns
             timer.callback(self._now)
-        self._now = max(self._now, end_ns)
+        self._move_to(end_ns)
+
+    def _move_to(self, t_ns: int) -> None:
+        if t_ns > self._now:
+            for barrier in self._barriers:
+                barrier()
+            self._now = t_ns

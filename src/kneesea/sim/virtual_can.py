@@ -17,6 +17,16 @@ it. It shares python-can's channel registry: on one channel it exchanges frames 
 ``virtual`` buses (a test or an intruder on the simulated session's channel), which deliver
 to its queue with the same ``put(msg, block, timeout)`` calls.
 
+**Frames in flight.** A lock-step session's simulated clock must not move on while the
+simulated node or the driver is still handling a frame sent at the current simulated time
+(the driver dates what it receives by that clock). So every frame put in a
+:class:`FastVirtualBus`'s queue, by any sender, counts as *in flight* on its channel until its
+receiver has taken it and asked for the next one (python-can's notifier thread asks once its
+callbacks have returned), or has shut down; a frame sent while handling another is counted
+before that one is done. :func:`wait_until_settled` waits until nothing is in flight on a
+channel: everything sent has been handled, including the answers to it. Plain ``virtual``
+buses' queues are not counted (a test's intruder that nobody reads does not hold it up).
+
 Examples
 --------
 >>> import can
@@ -32,6 +42,7 @@ Examples
 from __future__ import annotations
 
 import queue
+import threading
 import time
 from typing import Any
 
@@ -41,12 +52,89 @@ from can.bus import LOG as BUS_LOG
 from can.bus import BusABC, CanProtocol
 from can.interfaces.virtual import VirtualBus, channels, channels_lock
 
-__all__ = ["INTERFACE", "FastVirtualBus"]
+__all__ = ["INTERFACE", "FastVirtualBus", "wait_until_settled"]
 
 INTERFACE = "kneesea_virtual"
 """The python-can interface name of :class:`FastVirtualBus` (``pyproject.toml``)."""
 
 _new_message = Message.__new__
+
+
+class _Traffic:
+    """The frames in flight on one channel (:func:`wait_until_settled`), under one lock."""
+
+    def __init__(self) -> None:
+        self.cond = threading.Condition()
+        self.in_flight = 0
+        self.buses = 0
+        """FastVirtualBus instances on the channel (the entry goes with the last)."""
+
+
+_traffic: dict[Any, _Traffic] = {}
+"""By channel, while a :class:`FastVirtualBus` is on it (guarded by python-can's
+``channels_lock``)."""
+
+
+class _Counted:
+    """A receive queue whose frames count as in flight on their channel until handled."""
+
+    _traffic: _Traffic
+    pending = 0
+    """Frames put here and not yet handled (including the one its reader holds)."""
+    closed = False
+
+    def put(self, item: Any, block: bool = True, timeout: float | None = None) -> None:
+        traffic = self._traffic
+        with traffic.cond:  # before the frame can be taken: never a moment "settled" early
+            if not self.closed:
+                self.pending += 1
+                traffic.in_flight += 1
+        try:
+            super().put(item, block, timeout)  # type: ignore[misc]
+        except BaseException:
+            self.handled()
+            raise
+
+    def handled(self, frames: int = 1) -> None:
+        """``frames`` of the frames put here are done with (taken and handled, or dropped)."""
+        traffic = self._traffic
+        with traffic.cond:
+            frames = min(frames, self.pending)
+            self.pending -= frames
+            traffic.in_flight -= frames
+            if traffic.in_flight == 0:
+                traffic.cond.notify_all()
+
+    def close(self) -> None:
+        """The bus is shut down: what is left here will never be handled."""
+        self.handled(self.pending)
+        self.closed = True
+
+
+class _CountedSimpleQueue(_Counted, queue.SimpleQueue[Message]):
+    def __init__(self, traffic: _Traffic) -> None:
+        self._traffic = traffic
+
+
+class _CountedQueue(_Counted, queue.Queue[Message]):
+    def __init__(self, traffic: _Traffic, maxsize: int) -> None:
+        queue.Queue.__init__(self, maxsize)
+        self._traffic = traffic
+
+
+def wait_until_settled(channel: Any, timeout_s: float) -> bool:
+    """Wait (wall time, at most ``timeout_s``) until no frame is in flight on ``channel``.
+
+    In flight: put in a :class:`FastVirtualBus`'s queue and not yet handled — its receiver
+    has not yet asked for the next frame (module docstring). True once settled (at once on a
+    channel with no such bus); False if ``timeout_s`` passed first.
+    """
+    with channels_lock:
+        traffic = _traffic.get(channel)
+    if traffic is None:
+        return True
+    with traffic.cond:
+        return traffic.cond.wait_for(lambda: traffic.in_flight <= 0, timeout=timeout_s)
 
 
 class FastVirtualBus(VirtualBus):
@@ -75,10 +163,19 @@ class FastVirtualBus(VirtualBus):
         self.receive_own_messages = receive_own_messages
         self.preserve_timestamps = preserve_timestamps
         self._open = True
-        rx: Any = queue.SimpleQueue() if rx_queue_size == 0 else queue.Queue(rx_queue_size)
+        self._holding = False
+        """recv returned a frame whose handling is done at the next recv (or the shutdown)."""
         with channels_lock:
+            traffic = _traffic.setdefault(self.channel_id, _Traffic())
+            traffic.buses += 1
+            rx: _CountedSimpleQueue | _CountedQueue = (
+                _CountedSimpleQueue(traffic)
+                if rx_queue_size == 0
+                else _CountedQueue(traffic, rx_queue_size)
+            )
+            self._rx = rx
             self.channel = channels.setdefault(self.channel_id, [])
-            self.queue = rx
+            self.queue = rx  # type: ignore[assignment]  # python-can's senders only call put
             self.channel.append(self.queue)
 
     def recv(self, timeout: float | None = None) -> Message | None:
@@ -88,16 +185,42 @@ class FastVirtualBus(VirtualBus):
         software filter is set (its own loop otherwise): the same frames, the same debug log.
         """
         if self._filters is not None:
-            return super().recv(timeout)
-        if not self._open:
-            raise CanOperationError("Cannot operate on a closed bus")
-        try:
-            msg: Message = self.queue.get(True, timeout)
-        except queue.Empty:
-            return None
-        if BUS_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
+            return super().recv(timeout)  # through _recv_internal
+        msg = self._take(timeout)
+        if msg is not None and BUS_LOG.isEnabledFor(self.RECV_LOGGING_LEVEL):
             BUS_LOG.log(self.RECV_LOGGING_LEVEL, "Received: %s", msg)
         return msg
+
+    def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
+        return self._take(timeout), False
+
+    def _take(self, timeout: float | None) -> Message | None:
+        """The next frame from the queue; the one taken before is handled by now."""
+        if not self._open:
+            raise CanOperationError("Cannot operate on a closed bus")
+        rx = self._rx
+        if self._holding:
+            self._holding = False
+            rx.handled()
+        try:
+            msg: Message = rx.get(True, timeout)
+        except queue.Empty:
+            return None
+        self._holding = True
+        return msg
+
+    def shutdown(self) -> None:
+        """Leave the channel; the frames left in the queue are no longer in flight."""
+        was_open = self._open
+        super().shutdown()
+        if was_open:
+            self._rx.close()
+            with channels_lock:
+                traffic = _traffic.get(self.channel_id)
+                if traffic is not None:
+                    traffic.buses -= 1
+                    if traffic.buses <= 0:
+                        del _traffic[self.channel_id]
 
     def send(self, msg: Message, timeout: float | None = None) -> None:
         """Put a copy of ``msg`` in every other receiver's queue (and this one's, if asked).
