@@ -6,11 +6,12 @@ makes the path cheaper (the virtual bus, the object dictionaries, the walk) must
 logged number bit for bit as it was. This script runs a few such sessions — variable impedance,
 a torque sine, variable impedance with an encoder spike the node injects into its frames — and
 either saves their logs (``--save DIR``, on the old tree) or compares them with saved ones
-(``--compare DIR``, on the new tree) column by column, the wall-clock columns
-(:data:`WALL_CLOCK_COLUMNS`) excepted. Floats are compared as IEEE bit patterns (NaN equals
-NaN). The one known race of such a session is told apart (:data:`RACE_ROWS`). Exit code 0:
-identical; 1: a difference (the first row of each differing column is
-printed).
+(``--compare DIR``, on the new tree) column by column
+(:func:`kneesea.runtime.log_compare.compare_logs`: floats as IEEE bit patterns, the
+wall-clock columns excepted). Two runs of one tree are identical: nothing the bus threads do
+races the simulated clock (it waits for the bus to settle before it moves on,
+``kneesea.runtime.clock``). Exit code 0: identical; 1: a difference (the first row of each
+differing column is printed).
 
 Usage: ``python bench/lockstep_identity.py --save /tmp/ref [--duration 10]``, then on the
 changed tree ``python bench/lockstep_identity.py --compare /tmp/ref``. It prints the CPU time
@@ -26,35 +27,11 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
+from kneesea.runtime.log_compare import compare_logs
 from kneesea.runtime.telemetry import read_log
 
-__all__ = [
-    "CASES",
-    "RACE_COLUMNS",
-    "RACE_ROWS",
-    "WALL_CLOCK_COLUMNS",
-    "compare",
-    "main",
-    "run_case",
-]
-
-WALL_CLOCK_COLUMNS = frozenset({"lateness_s", "compute_s", "config_hash"})
-"""Columns measured on the wall clock (different in every run), and the hash of the run's
-configuration (which holds the log's path)."""
-
-RACE_COLUMNS = frozenset({"sample_time_s", "knee_speed_rad_s"})
-RACE_ROWS = 10
-"""The one known race of a lock-step session: the driver stamps a TPDO with its clock when it
-arrives (``kneesea.hardware.link``); the SYNC's answer normally arrives after the runtime has
-moved the simulated clock on to the next cycle, but a thread switch just after the SYNC
-(the OS preempting the loop's thread) lets it arrive one period earlier. That cycle's
-``sample_time_s`` is then one period less, and the supervisor's windowed knee speed differs
-for the few cycles after it. Differences in these columns only, within ``RACE_ROWS`` rows
-after a ``sample_time_s`` difference, are reported as that race, not as a change."""
+__all__ = ["CASES", "main", "run_case"]
 
 CASES: dict[str, dict[str, object]] = {
     "variable-impedance": {"mode": ModeChoice.VARIABLE_IMPEDANCE},
@@ -73,43 +50,6 @@ def run_case(name: str, duration_s: float, log: Path) -> float:
     cpu = time.process_time()
     execute_run(opts, lock_step=True, echo=lambda _: None)
     return time.process_time() - cpu
-
-
-def _bits(s: pd.Series) -> np.ndarray:
-    a = s.to_numpy()
-    if a.dtype.kind == "f":
-        a = np.where(np.isnan(a), np.nan, a).astype(np.float64).view(np.uint64)
-    return np.asarray(a)
-
-
-def compare(ref: pd.DataFrame, new: pd.DataFrame) -> tuple[list[str], list[str]]:
-    """The differences of two logs, and those explained by the arrival race (one line each)."""
-    out: list[str] = []
-    race: list[str] = []
-    if len(ref) != len(new):
-        out.append(f"rows: {len(ref)} before, {len(new)} after")
-    if list(ref.columns) != list(new.columns):
-        out.append(f"columns differ: {list(ref.columns)} / {list(new.columns)}")
-    n = min(len(ref), len(new))
-    raced = np.zeros(n, dtype=bool)
-    if "sample_time_s" in new.columns:
-        for i in np.flatnonzero(
-            _bits(ref["sample_time_s"].iloc[:n]) != _bits(new["sample_time_s"].iloc[:n])
-        ):
-            raced[i : i + RACE_ROWS] = True
-    for c in ref.columns:
-        if c in WALL_CLOCK_COLUMNS or c not in new.columns:
-            continue
-        a, b = _bits(ref[c].iloc[:n]), _bits(new[c].iloc[:n])
-        diff = np.flatnonzero(a != b)
-        if diff.size:
-            i = int(diff[0])
-            where = race if c in RACE_COLUMNS and raced[diff].all() else out
-            where.append(
-                f"{c}: {diff.size} rows differ, first at row {i} (cycle {ref['cycle'].iloc[i]}): "
-                f"{ref[c].iloc[i]!r} before, {new[c].iloc[i]!r} after"
-            )
-    return out, race
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -132,16 +72,12 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             cpu = run_case(name, args.duration, Path(tmp) / "log")
             new = read_log(Path(tmp) / "log")
-        lines, race = compare(read_log(args.compare / name), new)
-        bad = bad or bool(lines)
-        verdict = (
-            "DIFFERENT" if lines else "identical but the arrival race" if race else "identical"
-        )
+        found = compare_logs(read_log(args.compare / name), new)
+        bad = bad or not found.identical
+        verdict = "identical" if found.identical else "DIFFERENT"
         print(f"{name}: {len(new)} rows {verdict}, CPU {cpu:.2f} s")
-        for line in lines:
+        for line in found.differences:
             print("  " + line)
-        for line in race:
-            print("  race: " + line)
     return 1 if bad else 0
 
 

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from typer.testing import CliRunner
 
@@ -24,6 +25,7 @@ from kneesea.app.run_backend import (
     parse_injection,
 )
 from kneesea.runtime import RuntimeFault, read_log
+from kneesea.runtime.log_compare import compare_logs
 from kneesea.sim.epos_faults import SimFault
 
 SRC = Path(__file__).resolve().parents[2] / "src"
@@ -97,6 +99,28 @@ def test_execute_run_on_the_sim_backend_calibrates_walks_and_logs(tmp_path):
     assert summary.exit_code == 0
     assert "variable-impedance" in summary.output and "estop" in summary.output
     assert "lateness" in summary.output
+
+
+def test_two_lock_step_runs_log_the_same_numbers_bit_for_bit(tmp_path):
+    """Lock-step is deterministic: the same options twice give the same log (but the wall-clock
+    columns), sample times included (the simulated clock waits for the bus to settle)."""
+    logs = [tmp_path / "a", tmp_path / "b"]
+    for log in logs:
+        opts = RunOptions(
+            mode=ModeChoice.ZERO_TORQUE, duration_s=0.5, log=log, design=design_file()
+        )
+        execute_run(opts, lock_step=True, echo=lambda _: None)
+    first, second = (read_log(log) for log in logs)
+    assert len(first) > 100
+    found = compare_logs(first, second)
+    assert found.identical, str(found)
+    cycles = first[first["mode"] == "calibration"]
+    period = 1.0 / RunOptions().rate_hz
+    # Pipelined (the default cycle mode): each sample is dated at its SYNC, sent at the end of
+    # the cycle before (at its start, in simulated time); the first cycle sends its own.
+    assert cycles.sample_time_s.iloc[0] == cycles.t_s.iloc[0]
+    late = cycles.iloc[1:]
+    assert np.allclose(late.t_s - late.sample_time_s, period, rtol=0.0, atol=1e-9)
 
 
 def test_stop_token_before_and_after_the_runtime_exists():

@@ -45,6 +45,33 @@ def test_simulated_clock_timers_fire_at_exact_times_during_sleep_and_advance():
         clk.advance_ns(-1)
 
 
+def test_simulated_clock_waits_for_its_barriers_before_every_move_of_time():
+    """Each barrier runs before time leaves a value (to a timer's time, to the deadline), sees
+    the time it is leaving, and not when time stays where it is."""
+    clk = SimulatedClock(start_ns=100)
+    log: list[tuple[str, int]] = []
+    clk.call_every(10, lambda now: log.append(("timer", now)))
+    clk.add_barrier(lambda: log.append(("first", clk.now_ns())))
+    clk.add_barrier(lambda: log.append(("second", clk.now_ns())))
+    clk.sleep_until_ns(125)
+    clk.sleep_until_ns(125)  # no move: no barrier
+    clk.advance_ns(0)
+    clk.sleep_until_ns(130)  # a timer due at the deadline: one move
+    assert log == [
+        ("first", 100),
+        ("second", 100),
+        ("timer", 110),
+        ("first", 110),
+        ("second", 110),
+        ("timer", 120),
+        ("first", 120),
+        ("second", 120),
+        ("first", 125),
+        ("second", 125),
+        ("timer", 130),
+    ]
+
+
 def test_monotonic_clock_never_returns_before_the_deadline():
     clk = MonotonicClock()
     for _ in range(20):

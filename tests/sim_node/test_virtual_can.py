@@ -13,7 +13,7 @@ import can
 import pytest
 from node_support import unique_channel
 
-from kneesea.sim.virtual_can import INTERFACE, FastVirtualBus
+from kneesea.sim.virtual_can import INTERFACE, FastVirtualBus, wait_until_settled
 
 
 def _frame(can_id: int, data: bytes) -> can.Message:
@@ -75,3 +75,49 @@ def test_software_filters_as_python_can_does() -> None:
         got = rx.recv(1.0)
         assert got is not None and got.arbitration_id == 0x181
         assert rx.recv(0.05) is None
+
+
+def test_a_frame_is_in_flight_until_its_receiver_asks_for_the_next() -> None:
+    """wait_until_settled: every frame put in a FastVirtualBus's queue, by any sender, is in
+    flight until its receiver has asked for the next frame or shut down; an answer sent while
+    handling a frame is in flight before that frame is done; plain queues do not count."""
+    channel = unique_channel()
+
+    def settled() -> bool:
+        return wait_until_settled(channel, 0.0)
+
+    only = [{"can_id": 0x181, "can_mask": 0x7FF, "extended": False}]
+    with (
+        FastVirtualBus(channel) as a,
+        FastVirtualBus(channel) as b,
+        can.Bus(interface="virtual", channel=channel) as plain,  # never read
+    ):
+        assert settled()
+        a.send(_frame(0x80, b""))
+        assert not settled()  # in b's queue
+        assert b.recv(1.0) is not None
+        assert not settled()  # b handles it
+        b.send(_frame(0x181, b"\x01"))  # its answer, to a (and plain)
+        assert b.recv(0.0) is None
+        assert not settled()  # b is done; its answer is not
+        assert a.recv(1.0) is not None and not settled()
+        assert a.recv(0.0) is None and settled()
+        plain.send(_frame(0x80, b""))  # a plain sender's frames count too
+        assert not settled()
+        assert a.recv(1.0) is not None and b.recv(1.0) is not None
+        assert a.recv(0.0) is None and b.recv(0.0) is None and settled()
+        with FastVirtualBus(channel, can_filters=only) as filtered:
+            plain.send(_frame(0x281, b"\x01"))  # filtered out: handled as it is skipped
+            plain.send(_frame(0x181, b"\x02"))
+            got = filtered.recv(1.0)
+            assert got is not None and got.arbitration_id == 0x181
+            for bus in (a, b, a, b):
+                assert bus.recv(1.0) is not None
+            assert not settled()  # filtered holds its 0x181
+            assert filtered.recv(0.0) is None
+            assert a.recv(0.0) is None and b.recv(0.0) is None and settled()
+            plain.send(_frame(0x80, b""))
+        assert not settled()  # a and b have it; filtered left with its copy
+        b.shutdown()  # frames left in a closed bus are no longer in flight
+        assert a.recv(1.0) is not None and a.recv(0.0) is None and settled()
+    assert wait_until_settled(channel, 0.0)  # no bus on the channel any more

@@ -76,7 +76,9 @@ class DriveFeedback(NamedTuple):
     Attributes
     ----------
     timestamp_s
-        Host time at which the sample was complete (s, from the injected clock).
+        Host time at which the sample was complete (s, from the injected clock): on hardware
+        when its last frame arrived; in a lock-step simulation the simulated time of the SYNC
+        that made the drive sample (the clock waits for the bus to settle).
     motor_position_counts
         Motor encoder position (quadcounts).
     output_position_counts

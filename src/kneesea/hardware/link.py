@@ -2,7 +2,11 @@
 
 :class:`DriveLink` is updated by network callbacks on python-canopen's notifier thread and read
 by the control loop; all its state sits behind one condition variable. It also tells the
-cycle when both TPDOs of a SYNC have arrived. Time stamps come from the injected clock.
+cycle when both TPDOs of a SYNC have arrived. Time stamps come from the injected clock, read
+on the notifier thread when a frame arrives: on hardware the host's monotonic clock; in a
+lock-step session the runtime's simulated clock, which does not move on until every frame sent
+has been handled (:meth:`kneesea.runtime.SimulatedClock.add_barrier`), so a frame is dated at
+the simulated time it was sent at (docs/canopen.md, *Dating in lock-step*).
 
 **Matching answers to SYNCs.** An EPOS SYNC carries no counter, but the drive answers each
 SYNC with its TPDO pair (TPDO1 then TPDO2) in order, and CAN keeps that order. So the link

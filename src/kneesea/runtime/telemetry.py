@@ -123,7 +123,7 @@ COLUMNS: tuple[Column, ...] = (
     _f("current_a", "A", "motor current"),
     _i("statusword", "", "raw drive status word"),
     _s("drive_state", "drive power state"),
-    _f("sample_time_s", "s", "timestamp of the feedback sample (host clock, from the start)"),
+    _f("sample_time_s", "s", "when the drive's sample was complete (the drive's clock)"),
     _b("link_ok", "feedback could be read this cycle"),
     _f("motor_angle_rad", "rad", "θ_m (calibrated)"),
     _f("knee_angle_rad", "rad", "θ_l (calibrated)"),

@@ -1,0 +1,104 @@
+"""Lock-step: what the driver receives is dated by the simulated time it was sent at, whatever
+the threads' scheduling (the simulated clock waits for the bus to settle before it moves on).
+
+The interleaving that made two runs differ is forced here: the simulated node answers each
+SYNC only once the loop is about to move the simulated clock on (it has entered the clock's
+barrier) — before the barrier existed, only once the clock had moved. The driver dates a TPDO
+pair, and an EMCY, when it arrives (:mod:`kneesea.hardware.link`); they must carry the time of
+the SYNC that made the node send them.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import pytest
+from node_support import PERIOD_S, lock_step_drive_config, unique_channel
+
+from kneesea.hal.epos.emcy import HEARTBEAT_CONSUMER_EMCY
+from kneesea.hardware import CanBusConfig, CycleMode, EposDrive
+from kneesea.runtime import SimulatedClock
+from kneesea.sim.epos_loopback_plant import LoopbackPlant
+from kneesea.sim.epos_node import SimulatedEpos, SimulatedEposConfig, TimingMode
+from kneesea.sim.virtual_can import INTERFACE, wait_until_settled
+
+PERIOD_NS = round(PERIOD_S * 1e9)
+_HOLD_LIMIT_S = 5.0  # wall; only a broken barrier would reach it
+
+
+class _AnswersAtTheLastMoment(LoopbackPlant):
+    """A plant whose SYNC step waits until ``may_go()`` (the node answers after it)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.may_go: Callable[[], bool] | None = None
+        self.steps_held = 0
+        """Steps that waited for ``may_go()`` (it was false when the step came)."""
+        self.steps_let_go = 0
+        """Steps taken with ``may_go()`` true."""
+
+    def advance(self, duration_s: float) -> None:
+        may_go = self.may_go
+        if may_go is not None:
+            if not may_go():
+                self.steps_held += 1
+            end = time.monotonic() + _HOLD_LIMIT_S
+            while not may_go() and time.monotonic() < end:
+                time.sleep(1e-4)
+            self.steps_let_go += may_go()
+        super().advance(duration_s)
+
+
+def test_samples_and_emcy_are_dated_at_their_sync_when_the_node_answers_last() -> None:
+    channel = unique_channel()
+    clock = SimulatedClock(start_ns=10 * PERIOD_NS)
+    at_barrier = threading.Event()
+
+    def barrier() -> None:  # the lock-step session's (kneesea.rig.session.SimSession.settle)
+        at_barrier.set()
+        assert wait_until_settled(channel, _HOLD_LIMIT_S)
+        at_barrier.clear()
+
+    clock.add_barrier(barrier)
+    plant = _AnswersAtTheLastMoment()
+    node = SimulatedEpos(
+        plant,
+        SimulatedEposConfig(timing=TimingMode.LOCK_STEP, sync_period_s=PERIOD_S),
+        channel=channel,
+    )
+    drive = EposDrive(
+        CanBusConfig(interface=INTERFACE, channel=channel),
+        lock_step_drive_config(cycle_mode=CycleMode.PIPELINED),
+        clock=lambda: clock.now_ns() * 1e-9,
+    )
+    syncs: list[float] = []  # host time of each pipelined SYNC
+    feedbacks = []
+    with node, drive:
+        drive.enable()
+        drive.read_feedback()  # its own SYNC, answered at once
+        node_s = node.time_s  # the node's time; each SYNC below adds a period
+        sync_ns = [clock.now_ns()]
+        # From here on the node answers a SYNC only once the loop is at the clock's barrier
+        # (without the barrier: once the clock has moved on).
+        plant.may_go = lambda: at_barrier.is_set() or clock.now_ns() > sync_ns[0]
+        for k in range(60):
+            if k == 20:
+                drive.stop_heartbeat()  # the node's consumer times out 150 ms later: EMCY
+            sync_ns[0] = clock.now_ns()
+            syncs.append(sync_ns[0] * 1e-9)
+            drive.send_velocity(50.0)  # RPDO, then the next SYNC (pipelined)
+            clock.sleep_until_ns(sync_ns[0] + PERIOD_NS)
+            feedbacks.append(drive.read_feedback())
+        emcy_log = drive.emcy_log
+        node_emcy = node.emcy_log
+    assert plant.steps_let_go == 60 * 5  # every SYNC answered at the last moment (5 steps)
+    for k, fb in enumerate(feedbacks):  # each read collects the SYNC sent a period earlier
+        assert fb.timestamp_s == syncs[k], k
+        assert fb.sample_age_s == pytest.approx(PERIOD_S, abs=1e-12)
+    (t_node,) = [t for t, code in node_emcy if code == HEARTBEAT_CONSUMER_EMCY]
+    j = round((t_node - node_s) / PERIOD_S) - 1  # the SYNC whose step raised it
+    assert 20 < j < 60
+    dated = [t for t, msg in emcy_log if msg.code == HEARTBEAT_CONSUMER_EMCY]
+    assert dated == [syncs[j]]
