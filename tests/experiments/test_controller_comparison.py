@@ -183,3 +183,33 @@ def test_reproduces_report_shows_the_shipped_comparison():
     assert len(rows) == len(ControllerKind) * 3 * 2  # springs 1-3, 200 Hz and 1 kHz
     assert "made by `kneesea compare --out DIR` at commit" in sec.paragraphs[-1]
     assert {f.key for f in rep.figures} >= {"cmp-bandwidth", "cmp-zwidth", "cmp-damping"}
+
+
+def test_compare_records_its_provenance_in_the_json_and_the_report(tmp_path, monkeypatch):
+    """``kneesea compare`` writes the command line, the commit and the source's state (the
+    one record of :mod:`kneesea.app.provenance`) into its JSON and its report, and
+    reproduce's report says them (the comparison itself: the shipped one, not recomputed)."""
+    import sys
+
+    import kneesea.app.report_comparison as report_comparison
+    import kneesea.experiments.controller_comparison as cc
+    from kneesea.app.provenance import current_provenance
+    from kneesea.app.report_calibration import shipped
+
+    shipped_run = cc.Comparison.from_dict(json.loads(shipped("comparison.json").read_text()))
+    monkeypatch.setattr(cc, "compare_controllers", lambda settings: shipped_run)
+    monkeypatch.setattr(report_comparison, "comparison_figures", lambda c: [])
+    out = tmp_path / "reproduce" / "comparison"
+    argv = ["compare", "--spring", "3", "--json", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", ["/somewhere/bin/kneesea", *argv])
+    r = CliRunner().invoke(build_app(), argv)
+    assert r.exit_code == 0, r.output
+    prov = json.loads(r.output)["provenance"]
+    now = current_provenance(argv).as_dict()
+    assert prov == now and prov["argv"] == ["kneesea", *argv]
+    assert prov["commit"] not in ("", "?") and prov["source"]
+    assert json.loads((out / "comparison.json").read_text())["provenance"] == prov
+    said = f"`kneesea compare --spring 3 --json --out {out}` at commit {prov['commit']}"
+    assert f"Made by {said} (source: {prov['source']})." in (out / "index.html").read_text()
+    (sec,) = report_comparison.comparison_report(tmp_path / "reproduce").sections
+    assert f"made by {said} (source: {prov['source']})" in sec.paragraphs[-1]

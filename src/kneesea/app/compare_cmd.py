@@ -7,7 +7,9 @@ Examples (shell)::
     kneesea compare --quick --json               # spring 3, 200 Hz, fewer sine frequencies
 
 What is computed, and how, is in :mod:`kneesea.experiments.controller_comparison` and
-``docs/comparison.md``.
+``docs/comparison.md``. The JSON (printed and ``comparison.json``) and the report's section
+carry the run's provenance (:mod:`kneesea.app.provenance`: the command line, the commit and
+whether the package's source was the commit's).
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ def register(app: typer.Typer) -> None:
         the paper, sampled, PI, DOB and cascade controllers."""
         import dataclasses
 
+        from kneesea.app.provenance import current_provenance
         from kneesea.experiments.controller_comparison import (
             ComparisonSettings,
             compare_controllers,
@@ -70,14 +73,15 @@ def register(app: typer.Typer) -> None:
             st = dataclasses.replace(st, springs=tuple(springs))
         if rates:
             st = dataclasses.replace(st, rates_hz=tuple(rates))
+        provenance = current_provenance().as_dict()  # the source as it was when the run began
         result = compare_controllers(settings=st)
-        _emit(result, as_json, out)
+        _emit(result, provenance, as_json, out)
 
 
-def _emit(result: Any, as_json: bool, out: Path | None) -> None:
+def _emit(result: Any, provenance: dict[str, Any], as_json: bool, out: Path | None) -> None:
     from kneesea.model.files import dumps_json
 
-    text = dumps_json(result.to_dict(), indent=1)
+    text = dumps_json({"provenance": provenance, **result.to_dict()}, indent=1)
     if out is not None:
         from kneesea.app.report import write_report
         from kneesea.app.report_comparison import comparison_figures, comparison_section
@@ -89,7 +93,7 @@ def _emit(result: Any, as_json: bool, out: Path | None) -> None:
             d / "index.html",
             [],
             comparison_figures(result),
-            [comparison_section(result)],
+            [comparison_section(result, provenance)],
             title="kneesea — torque controllers compared",
         )
     if as_json:

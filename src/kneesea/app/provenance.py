@@ -1,8 +1,9 @@
 """What made a result: the one record of its commit, its source and its command line.
 
-``kneesea calibrate`` and ``kneesea sensitivity`` write it into every result they ship
-(``provenance`` of ``calibration.*.json``, ``reach.*.json``, ``sobol.json``,
-``sensitivity.json``); :func:`current_provenance` takes it once per command.
+``kneesea calibrate``, ``kneesea sensitivity`` and ``kneesea compare`` write it into every
+result they ship (``provenance`` of ``calibration.*.json``, ``reach.*.json``, ``sobol.json``,
+``sensitivity.json``, ``comparison.json``); :func:`current_provenance` takes it once per
+command, :func:`made_by` says it in the report's words.
 
 *Is the source the commit's?* asks git about the **package's source only** (the directory of
 ``kneesea``, tracked files and untracked ones that are not ignored): a changed notebook or a
@@ -24,6 +25,8 @@ Examples
 ("the commit's, unmodified", ['kneesea', 'calibrate', '--out', 'a b'], True)
 >>> source_is_clean({"clean_tree": False}), source_is_clean({"source": "a snapshot"})
 (False, None)
+>>> made_by(d)
+"`kneesea calibrate --out 'a b'` at commit abc1234 (source: the commit's, unmodified)"
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ __all__ = [
     "SourceState",
     "current_provenance",
     "kernel_run_provenance",
+    "made_by",
     "source_is_clean",
 ]
 
@@ -189,3 +193,14 @@ def source_is_clean(provenance: Mapping[str, Any]) -> bool | None:
     if isinstance(provenance.get("clean_tree"), bool):
         return bool(provenance["clean_tree"])
     return None
+
+
+def made_by(provenance: Mapping[str, Any]) -> str:
+    """A recorded provenance in the report's words: the command, its commit and whether the
+    package's source was the commit's (what the record does not say is left out)."""
+    command = provenance.get("command")
+    parts = [f"`{command}`" if command else "", f"at commit {provenance.get('commit', '?')}"]
+    source = provenance.get("source")
+    if isinstance(source, str) and source:
+        parts.append(f"(source: {source})")
+    return " ".join(p for p in parts if p)

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+from kneesea.app.provenance import made_by
 from kneesea.app.report import ReportFigure, ReportSection
 
 if TYPE_CHECKING:
@@ -55,14 +56,18 @@ def comparison_report(out_dir: Path | None = None) -> ComparisonReport:
             return ComparisonReport((), ())
     data = json.loads(read_text(path, what="controller comparison (JSON)"))
     c = Comparison.from_dict(data)
-    made = data.get("made_by", {})
-    at = f" at commit {made['commit']} ({made.get('date', '')})" if "commit" in made else ""
     sec = comparison_section(c)
+    if "provenance" in data:
+        made = made_by(data["provenance"])
+    else:  # written before compare recorded its provenance: the note typed beside it
+        note = data.get("made_by", {})
+        at = f" at commit {note['commit']} ({note.get('date', '')})" if "commit" in note else ""
+        made = f"`kneesea compare --out DIR`{at}"
     sec = ReportSection(
         sec.title,
         (
             *sec.paragraphs,
-            f"Shown: {where}, made by `kneesea compare --out DIR`{at}; not rerun by reproduce "
+            f"Shown: {where}, made by {made}; not rerun by reproduce "
             "(`kneesea compare` recomputes it).",
         ),
         sec.items,
@@ -75,8 +80,9 @@ def _f(x: float | None, digits: int = 1) -> str:
     return "—" if x is None or not math.isfinite(x) else f"{x:.{digits}f}"
 
 
-def comparison_section(c: Comparison) -> ReportSection:
-    """The section: what was compared, how, and a table with one row per controller."""
+def comparison_section(c: Comparison, provenance: Mapping[str, Any] | None = None) -> ReportSection:
+    """The section: what was compared, how, and a table with one row per controller; with
+    ``provenance`` (:meth:`kneesea.app.provenance.Provenance.as_dict`), what made it."""
     amps = c.settings.amplitudes_nm
     head = (
         "controller",
@@ -111,7 +117,7 @@ def comparison_section(c: Comparison) -> ReportSection:
                 f"{_f(sim, 0)}",
             )
         )
-    paras = (
+    paras: tuple[str, ...] = (
         "Five torque controllers on the same actuator, each tuned by a stated rule "
         "(kneesea.synthesis.controllers) and checked stable in the sampled loop with the "
         "drive's delay and velocity-unit reading. 'paper' is the published H∞ run as built "
@@ -123,6 +129,8 @@ def comparison_section(c: Comparison) -> ReportSection:
         "(strict), with Re Z ≥ −b_h (together with the compliant wearer's knee damping), and "
         "the largest whose free swing of the damped shank decays in simulation.",
     )
+    if provenance is not None:
+        paras += (f"Made by {made_by(provenance)}.",)
     return ReportSection("Torque controllers compared", paras, (), (head, *rows) if rows else ())
 
 
