@@ -1,7 +1,8 @@
 """The report's figures read well (issue 13, item 7): every phase curve on one branch without
-±360° jumps, legends beside the axes (never over the data: the frequency responses and the
-time series, e.g. Fig. 21), each computed model in the colour of the measurement it models,
-and symbols' subscripts as mathtext (τ_l^d drawn as $\tau_l^d$, not as the raw text)."""
+±360° jumps, legends beside the axes (never over the data: the frequency responses, the
+time series, Figs. 7, 13, 18, 19, 21 and the controller comparison's), each computed model in
+the colour of the measurement it models, and symbols' subscripts as mathtext (τ_l^d drawn as
+$\tau_l^d$, not as the raw text)."""
 
 from __future__ import annotations
 
@@ -113,15 +114,134 @@ def test_fig21_legends_lie_beside_the_data_and_symbols_are_mathtext(
     (figure,) = report_figures.fig21([outcome])
     assert figure.key == "fig21_as_built"
     (fig,) = drawn
-    png_bytes(fig, dpi=30)  # lay it out as the report does (the layout is in inches)
+    assert _legends_off_the_axes(fig) == 4
+    assert _raw_symbols(fig) == []
+
+
+def _legends_off_the_axes(fig: object) -> int:
+    """Lay ``fig`` out as the report does (the layout is in inches: a low dpi is enough) and
+    check that every legend, of an axes or of the figure, lies inside the figure and overlaps
+    no axes (so no plotted point); the number of legends."""
+    fig.set_dpi(30)  # type: ignore[attr-defined]
+    png_bytes(fig, dpi=30)  # type: ignore[arg-type]
     renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]  # type: ignore[attr-defined]
-    assert len(legends) == 4
+    legends += list(fig.legends)  # type: ignore[attr-defined]
+    page = fig.bbox  # type: ignore[attr-defined]
     for legend in legends:
         box = legend.get_window_extent(renderer)
+        assert page.x0 - 1 <= box.x0 and box.x1 <= page.x1 + 1, "legend cut off"
+        assert page.y0 - 1 <= box.y0 and box.y1 <= page.y1 + 1, "legend cut off"
         for ax in fig.axes:  # type: ignore[attr-defined]
-            assert not box.overlaps(ax.get_window_extent(renderer))
+            assert not box.overlaps(ax.get_window_extent(renderer)), legend.get_texts()[0]
+    return len(legends)
+
+
+def _outcome(experiment: object, spring: int | None, **kw: object) -> object:
+    from kneesea.experiments.outcome import TaskOutcome
+    from kneesea.experiments.registry import LoopVariant, Task, ids_for_task
+
+    variant = kw.pop("variant", LoopVariant.AS_BUILT)
+    task = Task(experiment, spring, variant)  # type: ignore[arg-type]
+    return TaskOutcome(task=task, values=dict.fromkeys(ids_for_task(task), 0.1), **kw)  # type: ignore[arg-type]
+
+
+def _paper_figure_outcomes() -> list[object]:
+    """Outcomes with the series Figs. 7, 13, 18 and 19 draw, spread over their whole axes."""
+    from kneesea.experiments.registry import ExperimentId as E
+
+    d = np.linspace(-0.03, 0.03, 25)
+    points = {"deflection_rad": d, "torque_nm": 80.0 * d, "loading": (d > 0).astype(float)}
+    fits = {
+        "compression_fit": {"slope": 85.0, "intercept": -0.4},
+        "extension_fit": {"slope": 82.0, "intercept": 0.4},
+        "compensation": {
+            "compression_slope_nm_per_rad": 85.0,
+            "compression_offset_nm": -0.4,
+            "extension_slope_nm_per_rad": 82.0,
+            "extension_offset_nm": 0.4,
+        },
+    }
+    w = np.geomspace(1e-3, 1e6, 60)
+    s = 1.0 / (1.0 + 1.0 / (w / 10.0))
+    fig13 = {
+        "frequency_rad_s": w,
+        "sensitivity": s,
+        "sensitivity_bound": 2 * s,
+        "control_sensitivity": s * 500,
+        "control_sensitivity_bound": s * 1000,
+    }
+    t = np.linspace(0.0, 10.0, 400)
+    sine = np.sin(2 * np.pi * 0.1 * t)
+    walk = {
+        "time_s": t,
+        "knee_angle_rad": sine,
+        "knee_velocity_rad_s": np.cos(t),
+        "interaction_torque_nm": -0.5 * np.cos(t),
+    }
+    track = {
+        "time_s": t,
+        "knee_angle_rad": 0.02 * sine,
+        "torque_reference_nm": 6 * sine,
+        "torque_nm": 5.8 * sine,
+        "torque_error_nm": 0.2 * sine,
+    }
+    return [
+        *(
+            _outcome(
+                E.SPRING_CHARACTERISATION, n, variant=None, series={"points": points}, data=fits
+            )
+            for n in (1, 2, 3)
+        ),
+        *(_outcome(E.HINF_SYNTHESIS, n, variant=None, series={"fig13": fig13}) for n in (1, 2, 3)),
+        _outcome(
+            E.ZERO_TORQUE_WALKING,
+            3,
+            series={"walk": walk},
+            data={"fit": {"slope": -0.5, "intercept": 0.0}},
+        ),
+        _outcome(E.TORQUE_TRACKING, 3, series={"resisting": track, "compliant": track}),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("name", "legends"), [("fig7", 1), ("fig13", 1), ("fig18", 1), ("fig19", 1)]
+)
+def test_paper_figures_legends_lie_off_the_data(
+    name: str, legends: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Figs. 7, 13, 18, 19: one legend for the figure, outside every axes and inside the page
+    (their panels share their entries), and no raw subscript."""
+    from kneesea.app import report_figures
+
+    drawn: list[object] = []
+    monkeypatch.setattr(report_figures, "png_base64", lambda fig: drawn.append(fig) or "")
+    made = getattr(report_figures, name)(_paper_figure_outcomes())
+    assert len(made) == 1 and made[0].key.startswith(name)
+    (fig,) = drawn
+    assert _legends_off_the_axes(fig) == legends
     assert _raw_symbols(fig) == []
+
+
+def test_comparison_figures_legends_lie_off_the_data(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The controller comparison's figures (the shipped run's spring 3): the bandwidth panels share one
+    legend, each bar chart of several series has its own beside it; symbols as mathtext."""
+    import json
+
+    from kneesea.app import figures, report_comparison
+    from kneesea.app.report_calibration import shipped
+    from kneesea.experiments.controller_comparison import Comparison
+
+    drawn: list[object] = []
+    monkeypatch.setattr(figures, "png_base64", lambda fig: drawn.append(fig) or "")
+    full = Comparison.from_dict(json.loads(shipped("comparison.json").read_text()))
+    c = Comparison(tuple(e for e in full.entries if e.spring == 3), full.settings)  # 2 panels
+    keys = [f.key for f in report_comparison.comparison_figures(c)]
+    assert keys == ["cmp-bandwidth", "cmp-zwidth", "cmp-damping", "cmp-margins", "cmp-walking"]
+    assert [_legends_off_the_axes(fig) for fig in drawn] == [1, 1, 0, 1, 1]
+    walked = [e for e in c.entries if e.walking]  # spring 3 at 200 Hz: bars for those only
+    assert 0 < len(walked) < len(c.entries) and len(drawn[-1].axes[0].get_xticks()) == len(walked)  # type: ignore[attr-defined]
+    assert all(_raw_symbols(fig) == [] for fig in drawn)
 
 
 def _log_figure(x_max: float) -> object:

@@ -13,19 +13,23 @@ import math
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:
+    from matplotlib.artist import Artist
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
+    from matplotlib.legend import Legend
 
     from kneesea.identification import FRFEstimate
 
 __all__ = [
     "TimeSeriesPanel",
+    "figure_legend",
     "frf_figure",
+    "legend_beside",
     "math_label",
     "new_figure",
     "on_branch",
@@ -76,6 +80,41 @@ def new_figure(width_in: float = 7.0, height_in: float = 4.5) -> Figure:
     fig = Figure(figsize=(width_in, height_in), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
+
+
+def legend_beside(ax: Axes, **kwargs: Any) -> Legend:
+    """The legend of ``ax`` beside it, its top at the axes' top right (never over the data;
+    the constrained layout makes room for it). ``kwargs`` go to :meth:`Axes.legend`."""
+    where: dict[str, Any] = {
+        "fontsize": "small",
+        "loc": "upper left",
+        "bbox_to_anchor": (1.01, 1.0),
+        "borderaxespad": 0.0,
+    }
+    return ax.legend(**(where | kwargs))
+
+
+def figure_legend(
+    fig: Figure,
+    *,
+    extra: Sequence[tuple[Artist, str]] = (),
+    loc: str = "outside right upper",
+    **kwargs: Any,
+) -> Legend | None:
+    """One legend for all the axes of ``fig``, outside them (never over the data): each label
+    of their artists once, in the order drawn, then ``extra`` (handle, label) pairs, e.g. a
+    line style that means the same in every panel. ``loc`` is one of matplotlib's
+    ``"outside …"`` places; ``None`` when nothing is labelled."""
+    handles: dict[str, Artist] = {}
+    for ax in fig.axes:
+        for h, label in zip(*ax.get_legend_handles_labels(), strict=True):
+            handles.setdefault(label, h)
+    for h, label in extra:
+        handles.setdefault(label, h)
+    if not handles:
+        return None
+    kw: dict[str, Any] = {"fontsize": "small", "loc": loc} | kwargs
+    return fig.legend(handles=list(handles.values()), labels=list(handles), **kw)
 
 
 def png_bytes(fig: Figure, dpi: int = 96) -> bytes:
@@ -186,14 +225,8 @@ def frf_figure(
     if title:
         ax_m.set_title(math_label(title))
     if curves or models:
-        # beside the axes, never over the data
-        ax_m.legend(
-            fontsize="small",
-            title="H1 solid, H2 dashed" if show_h2 else None,
-            title_fontsize="x-small",
-            loc="upper left",
-            bbox_to_anchor=(1.01, 1.0),
-            borderaxespad=0.0,
+        legend_beside(
+            ax_m, title="H1 solid, H2 dashed" if show_h2 else None, title_fontsize="x-small"
         )
     return fig
 
@@ -246,10 +279,8 @@ class TimeSeriesPanel:
             ax.plot(t, y, label=math_label(label), lw=1.0)
         ax.set_ylabel(math_label(self.ylabel))
         ax.grid(True, lw=0.3)
-        if len(self.curves) > 1:  # beside the axes, never over the data
-            ax.legend(
-                fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0
-            )
+        if len(self.curves) > 1:
+            legend_beside(ax)
 
 
 def time_series_figure(

@@ -291,7 +291,7 @@ def _convergence_text(variant: str, settings: dict[str, Any], provenance: dict[s
 
 
 def _trace_figure(results: Sequence[tuple[Any, str]]) -> ReportFigure | None:
-    from kneesea.app.figures import new_figure, png_base64
+    from kneesea.app.figures import legend_beside, new_figure, png_base64
 
     traced = [(res, w) for res, w in results if res.settings.get("trace")]
     if not traced:
@@ -305,7 +305,7 @@ def _trace_figure(results: Sequence[tuple[Any, str]]) -> ReportFigure | None:
         ax.semilogy(g, [t["mean"] for t in tr], "--", label=f"{res.variant.value}: mean")
     ax.set_xlabel("generation")
     ax.set_ylabel("training cost ½Σr² (−)")
-    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    legend_beside(ax, fontsize=7)
     return ReportFigure(
         "calibration_trace",
         "Joint calibration: the training cost by generation of the differential evolution",

@@ -142,34 +142,34 @@ def _by_series(c: Comparison) -> dict[tuple[int, float], list[ComparedController
 
 
 def _bars(
-    c: Comparison,
+    entries: Sequence[ComparedController],
     title: str,
     ylabel: str,
     series: Sequence[tuple[str, Callable[[ComparedController], float | None]]],
 ) -> str:
     import numpy as np
 
-    from kneesea.app.figures import new_figure, png_base64
+    from kneesea.app.figures import legend_beside, math_label, new_figure, png_base64
 
     fig = new_figure(8.0, 4.0)
     ax: Axes = fig.add_subplot(1, 1, 1)
-    labels = [f"{e.kind.value}\ns{e.spring} {e.rate_hz:g} Hz" for e in c.entries]
+    labels = [f"{e.kind.value}, s{e.spring} {e.rate_hz:g} Hz" for e in entries]
     x = np.arange(len(labels))
     width = 0.8 / max(1, len(series))
     for i, (name, fn) in enumerate(series):
-        vals = [fn(e) for e in c.entries]
+        vals = [fn(e) for e in entries]
         y = [v if v is not None and math.isfinite(v) else 0.0 for v in vals]
-        ax.bar(x + (i - (len(series) - 1) / 2) * width, y, width, label=name)
-    ax.set_xticks(x, labels, fontsize=6)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
+        ax.bar(x + (i - (len(series) - 1) / 2) * width, y, width, label=math_label(name))
+    ax.set_xticks(x, labels, fontsize=6, rotation=90)  # one label per bar group, none overlap
+    ax.set_ylabel(math_label(ylabel))
+    ax.set_title(math_label(title))
     if len(series) > 1:
-        ax.legend(fontsize=7)
+        legend_beside(ax, fontsize=7)
     return png_base64(fig)
 
 
 def _bandwidth_figure(c: Comparison) -> str:
-    from kneesea.app.figures import new_figure, png_base64
+    from kneesea.app.figures import figure_legend, new_figure, png_base64
 
     groups = _by_series(c)
     fig = new_figure(8.0, 3.0 * max(1, math.ceil(len(groups) / 2)))
@@ -184,7 +184,7 @@ def _bandwidth_figure(c: Comparison) -> str:
         ax.set_xlabel("amplitude (N m)")
         ax.set_ylabel("bandwidth (Hz)")
         ax.set_title(f"spring {spring}, {rate:g} Hz", fontsize=9)
-        ax.legend(fontsize=6)
+    figure_legend(fig, loc="outside upper center", ncols=6)
     return png_base64(fig)
 
 
@@ -208,7 +208,7 @@ def comparison_figures(c: Comparison) -> list[ReportFigure]:
             "Largest rendered stiffness: Re Z ≥ 0 (strict), Re Z ≥ −b_h (with the wearer's "
             "damping), and the largest whose damped free swing decays in simulation.",
             _bars(
-                c,
+                c.entries,
                 "Z-width",
                 "k_v (N m/rad)",
                 [
@@ -224,7 +224,7 @@ def comparison_figures(c: Comparison) -> list[ReportFigure]:
             "Re Z(j2π·1 Hz) at zero rendered stiffness: the damping the wearer feels in "
             "zero-torque mode.",
             _bars(
-                c,
+                c.entries,
                 "intrinsic damping at 1 Hz",
                 "N m s/rad",
                 [("Re Z", lambda e: e.intrinsic_damping_nm_s_per_rad)],
@@ -235,7 +235,7 @@ def comparison_figures(c: Comparison) -> list[ReportFigure]:
             "Sensitivity peak and margins",
             "Sampled loop, output locked, broken at the controller's output.",
             _bars(
-                c,
+                c.entries,
                 "margins",
                 "dB / 10°",
                 [
@@ -259,7 +259,7 @@ def comparison_figures(c: Comparison) -> list[ReportFigure]:
                 "Spring 3, 200 Hz: zero-torque walk damping (N m s/rad) and torque-tracking rms "
                 "errors (N m), wearer resisting and compliant.",
                 _bars(
-                    c,
+                    walked,
                     "walking tests",
                     "N m s/rad or N m",
                     [(k, lambda e, k=k: e.walking.get(k)) for k in keys],

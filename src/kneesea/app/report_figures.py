@@ -14,6 +14,7 @@ import numpy as np
 
 from kneesea.app.figures import (
     TimeSeriesPanel,
+    figure_legend,
     frf_figure,
     math_label,
     new_figure,
@@ -89,7 +90,13 @@ def fig7(outcomes: Outcomes) -> list[ReportFigure]:
                     if which == "compression_fit"
                     else np.linspace(d.min(), 0.0, 10)
                 )
-                ax.plot(xs, f["slope"] * xs + f["intercept"], "k-", lw=0.8)
+                ax.plot(
+                    xs,
+                    f["slope"] * xs + f["intercept"],
+                    "k-",
+                    lw=0.8,
+                    label="regression outside ±0.01 rad",
+                )
         ext = o.values.get(f"spring_stiffness.spring{n}.extension")
         comp = o.values.get(f"spring_stiffness.spring{n}.compression")
         ax.set_title(
@@ -98,24 +105,25 @@ def fig7(outcomes: Outcomes) -> list[ReportFigure]:
         ax.set_xlabel(math_label("deflection θ_m/N − θ_l (rad)"))
         ax.set_ylabel("torque sensor (N m)")
         ax.grid(True, lw=0.3)
-        ax.legend(fontsize="small")
     o1 = _find(outcomes, ExperimentId.SPRING_CHARACTERISATION, 1)
     ax = axes[3]
     if o1 is not None and "compensation" in o1.data and "points" in o1.series:
         est = BacklashCompensatedSpring(**o1.data["compensation"])
         p = o1.series["points"]
         sel = np.abs(p["deflection_rad"]) < 0.03
-        ax.plot(p["deflection_rad"][sel], p["torque_nm"][sel], "o", ms=3, label="measured")
+        d, tau, load = p["deflection_rad"][sel], p["torque_nm"][sel], p["loading"][sel] > 0
+        ax.plot(d[load], tau[load], "o", ms=3, label="loading")
+        ax.plot(d[~load], tau[~load], "s", ms=3, mfc="none", label="unloading")
         xs = np.linspace(-0.03, 0.03, 601)
-        ax.plot(xs, est.torque(xs), "k-", lw=1.0, label="compensated estimate")
+        ax.plot(xs, est.torque(xs), "C3-", lw=1.2, label="compensated estimate (d)")
         ax.axvspan(-est.knee_rad, est.knee_rad, color="0.92", lw=0)
         ax.set_title("(d) spring 1: backlash compensation\n(lines to the regression at ±0.01 rad)")
         ax.set_xlabel("deflection (rad)")
         ax.set_ylabel("torque (N m)")
         ax.grid(True, lw=0.3)
-        ax.legend(fontsize="small")
     if not drawn:
         return []
+    figure_legend(fig, loc="outside lower center", ncols=4)
     return [
         ReportFigure(
             "fig7",
@@ -142,9 +150,9 @@ def fig13(outcomes: Outcomes) -> list[ReportFigure]:
         s = o.series["fig13"]
         w = s["frequency_rad_s"]
         c = f"C{n - 1}"
-        ax_s.loglog(w, s["sensitivity"], color=c, label=f"σ(S), spring {n}")
+        ax_s.loglog(w, s["sensitivity"], color=c, label=f"spring {n}")
         ax_s.loglog(w, s["sensitivity_bound"], color=c, ls="--", lw=0.8)
-        ax_k.loglog(w, s["control_sensitivity"], color=c, label=f"σ(KS), spring {n}")
+        ax_k.loglog(w, s["control_sensitivity"], color=c, label=f"spring {n}")
         ax_k.loglog(w, s["control_sensitivity_bound"], color=c, ls="--", lw=0.8)
     if not drawn:
         return []
@@ -156,7 +164,13 @@ def fig13(outcomes: Outcomes) -> list[ReportFigure]:
         ax.set_ylabel(math_label(ylabel))
         ax.set_title(math_label(t))
         ax.grid(True, which="both", lw=0.3)
-        ax.legend(fontsize="small")
+    (bound,) = ax_k.plot([], [], color="0.3", ls="--", lw=0.8)
+    figure_legend(
+        fig,
+        extra=[(bound, math_label("bound: γ/|W_e| (left), γ/|W_u| (right)"))],
+        loc="outside lower center",
+        ncols=4,
+    )
     return [
         ReportFigure(
             "fig13",
@@ -297,9 +311,9 @@ def fig18(outcomes: Outcomes) -> list[ReportFigure]:
                 fit["slope"] * xs + fit["intercept"],
                 "k-",
                 lw=1,
-                label=f"slope {fit['slope']:.2f} N m s/rad",
+                label=f"fitted line: slope {fit['slope']:.2f} N m s/rad",
             )
-            a4.legend(fontsize="small")
+            figure_legend(fig, loc="outside upper right")
         a4.set_xlabel("knee velocity (rad/s)")
         a4.set_ylabel("interaction torque (N m)")
         for a in (a1, a2, a3, a4):
@@ -333,7 +347,6 @@ def fig19(outcomes: Outcomes) -> list[ReportFigure]:
             axes[0, j].set_title(f"({'ab'[j]}) subject {case}")
             axes[1, j].plot(t, s["torque_reference_nm"], lw=1, label="reference")
             axes[1, j].plot(t, s["torque_nm"], lw=1, label="actual")
-            axes[1, j].legend(fontsize="small")
             axes[2, j].plot(t, np.abs(s["torque_error_nm"]), lw=1)
             axes[2, j].set_xlabel("time (s)")
         axes[0, 0].set_ylabel("knee (deg)")
@@ -341,6 +354,7 @@ def fig19(outcomes: Outcomes) -> list[ReportFigure]:
         axes[2, 0].set_ylabel("|error| (N m)")
         for a in axes.ravel():
             a.grid(True, lw=0.3)
+        figure_legend(fig, loc="outside upper center", ncols=2)
         return ReportFigure(
             f"fig19_{v.value}",
             f"Fig. 19 — torque tracking of a 6 N m, 0.1 Hz sine, {v.label}",
