@@ -238,16 +238,30 @@ def test_a_run_stopped_midway_resumes_from_its_last_checkpoint(tmp_path: Path) -
 
 
 def test_a_resume_from_another_model_runs_the_saved_population_again(tmp_path: Path) -> None:
-    first = calibrate_global(_bowl, V, generations=3, fingerprint="sha256:a", **_BOWL)  # type: ignore[arg-type]
+    import json
+
+    from kneesea.experiments.calibration import energies_differ, model_libraries
+
+    libs = {"python": "3.11.9", "numpy": "1.26.4", "scipy": "1.13.1"}
+    first = calibrate_global(
+        _bowl, V, generations=3, fingerprint="sha256:a", libraries=libs, **_BOWL
+    )  # type: ignore[arg-type]
     assert first.settings["model_fingerprint"] == "sha256:a"
+    assert first.settings["model_libraries"] == libs
+    assert first.provenance["segments"][-1]["model_libraries"] == libs
     npop = first.settings["population"]
-    doc = __import__("json").loads(first.save(tmp_path / "a.json").read_text(encoding="utf-8"))
-    del doc["settings"]["model_fingerprint"]  # a file made before the fingerprint was recorded
-    (tmp_path / "old.json").write_text(__import__("json").dumps(doc), encoding="utf-8")
-    for name, fp, reused in [
-        ("a", "sha256:a", True),
-        ("a", "sha256:b", False),
-        ("old", "sha256:a", False),
+    doc = json.loads(first.save(tmp_path / "a.json").read_text(encoding="utf-8"))
+    for name, key in [("old", "model_fingerprint"), ("nolibs", "model_libraries")]:
+        made_before = json.loads(json.dumps(doc))  # a file made before this was recorded
+        del made_before["settings"][key]
+        (tmp_path / f"{name}.json").write_text(json.dumps(made_before), encoding="utf-8")
+    newer = {**libs, "scipy": "1.14.0"}
+    for name, fp, lib, reused, why in [
+        ("a", "sha256:a", libs, True, None),
+        ("a", "sha256:b", libs, False, "fingerprint sha256:a, this source's sha256:b"),
+        ("old", "sha256:a", libs, False, "fingerprint not recorded, this source's sha256:a"),
+        ("a", "sha256:a", newer, False, "scipy 1.13.1, this environment's 1.14.0"),
+        ("nolibs", "sha256:a", libs, False, "library versions not recorded"),
     ]:
         ran: list[dict[str, float]] = []
 
@@ -258,11 +272,15 @@ def test_a_resume_from_another_model_runs_the_saved_population_again(tmp_path: P
             return _bowl(values)
 
         saved = load_calibration(tmp_path / f"{name}.json")
-        rest = calibrate_global(counted, V, generations=1, resume=saved, fingerprint=fp, **_BOWL)  # type: ignore[arg-type]
+        assert energies_differ(saved, fp, lib) == why
+        rest = calibrate_global(
+            counted, V, generations=1, resume=saved, fingerprint=fp, libraries=lib, **_BOWL
+        )  # type: ignore[arg-type]
         # one generation and both halves; from another model the saved population first
-        assert len(ran) == (0 if reused else npop) + npop + 2, (name, fp)
+        assert len(ran) == (0 if reused else npop) + npop + 2, (name, fp, lib)
         seg = rest.provenance["segments"][-1]
         assert seg["reused_energies"] is reused and seg["model_fingerprint"] == fp
+        assert seg["model_libraries"] == lib == rest.settings["model_libraries"]
         assert rest.settings["model_fingerprint"] == fp
         if not reused:  # the bowl is the same model: running it again gives the same energies
             assert rest.settings["trace"][-1]["best"] <= first.cost
@@ -271,6 +289,34 @@ def test_a_resume_from_another_model_runs_the_saved_population_again(tmp_path: P
 
         row = convergence_markdown([rest]).splitlines()[-1]
         assert f"| 4 (3 + 1{'' if reused else '†'}) | {rest.n_evaluations} |" in row, row
+    # by default this environment's versions, the interpreter's and numpy's among them
+    here = calibrate_global(_bowl, V, generations=1, **_BOWL)  # type: ignore[arg-type]
+    assert here.settings["model_libraries"] == model_libraries()
+    assert model_libraries()["numpy"] == np.__version__
+
+
+def test_the_training_model_runs_the_training_experiments_inside_the_fingerprint() -> None:
+    import inspect
+
+    import kneesea
+    from kneesea.experiments.calibration import (
+        FINGERPRINT_EXCLUDED,
+        TRAINING_EXPERIMENTS,
+        TrainingModel,
+    )
+    from kneesea.experiments.sensitivity import section_45_specs
+
+    for variant in LoopVariant:
+        tasks = TrainingModel(variant).tasks
+        assert {t.experiment for t in tasks} == TRAINING_EXPERIMENTS
+        assert all(t.variant in (None, variant) for t in tasks)
+        computed = {s.id for s in section_45_specs((variant,)) if s.task in tasks}
+        assert set(ids_of(Half.TRAINING, variant)) <= computed
+        assert not computed & set(ids_of(Half.HELD_OUT, variant))
+    # its source is part of what model_fingerprint hashes
+    root = Path(kneesea.__file__).resolve().parent
+    rel = Path(inspect.getfile(TrainingModel)).resolve().relative_to(root)
+    assert not any(rel.as_posix().startswith(x + "/") for x in FINGERPRINT_EXCLUDED)
 
 
 def test_the_model_fingerprint_follows_the_model_source_only(tmp_path: Path) -> None:

@@ -139,13 +139,15 @@ def _paper(
     from kneesea.cluster import dask_client
     from kneesea.experiments.calibration import (
         Half,
+        TrainingModel,
         calibrate,
         calibrate_global,
         check_resumable,
+        energies_differ,
         load_calibration,
         model_fingerprint,
-        reuses_energies,
     )
+    from kneesea.experiments.config import ExperimentConfig
     from kneesea.experiments.registry import LoopVariant
     from kneesea.experiments.sensitivity import MorrisSettings, bound_model, section_45_tasks
     from kneesea.model.files import dumps_json
@@ -155,12 +157,12 @@ def _paper(
     resumed = None if resume is None else load_calibration(resume)
     if resumed is not None:
         check_resumable(resumed, v, source=str(resume))
-        if not reuses_energies(resumed, model_fingerprint()):
+        differs = energies_differ(resumed, model_fingerprint())
+        if differs is not None:
             typer.echo(
-                f"note: {resume} was computed by another model (fingerprint "
-                f"{resumed.settings.get('model_fingerprint', 'not recorded')}, this source's "
-                f"{model_fingerprint()}): its {len(resumed.settings['final_population'])} saved "
-                "energies are not reused, the population is run again",
+                f"note: {resume} was computed by another model ({differs}): its "
+                f"{len(resumed.settings['final_population'])} saved energies are not reused, "
+                "the population is run again",
                 err=True,
             )
     start_values = None
@@ -171,7 +173,7 @@ def _paper(
         start_commit = started.provenance.get("commit", "unknown")
     settings = MorrisSettings(variants=(v,))
     full = bound_model(settings)
-    train = _TrainingModel(full, v)
+    train = TrainingModel(v, ExperimentConfig.quick() if settings.quick else ExperimentConfig())
     path = result or Path("out/calibration") / f"calibration.{v.value}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     with dask_client(workers=workers, scheduler=scheduler) as client:
@@ -259,24 +261,6 @@ def _paper(
             f"default, {res.within(h)}/{len(rows)} calibrated"
         )
     typer.echo(f"wrote {path}" + (f" and {out}" if out is not None else ""))
-
-
-class _TrainingModel:
-    """The section-4–5 model restricted to the training experiments (picklable)."""
-
-    def __init__(self, full: Any, variant: Any) -> None:
-        from kneesea.experiments.calibration import TRAINING_EXPERIMENTS
-        from kneesea.experiments.sensitivity import section_45_tasks
-
-        self.full = full
-        self.tasks = tuple(
-            t for t in section_45_tasks((variant,)) if t.experiment in TRAINING_EXPERIMENTS
-        )
-
-    def __call__(self, values: Any) -> dict[str, float | None]:
-        from kneesea.experiments.sensitivity import evaluate
-
-        return evaluate(values, self.full.base, self.full.variants, self.tasks)
 
 
 def register(app: typer.Typer) -> None:

@@ -48,8 +48,9 @@ from typing import Any
 
 import numpy as np
 
-from kneesea.experiments.registry import ExperimentId, LoopVariant, result_spec
-from kneesea.experiments.sensitivity import section_45_specs
+from kneesea.experiments.config import ExperimentConfig
+from kneesea.experiments.registry import ExperimentId, LoopVariant, Task, result_spec
+from kneesea.experiments.sensitivity import evaluate, section_45_specs, section_45_tasks
 from kneesea.experiments.unpublished import (
     UnpublishedParameter,
     default_values,
@@ -63,19 +64,23 @@ from kneesea.model.validation import InputError
 __all__ = [
     "HELD_OUT_EXPERIMENTS",
     "MISSING_RESIDUAL",
+    "MODEL_LIBRARIES",
     "PRIOR_WEIGHT",
     "TRAINING_EXPERIMENTS",
     "TRAINING_PARAMETERS",
     "CalibrationResult",
     "Half",
     "NumberRow",
+    "TrainingModel",
     "calibrate",
     "calibrate_global",
     "check_resumable",
+    "energies_differ",
     "half_of",
     "ids_of",
     "load_calibration",
     "model_fingerprint",
+    "model_libraries",
     "preset_toml",
     "reuses_energies",
     "stall",
@@ -150,6 +155,41 @@ def ids_of(half: Half, variant: LoopVariant) -> tuple[str, ...]:
 
 
 Model = Callable[[Mapping[str, float]], Mapping[str, float | None]]
+
+
+@dataclass(frozen=True)
+class TrainingModel:
+    """The section-4–5 model restricted to the training experiments of one loop variant: what
+    ``kneesea calibrate --paper`` minimises (picklable for Dask). It lives here, inside
+    :func:`model_fingerprint`'s scope, because which tasks it runs decides the energies.
+
+    Parameters
+    ----------
+    variant
+        The loop variant whose training numbers it computes.
+    base
+        The experiment configuration the unpublished values override (default: the quick
+        records, :meth:`ExperimentConfig.quick`, as the sensitivity analysis).
+
+    Examples
+    --------
+    >>> m = TrainingModel(LoopVariant.AS_BUILT)
+    >>> sorted({t.experiment.value for t in m.tasks})
+    ['damping_control', 'torque_bandwidth']
+    """
+
+    variant: LoopVariant
+    base: ExperimentConfig = field(default_factory=ExperimentConfig.quick)
+
+    @property
+    def tasks(self) -> tuple[Task, ...]:
+        """The section-4–5 tasks of :data:`TRAINING_EXPERIMENTS` for the variant."""
+        return tuple(
+            t for t in section_45_tasks((self.variant,)) if t.experiment in TRAINING_EXPERIMENTS
+        )
+
+    def __call__(self, values: Mapping[str, float]) -> dict[str, float | None]:
+        return evaluate(values, self.base, (self.variant,), self.tasks)
 
 
 @dataclass(frozen=True)
@@ -572,6 +612,7 @@ def calibrate_global(
     settings: Mapping[str, Any] | None = None,
     provenance: Mapping[str, Any] | None = None,
     fingerprint: str | None = None,
+    libraries: Mapping[str, str | None] | None = None,
 ) -> CalibrationResult:
     """Fit ``parameters`` (and the delay) jointly to the training numbers by differential
     evolution; evaluate both halves at the result.
@@ -615,7 +656,7 @@ def calibrate_global(
         A result of this function to continue (:func:`check_resumable`): its final population
         (``settings["final_population"]``, unit-cube coordinates and the delay) is the initial
         one, with its energies (the model is not run again on it) when the file records the
-        same ``fingerprint`` (:func:`reuses_energies`; otherwise the population is run again,
+        same ``fingerprint`` and ``libraries`` (:func:`reuses_energies`; otherwise the population is run again,
         one generation's runs), and the mutations continue
         from its saved random state (``settings["rng_state"]``); the trace, the generation
         numbers, the evaluations, the wall time and the segments of
@@ -633,6 +674,11 @@ def calibrate_global(
         What identifies the model that computes the energies, recorded in
         ``settings["model_fingerprint"]`` and in this segment (default:
         :func:`model_fingerprint`, the package's source).
+    libraries
+        The versions of the libraries the model rests on, recorded in
+        ``settings["model_libraries"]`` and in this segment (default: :func:`model_libraries`);
+        a resumed file's energies are reused only at the same fingerprint *and* versions
+        (:func:`energies_differ`).
 
     Notes
     -----
@@ -665,7 +711,8 @@ def calibrate_global(
         seed, population, start = before["seed"], before["popsize"], before["start"]
     n_eval = resume.n_evaluations if resume is not None else 0
     fingerprint = model_fingerprint() if fingerprint is None else fingerprint
-    reused = resume is not None and reuses_energies(resume, fingerprint)
+    libraries = dict(model_libraries() if libraries is None else libraries)
+    reused = resume is not None and reuses_energies(resume, fingerprint, libraries)
     # energies already known (the resumed population's, computed by the same model): looked
     # up, not run again; from another model (or an unknown one) they are computed again
     known: list[tuple[np.ndarray, float]] = [
@@ -755,6 +802,7 @@ def calibrate_global(
             "elapsed_s": elapsed,
             "resumed": resume is not None,
             "model_fingerprint": fingerprint,
+            "model_libraries": libraries,
         }
         if resume is not None:
             segment["reused_energies"] = reused
@@ -787,6 +835,7 @@ def calibrate_global(
                 "message": message,
                 "checkpoint": rows is None,
                 "model_fingerprint": fingerprint,
+                "model_libraries": libraries,
                 "start": None if start is None else dict(start),
                 "trace": list(trace),
                 "stall": stall(trace),
@@ -862,10 +911,10 @@ def calibrate_global(
 
 FINGERPRINT_EXCLUDED = ("app", "experiments/data")
 """Folders of the package (relative to ``src/kneesea``) :func:`model_fingerprint` leaves out:
-the command line, report and console (``app``: presentation — the training model it builds,
-``kneesea.app.calibrate_cmd._TrainingModel``, only selects the tasks the experiments package
-defines) and the results shipped beside the code (``experiments/data``: outputs of the
-calibrations and of the sensitivity analysis, which no training number reads)."""
+the command line, report and console (``app``: presentation; the training model it runs,
+:class:`TrainingModel`, is defined here, inside the scope) and the results shipped beside the
+code (``experiments/data``: outputs of the calibrations and of the sensitivity analysis, which
+no training number reads)."""
 
 
 @functools.cache
@@ -879,7 +928,9 @@ def model_fingerprint(root: Path | None = None) -> str:
     synthesis, the parameter tables and the cost itself (this module), which import one
     another across the layers, so a narrower list could miss an edit that changes the
     energies. A needless mismatch costs one generation's runs (:func:`calibrate_global`
-    evaluates the resumed population again); a missed one mixes models silently.
+    evaluates the resumed population again); a missed one mixes models silently. The
+    libraries the numbers rest on are outside the package: their versions are recorded and
+    compared beside it (:func:`model_libraries`, :func:`energies_differ`).
 
     Parameters
     ----------
@@ -916,11 +967,87 @@ def model_fingerprint(root: Path | None = None) -> str:
     return "sha256:" + h.hexdigest()[:16]
 
 
-def reuses_energies(resume: CalibrationResult, fingerprint: str) -> bool:
+MODEL_LIBRARIES: tuple[str, ...] = ("numpy", "scipy", "numba", "llvmlite", "control", "slycot")
+"""The distributions whose numbers the simulated numbers rest on (arrays and linear algebra,
+signal processing and matrix exponentials, the compiled kernel and its compiler, the H∞
+synthesis and its SLICOT backend): an upgrade can change the energies without changing a
+line of the package, which :func:`model_fingerprint` alone would not see."""
+
+
+@functools.cache
+def model_libraries() -> dict[str, str | None]:
+    """The versions of Python and of :data:`MODEL_LIBRARIES` in this environment.
+
+    Returns
+    -------
+    dict
+        ``{"python": version, distribution: version or None (not installed), ...}``.
+
+    Examples
+    --------
+    >>> v = model_libraries()
+    >>> list(v) == ["python", *MODEL_LIBRARIES], v["numpy"] == __import__("numpy").__version__
+    (True, True)
+    """
+    import importlib.metadata
+    import platform
+
+    def version(name: str) -> str | None:
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return None
+
+    return {"python": platform.python_version(), **{n: version(n) for n in MODEL_LIBRARIES}}
+
+
+def energies_differ(
+    resume: CalibrationResult,
+    fingerprint: str,
+    libraries: Mapping[str, str | None] | None = None,
+) -> str | None:
+    """Why a resumed run may not take its saved population's energies from the file, or
+    ``None`` when it may: the file must record the same :func:`model_fingerprint` and the same
+    :func:`model_libraries` (a file without either, made before it was recorded, counts as
+    another model).
+
+    Parameters
+    ----------
+    resume
+        The result resumed.
+    fingerprint
+        This model's :func:`model_fingerprint`.
+    libraries
+        This environment's versions (default: :func:`model_libraries`).
+
+    Returns
+    -------
+    str or None
+        One phrase naming what differs (the fingerprints, or each library that changed).
+    """
+    libraries = model_libraries() if libraries is None else libraries
+    saved = resume.settings.get("model_fingerprint")
+    if saved != fingerprint:
+        return f"fingerprint {saved or 'not recorded'}, this source's {fingerprint}"
+    versions = resume.settings.get("model_libraries")
+    if not isinstance(versions, Mapping):
+        return "library versions not recorded"
+    changed = [
+        f"{n} {versions.get(n) or 'not recorded'}, this environment's {libraries.get(n)}"
+        for n in sorted(set(versions) | set(libraries))
+        if versions.get(n) != libraries.get(n)
+    ]
+    return "; ".join(changed) or None
+
+
+def reuses_energies(
+    resume: CalibrationResult,
+    fingerprint: str,
+    libraries: Mapping[str, str | None] | None = None,
+) -> bool:
     """Whether a resumed run may take its saved population's energies from the file: only
-    when the file records the same :func:`model_fingerprint` (a file without one, made before
-    it was recorded, counts as another model)."""
-    return resume.settings.get("model_fingerprint") == fingerprint
+    when :func:`energies_differ` finds nothing different."""
+    return energies_differ(resume, fingerprint, libraries) is None
 
 
 STALL_WINDOW = 10
