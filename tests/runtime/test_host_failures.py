@@ -284,6 +284,25 @@ def test_a_drive_in_fault_at_start_is_disabled_logged_and_named():
     assert len(rig.drive.calls) == 3
 
 
+def test_a_fault_reset_the_drive_refuses_is_a_refused_start():
+    """``start(fault_reset=True)`` on a drive whose fault's cause is still there: the reset's
+    refusal is the reason, the disable is sent and nothing is enabled."""
+    from kneesea.hal import DriveCommandError, DriveEnableError, DriveState
+
+    rig = make_rig(walk=False, zeros=Zeros(referenced=True))
+    rig.drive.inject("emcy-overcurrent")
+
+    def stays_in_fault() -> None:
+        rig.drive._host("fault_reset")
+        raise DriveCommandError("fault reset: the drive stays in FAULT")
+
+    rig.drive.fault_reset = stays_in_fault
+    with pytest.raises(DriveEnableError, match=r"fault reset refused: .* stays in FAULT") as info:
+        rig.runtime.start(fault_reset=True)
+    assert info.value.state is DriveState.FAULT
+    assert [what for _, what in rig.drive.calls] == ["fault_reset", "disable", "read_feedback"]
+
+
 def test_a_drive_that_never_reports_enabled_is_refused_after_the_timeout():
     from kneesea.hal import DriveEnableError, DriveState
 
@@ -307,22 +326,21 @@ def test_a_refused_enable_is_one_line_and_exit_code_4():
     assert code == ExitCode.HOST_FAILURE == 4
     assert line == (
         "drive failure at start: the drive did not enable: cannot enable (drive state fault, "
-        "faults: heartbeat_lost); disable sent, no motion commanded (exit 4)"
+        "faults: heartbeat_lost); disable sent, no motion commanded; remove the fault's cause, "
+        "then `kneesea run --fault-reset` resets the drive's fault before the enable (exit 4)"
     )
+    # not in FAULT (e.g. no clean sample in time): nothing to reset, no such advice
+    line, _ = error_line(DriveEnableError("no clean enabled state", DriveState.DISABLED))
+    assert "--fault-reset" not in line and line.endswith("no motion commanded (exit 4)")
 
 
-def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_path, monkeypatch):
-    """The simulated EPOS (lock-step) faults with heartbeat_lost before the enable — as when a
-    stall of the host outlasted the node's heartbeat consumer: ``kneesea run`` leaves the
-    drive disabled, keeps the log and says so in one line on stderr, exit code 4."""
+def _node_in_fault_at_start(monkeypatch):  # type: ignore[no-untyped-def]
+    """``kneesea run``'s simulated EPOS (lock-step) faulted with heartbeat_lost before the
+    enable — as when a stall of the host outlasted the node's heartbeat consumer; the
+    sessions opened."""
     import functools
 
-    from test_run_cli import design_file
-    from typer.testing import CliRunner
-
     import kneesea.app.run_backend as run_backend
-    from kneesea.app.cli import build_app
-    from kneesea.runtime import read_log
 
     opened = []
     open_session = run_backend.open_sim_session
@@ -342,6 +360,20 @@ def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_pat
     monkeypatch.setattr(
         run_backend, "execute_run", functools.partial(run_backend.execute_run, lock_step=True)
     )
+    return opened
+
+
+def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_path, monkeypatch):
+    """The node is in FAULT at the enable: ``kneesea run`` leaves the drive disabled, keeps
+    the log and says so in one line on stderr — with what the operator can do (not the
+    driver's advice to a caller of its API) — exit code 4."""
+    from test_run_cli import design_file
+    from typer.testing import CliRunner
+
+    from kneesea.app.cli import build_app
+    from kneesea.runtime import read_log
+
+    opened = _node_in_fault_at_start(monkeypatch)
     log = tmp_path / "log"
     argv = ["run", "--duration", "3", "--design", str(design_file()), "--log", str(log)]
     result = CliRunner().invoke(build_app(), argv)
@@ -350,8 +382,11 @@ def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_pat
     assert line.startswith("error: drive failure at start: the drive did not enable: ")
     assert "the drive is in FAULT (active EMCY: heartbeat_lost)" in line
     assert line.endswith(
-        "(drive state fault, faults: heartbeat_lost); disable sent, no motion commanded (exit 4)"
+        "(drive state fault, faults: heartbeat_lost); disable sent, no motion commanded; "
+        "remove the fault's cause, then `kneesea run --fault-reset` resets the drive's fault "
+        "before the enable (exit 4)"
     )
+    assert "fault_reset()" not in line
     assert "Traceback" not in result.output and "internal error" not in result.output
     (session,) = opened
     assert session.node.velocity_setpoint_rpm == 0 and session.node.device_state.name == "FAULT"
@@ -359,6 +394,28 @@ def test_kneesea_run_with_the_node_in_fault_at_start_exits_4_in_one_line(tmp_pat
     assert len(df) == 1 and df.drive_state.iloc[0] == "fault"
     assert (df.verdict.iloc[0], df.reasons.iloc[0]) == ("safe-stop", "host-failure")
     assert df.events.iloc[0].startswith("start refused: cannot enable: the drive is in FAULT")
+
+
+def test_kneesea_run_fault_reset_resets_the_drives_fault_and_runs(tmp_path, monkeypatch):
+    """The same node in FAULT, its cause gone (the heartbeat is back): ``kneesea run
+    --fault-reset`` resets the fault, enables and runs to its duration (exit 0); the log's
+    first row says the fault was reset."""
+    from test_run_cli import design_file
+    from typer.testing import CliRunner
+
+    from kneesea.app.cli import build_app
+    from kneesea.runtime import read_log
+
+    opened = _node_in_fault_at_start(monkeypatch)
+    log = tmp_path / "log"
+    argv = ["run", "--duration", "0.5", "--design", str(design_file()), "--log", str(log)]
+    result = CliRunner().invoke(build_app(), [*argv, "--fault-reset"])
+    assert result.exit_code == 0, result.output
+    (session,) = opened
+    assert session.node.device_state.name == "SWITCH_ON_DISABLED"  # stopped at the end
+    df = read_log(log)
+    assert (df.drive_state == "enabled").sum() >= 99  # 0.5 s at 200 Hz, then the stop
+    assert df.events.iloc[0].split("|")[0] == "start: drive fault reset"
 
 
 def test_a_drive_that_does_not_answer_when_connected_is_a_drive_failure(monkeypatch):

@@ -10,7 +10,8 @@ file reader or a parameter object anywhere below — ends as::
 on stderr (one line, no traceback) and exit code 2 (contract 2: refused input, nothing moved).
 A drive that refused to enable at the start (:class:`~kneesea.hal.DriveEnableError`, raised by
 the runtime after it sent the disable) is a host/drive failure: one line naming the reason,
-the drive's state and its faults, exit code 4; so is any other error of the drive's own
+the drive's state and its faults (in FAULT: what the operator can do, ``kneesea run
+--fault-reset`` once the cause is removed), exit code 4; so is any other error of the drive's own
 (:data:`DRIVE_FAILURES`: it did not answer, or refused its configuration) raised before the
 loop. Any other exception is a defect of kneesea: it
 is said in one line too, with exit code 1, and ``KNEESEA_TRACEBACK=1`` shows its traceback.
@@ -37,7 +38,12 @@ try:  # typer >= 0.22 vendors its own copy of click; older ones use click itself
 except ImportError:  # pragma: no cover - depends on the installed typer
     from click import exceptions as click  # type: ignore[no-redef]
 
-from kneesea.hal.drive import DriveCommandError, DriveEnableError, DriveUnavailableError
+from kneesea.hal.drive import (
+    DriveCommandError,
+    DriveEnableError,
+    DriveState,
+    DriveUnavailableError,
+)
 from kneesea.model.validation import NO_VALUE, InputError, one_line
 
 __all__ = [
@@ -161,7 +167,13 @@ def error_line(exc: BaseException) -> tuple[str, int]:
     if isinstance(exc, click.ClickException):
         return usage_line(exc), EXIT_REFUSED_INPUT if exc.exit_code == 2 else exc.exit_code
     if isinstance(exc, DriveEnableError):
-        return f"{one_line(exc.line())} (exit {EXIT_HOST_FAILURE})", EXIT_HOST_FAILURE
+        hint = ""
+        if exc.state is DriveState.FAULT:  # what the operator can do about it
+            hint = (
+                "; remove the fault's cause, then `kneesea run --fault-reset` resets the "
+                "drive's fault before the enable"
+            )
+        return f"{one_line(exc.line())}{hint} (exit {EXIT_HOST_FAILURE})", EXIT_HOST_FAILURE
     if isinstance(exc, DRIVE_FAILURES):  # outside the loop: connecting, configuring
         text = one_line(f"{type(exc).__name__}: {exc}")
         return f"drive failure ({text}) (exit {EXIT_HOST_FAILURE})", EXIT_HOST_FAILURE

@@ -402,7 +402,9 @@ def execute_run(
             with realtime(None if lock_step else DEFAULT_PRIORITY) as rt_status:
                 if not lock_step:
                     echo(rt_status.line())
-                result = runtime.run(opts.duration_s, mode=mode, calibrate=True)
+                result = runtime.run(
+                    opts.duration_s, mode=mode, calibrate=True, fault_reset=opts.fault_reset
+                )
         finally:
             sys.setswitchinterval(switch)
             gc.unfreeze()

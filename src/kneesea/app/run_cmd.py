@@ -152,6 +152,14 @@ def _run(
             "sleeps) or wait-for-feedback (SYNC at the read) [pipelined]"
         ),
     ] = "pipelined",
+    fault_reset: Annotated[
+        bool,
+        typer.Option(
+            "--fault-reset",
+            help="reset the drive's latched fault before the enable, once its cause is removed "
+            "(without it a drive in FAULT is refused, exit 4)",
+        ),
+    ] = False,
     # --- operator console (issue 12; docs/console.md)
     console: Annotated[
         bool, typer.Option(help="serve the operator console (a local web page) during the run")
@@ -223,6 +231,7 @@ def _run(
             sim_process=sim_process,
             max_stall_s=max_stall,
             cycle_mode=K.choose(CycleMode, "--cycle-mode", cycle_mode),
+            fault_reset=fault_reset,
             config=config,
         )
     except ValueError as exc:

@@ -96,6 +96,9 @@ class RunOptions:
     """Where the EPOS driver sends the SYNC (canopen and sim backends); pipelined: the same
     one-period sample-to-actuation delay, without the round trip in the cycle
     (docs/canopen.md, "Cycle modes")."""
+    fault_reset: bool = False
+    """Reset the drive's latched fault before the enable (the operator has removed its cause;
+    without it a drive in FAULT is refused, exit 4)."""
     config: Path | None = None
     """TOML of overrides of the experiment configuration (e.g. ``kneesea calibrate --out``):
     the simulated actuator (drive limits, gear; sim backend). A delay other than one period

@@ -365,8 +365,7 @@ class EposDrive:
         state = self._read_state()
         if state is not None and state.is_fault:
             raise DriveCommandError(
-                f"cannot enable: the drive is in {state.name} ({self._fault_names()}); "
-                "call fault_reset() first"
+                f"cannot enable: the drive is in {state.name} ({self._fault_names()})"
             )
         self._sdo_write(MODES_OF_OPERATION, int(OperationMode.VELOCITY))
         mode = self._sdo_read(MODES_OF_OPERATION_DISPLAY)

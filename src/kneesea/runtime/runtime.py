@@ -295,12 +295,15 @@ class Runtime:
                 "run the backlash-centring calibration (section 3.1) first"
             )
 
-    def start(self, timeout_s: float = 1.0) -> None:
+    def start(self, timeout_s: float = 1.0, *, fault_reset: bool = False) -> None:
         """Enable the drive (zero set-point) and wait for a clean first sample.
 
         The loop begins only once the drive reports operation enabled without a fault
         (polled once per period for at most ``timeout_s``): a drive that is still leaving its
-        boot states, or reports a fault, is not started.
+        boot states, or reports a fault, is not started. With ``fault_reset`` (the operator
+        says the cause of a latched fault is removed: ``kneesea run --fault-reset``) the
+        drive's fault is reset first (:meth:`Drive.fault_reset`; the first row's events say
+        so); a drive that keeps its fault then refuses as below.
 
         Raises
         ------
@@ -310,6 +313,13 @@ class Runtime:
             and nothing else was commanded; the log holds one row with the drive's state and
             the events; the error names the reason, the state and the faults.
         """
+        try:
+            if fault_reset:
+                self.drive.fault_reset()
+                self._event(self.time_s, "start: drive fault reset")
+                self.note_event("start: drive fault reset")  # in the first row too
+        except (DriveCommandError, DriveUnavailableError) as exc:
+            self._refuse_start(f"fault reset refused: {one_line(str(exc))}", None)
         try:
             self.drive.enable()
         except (DriveCommandError, DriveUnavailableError) as exc:
@@ -368,6 +378,7 @@ class Runtime:
         *,
         mode: Mode | None = None,
         calibrate: bool = False,
+        fault_reset: bool = False,
     ) -> RunResult:
         """Run cycles for ``duration_s`` (``None``: until :meth:`request_stop`).
 
@@ -379,6 +390,8 @@ class Runtime:
             Mode to run (after the calibration when ``calibrate``).
         calibrate
             Begin with the backlash-centring calibration.
+        fault_reset
+            When this call starts the drive: reset its latched fault first (:meth:`start`).
 
         Raises
         ------
@@ -388,7 +401,7 @@ class Runtime:
         if mode is not None and not calibrate:
             self._require_calibration(mode)
         if not self._started:
-            self.start()
+            self.start(fault_reset=fault_reset)
         period = self.config.period_ns
         now = self.clock.now_ns()
         if self._t0_ns is None:
