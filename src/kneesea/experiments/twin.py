@@ -83,6 +83,7 @@ from kneesea.model.validation import NO_VALUE, InputError
 __all__ = [
     "DECIMATE",
     "MIN_COHERENCE",
+    "MIN_FRF_SAMPLES",
     "PERTURBATION_RAD",
     "SENSITIVE_MARGIN_S",
     "SENSITIVE_NM",
@@ -137,6 +138,11 @@ reproducible there (100 × the perturbation's direct effect)."""
 SENSITIVE_MARGIN_S = 0.25
 """Samples this close (s) to one that is not reproducible are not either (the difference of
 two diverged replays crosses zero now and then)."""
+
+MIN_FRF_SAMPLES = 512
+"""The shortest reproducible stretch (samples; 2.56 s at 200 Hz, four segments of 128) a
+session's frequency response is estimated from when its replay is not reproducible
+throughout."""
 
 _MASK_PASSES = 5
 """Refits from the solution with the samples reproducible there, at most."""
@@ -533,16 +539,41 @@ class _Target:
     log_mag: NDArray[np.float64]
     settings: Any
     reproducible: NDArray[np.bool_]
+    span: slice = field(default_factory=lambda: slice(None))
+    """The samples the frequency response is estimated from (:func:`_frf_span`)."""
 
 
-def _frf(session: Session, tau: NDArray[np.float64]) -> Any:
+def _frf(session: Session, tau: NDArray[np.float64], span: slice = slice(None)) -> Any:
     from kneesea.identification import FRFSettings, Window, estimate_frf
 
-    n = len(tau)
+    n = len(tau[span])
     seg = 1 << max(6, min(12, int(math.log2(max(n // 4, 64)))))
     settings = FRFSettings(segment_length=seg, window=Window.HANN)
     x = session.torque_reference_nm if session.kind is SessionKind.TORQUE else session.angle_rad
-    return estimate_frf(x, tau, session.rate_hz, settings), settings
+    return estimate_frf(x[span], tau[span], session.rate_hz, settings), settings
+
+
+def _frf_span(reproducible: NDArray[np.bool_]) -> slice | None:
+    """The samples a session's frequency response is a residual of: all of them where the
+    replay is reproducible throughout, else its longest reproducible stretch (``None``: none
+    of :data:`MIN_FRF_SAMPLES` or more).
+
+    A frequency response averages over the whole record, so one estimated over samples the
+    replay does not reproduce is not a function of the parameters: on a chirp held at its
+    current limit it changes by ±0.3 in log magnitude from one 5 mA step of the peak current
+    to the next, a rough cost whose local minimum, not the parameter, the fit then reports
+    (docs/calibration.md, "The interval at the current limit").
+    """
+    if reproducible.all():
+        return slice(None)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], reproducible.astype(np.int8), [0]])))
+    starts, stops = edges[::2], edges[1::2]
+    if not len(starts):
+        return None
+    i = int(np.argmax(stops - starts))
+    if stops[i] - starts[i] < MIN_FRF_SAMPLES:
+        return None
+    return slice(int(starts[i]), int(stops[i]))
 
 
 def reproducible_samples(
@@ -579,12 +610,17 @@ def _target(session: Session, config: ExperimentConfig, design: Any) -> _Target:
     tau = session.torque_measured_nm
     skip = int(_SKIP_S * session.rate_hz)
     scale = float(np.sqrt(np.mean(np.square(tau[skip:])))) or 1.0
-    frf, settings = _frf(session, tau)
-    good = (frf.coherence >= MIN_COHERENCE) & (frf.frequency_hz > 0)
-    bins = np.flatnonzero(good)
     ok = reproducible_samples(session, config, design)
     samples = np.arange(skip, len(tau), DECIMATE)
-    return _Target(scale, samples[ok[samples]], bins, np.log(np.abs(frf.h1[bins])), settings, ok)
+    span = _frf_span(ok)
+    if span is None:
+        empty = np.zeros(0, dtype=np.intp)
+        return _Target(scale, samples[ok[samples]], empty, np.zeros(0), None, ok, slice(0, 0))
+    frf, settings = _frf(session, tau, span)
+    good = (frf.coherence >= MIN_COHERENCE) & (frf.frequency_hz > 0)
+    bins = np.flatnonzero(good)
+    log_mag = np.log(np.abs(frf.h1[bins]))
+    return _Target(scale, samples[ok[samples]], bins, log_mag, settings, ok, span)
 
 
 def _session_residual(session: Session, target: _Target, result: Any) -> NDArray[np.float64]:
@@ -592,8 +628,11 @@ def _session_residual(session: Session, target: _Target, result: Any) -> NDArray
 
     tau = np.asarray(result.column("torque_measured_nm"), dtype=float)
     ts = (tau - session.torque_measured_nm)[target.samples] / target.scale
+    if not len(target.bins):
+        return ts
     x = session.torque_reference_nm if session.kind is SessionKind.TORQUE else session.angle_rad
-    frf = estimate_frf(x, tau, session.rate_hz, target.settings)
+    span = target.span
+    frf = estimate_frf(x[span], tau[span], session.rate_hz, target.settings)
     mag = np.abs(frf.h1[target.bins])
     fr = np.log(np.maximum(mag, 1e-12)) - target.log_mag
     return np.concatenate([ts, fr])
