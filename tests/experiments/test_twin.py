@@ -418,3 +418,21 @@ def test_a_recording_no_replay_reproduces_is_one_line_exit_2(
     assert result.exit_code == 2, (result.output, result.exception)
     assert result.stderr.count("\n") == 1
     assert "every replay here diverges at the current limit" in result.stderr
+
+
+def test_the_frequency_response_is_a_residual_only_where_the_replay_is_reproducible() -> None:
+    """A record's frequency response averages over all of it, so where a replay is not
+    reproducible throughout, only its longest reproducible stretch gives one (none if it is
+    shorter than MIN_FRF_SAMPLES)."""
+    from kneesea.experiments.twin import MIN_FRF_SAMPLES, _frf_span
+
+    ok = np.ones(2000, dtype=bool)
+    assert _frf_span(ok) == slice(None)
+    ok[700:900] = False
+    ok[1500:1600] = False
+    assert _frf_span(ok) == slice(0, 700)
+    ok[:] = False
+    ok[100 : 100 + MIN_FRF_SAMPLES - 1] = True
+    assert _frf_span(ok) is None
+    ok[1000 : 1000 + MIN_FRF_SAMPLES] = True
+    assert _frf_span(ok) == slice(1000, 1000 + MIN_FRF_SAMPLES)
