@@ -18,7 +18,8 @@ are not run as they stand, each for a stated reason:
   suite; ``make -n`` checks that the targets exist and expand.
 
 Every ``kneesea`` command in the README's command table and in the docs' code blocks is
-checked for its sub-command and each ``--option`` it names.
+checked for its sub-command and each ``--option`` it names; each of the docs' lines is also
+parsed with its values as the command would take them (nothing runs).
 """
 
 from __future__ import annotations
@@ -112,6 +113,33 @@ def _options_of(line: str) -> tuple[str, set[str], set[str]]:
 def test_every_documented_command_and_option_exists(line: str) -> None:
     _, named, have = _options_of(line)
     assert named <= have, f"{line!r}: no option {sorted(named - have)}"
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=[d.name for d in DOCS])
+def test_every_command_the_docs_show_is_accepted_as_written(
+    doc: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Each ``kneesea`` line of a doc's code blocks is parsed with its values, as the command
+    would take it (the options' own checks, nothing runs), in a fresh directory; a file it
+    names that is missing there must be one an earlier line of the same doc writes."""
+    from kneesea.model.validation import InputError
+
+    monkeypatch.chdir(tmp_path)
+    cmds = _commands()
+    earlier: list[str] = []
+    for line in _blocks(doc):
+        argv = _argv(line)
+        if argv[:1] != ["kneesea"] or argv[1:2] == ["--version"]:
+            continue
+        for stop in (">", "|"):
+            argv = argv[: argv.index(stop)] if stop in argv else argv
+        path, _, _ = _options_of(shlex.join(argv))
+        try:
+            cmds[path].make_context(path, argv[1 + len(path.split()) :])  # type: ignore[attr-defined]
+        except InputError as exc:
+            written = any(str(exc.value) in _argv(e) for e in earlier)
+            assert "no such" in exc.line() and written, f"{doc.name}: {line!r}: {exc.line()}"
+        earlier.append(line)
 
 
 def test_the_command_table_of_the_readme_names_real_commands() -> None:

@@ -59,6 +59,20 @@ def test_without_results_the_shipped_runs_are_used_or_nothing(tmp_path: Path) ->
         assert any("shipped with kneesea" in " ".join(s.paragraphs) for s in rep.sections)
 
 
+def test_the_calibration_section_names_the_presets_reproduce_takes(tmp_path: Path) -> None:
+    """The shipped calibrations' section names each variant's preset as ``--preset`` spells
+    it, and reproduce accepts every name it gives."""
+    import re
+
+    from kneesea.experiments.presets import PRESETS, preset_overrides
+
+    rep = calibration_report(tmp_path)
+    cal = next(s for s in rep.sections if s.title.startswith("Joint calibration"))
+    names = re.findall(r"'(calibrated[^']*)'", cal.paragraphs[0])
+    assert sorted(names) == sorted(p for p in PRESETS if p != "default")  # both shipped
+    assert all(preset_overrides(n) for n in names)
+
+
 def test_convergence_reach_and_sobol_sections_from_the_output_directory(tmp_path: Path) -> None:
     from kneesea.experiments.calibration import calibrate_global
     from kneesea.experiments.reach import Reach, ReachReport, Why, save_reach

@@ -26,12 +26,19 @@ from typing import Any
 from kneesea.experiments.registry import LoopVariant
 from kneesea.experiments.unpublished import UNPUBLISHED, UnpublishedValueError, overrides_of
 
-__all__ = ["PRESETS", "overrides_file", "preset_file", "preset_overrides"]
+__all__ = ["PRESETS", "overrides_file", "preset_file", "preset_name", "preset_overrides"]
 
-PRESETS: tuple[str, ...] = (
-    "default",
-    *(f"calibrated-{v.value.replace('_', '-')}" for v in LoopVariant),
-)
+
+def preset_name(variant: LoopVariant) -> str:
+    """The name of the calibrated preset of a loop variant (``--preset``).
+
+    >>> preset_name(LoopVariant.AS_BUILT)
+    'calibrated-as-built'
+    """
+    return f"calibrated-{variant.value.replace('_', '-')}"
+
+
+PRESETS: tuple[str, ...] = ("default", *(preset_name(v) for v in LoopVariant))
 """The names of the presets."""
 
 
