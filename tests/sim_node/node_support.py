@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -12,6 +12,7 @@ from kneesea.hal import DriveFeedback
 from kneesea.hardware import CanBusConfig, EposConfig, EposDrive, HeartbeatMode
 from kneesea.sim.epos_loopback_plant import LoopbackPlant
 from kneesea.sim.epos_node import EposPlant, SimulatedEpos, SimulatedEposConfig, TimingMode
+from kneesea.sim.virtual_can import INTERFACE, wait_until_settled
 
 PERIOD_S = 0.005
 
@@ -22,15 +23,19 @@ def unique_channel() -> str:
 
 
 class ManualClock:
-    """A clock that moves only when told (s)."""
+    """A clock that moves only when told (s); before it moves, ``barrier()`` (if given) waits
+    for what the bus threads do at the current time (as SimulatedClock.add_barrier)."""
 
-    def __init__(self, t_s: float = 100.0) -> None:
+    def __init__(self, t_s: float = 100.0, barrier: Callable[[], object] | None = None) -> None:
         self.t_s = t_s
+        self.barrier = barrier
 
     def __call__(self) -> float:
         return self.t_s
 
     def advance(self, dt_s: float) -> None:
+        if self.barrier is not None and dt_s > 0:
+            self.barrier()
         self.t_s += dt_s
 
 
@@ -85,10 +90,13 @@ def lock_step_rig(
     cfg = dataclasses.replace(
         node_config or SimulatedEposConfig(), timing=TimingMode.LOCK_STEP, sync_period_s=PERIOD_S
     )
-    clock = ManualClock()
+    # Both ends on kneesea's virtual bus, whose frames in flight the clock waits for.
+    clock = ManualClock(barrier=lambda: wait_until_settled(channel, 5.0))
     node = SimulatedEpos(plant, cfg, channel=channel, seed=seed)
     drive = EposDrive(
-        CanBusConfig(channel=channel), drive_config or lock_step_drive_config(), clock=clock
+        CanBusConfig(interface=INTERFACE, channel=channel),
+        drive_config or lock_step_drive_config(),
+        clock=clock,
     )
     node.start()
     try:
