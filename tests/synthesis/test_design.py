@@ -144,6 +144,26 @@ def test_a_sampled_design_cannot_run_at_another_rate(sampled_designs):
         sampled_designs[3].discrete_controller(0.001)
 
 
+def test_kneesea_run_refuses_a_sampled_design_file_at_another_rate(sampled_designs, tmp_path):
+    """A sampled H∞ design saved for 200 Hz, run with ``--rate 1000``: refused in one line
+    naming both rates and how to make one for 1 kHz, exit 2, before anything starts (it was
+    an "internal error", exit 1)."""
+    from typer.testing import CliRunner
+
+    from kneesea.app.cli import build_app
+    from kneesea.synthesis.io import save_design
+
+    path = save_design(sampled_designs[3], tmp_path / "k200.json")
+    log = tmp_path / "log"
+    argv = ["run", "--rate", "1000", "--mode", "torque", "--design", str(path), "--log", str(log)]
+    result = CliRunner().invoke(build_app(), argv)
+    assert result.exit_code == 2, result.output
+    (line,) = result.stderr.splitlines()
+    assert line.startswith("error: --rate = 1000") and "is discrete at 200 Hz" in line
+    assert line.endswith("(design it for this rate: kneesea synth --design sampled --rate 1000)")
+    assert not log.exists()
+
+
 def test_published_design_is_fragile_with_its_own_filter_even_unsampled(paper_designs):
     """Continuous loop with the analog 50 Hz Butterworth, no delay: barely stable."""
     from scipy import signal

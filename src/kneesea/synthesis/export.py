@@ -125,11 +125,21 @@ def build_torque_loop(
     UnstableDesignError
         See ``require_stable``.
     InputError
-        A four-input controller asked to run at a rate other than its own.
+        A four-input controller, or a discrete error-form design (sampled H∞), asked to run
+        at a rate other than its own.
     """
     if isinstance(design, TorqueController):
         return _four_input_loop(design, loop, sea, estimator, require_stable)
     lp = design.default_loop() if loop is None else loop
+    dt = design.sample_time_s
+    if dt is not None and not np.isclose(dt, lp.sample_time_s):
+        raise InputError(
+            "--rate",
+            lp.rate_hz,
+            f"{design.name} is discrete at {1.0 / dt:g} Hz and runs at that rate only "
+            f"(design it for this rate: kneesea synth --design {design.kind.value} "
+            f"--rate {lp.rate_hz:g})",
+        )
     if require_stable:
         require_stable_sampled(design, lp, method=method, prewarp_hz=prewarp_hz)
     return TorqueLoop.from_error_controller(
