@@ -224,3 +224,36 @@ def test_the_cli_on_a_scheduler_in_a_separate_process_prints_the_distributions(
 def test_cli_refuses_bad_input_with_exit_2(args, option):
     r = CliRunner().invoke(build_app(), ["robustness", *args])
     assert r.exit_code == 2 and option in r.output and r.output.count("\n") == 1
+
+
+def test_the_cli_records_its_provenance_in_the_json(tmp_path, monkeypatch):
+    """``kneesea robustness`` writes the run's provenance (``kernel_run_provenance``: command
+    line, commit, source state, engine, workers, scheduler) beside the results, printed and in
+    ``robustness.json`` (the Monte Carlo itself is :func:`run_robustness`'s, stubbed here)."""
+    import contextlib
+    import sys
+
+    import kneesea.cluster
+    import kneesea.experiments.controller_comparison as cc
+    import kneesea.experiments.robustness as robustness
+    from kneesea.app.provenance import kernel_run_provenance
+    from kneesea.experiments.robustness import RobustnessResult
+
+    class Client:
+        def scheduler_info(self) -> dict[str, object]:
+            return {"workers": {"w0": {}, "w1": {}}}
+
+    monkeypatch.setattr(cc, "controller_set", lambda *a: [])
+    monkeypatch.setattr(
+        kneesea.cluster, "dask_client", lambda **kw: contextlib.nullcontext(Client())
+    )
+    done = RobustnessResult((), UncertaintyRanges(), 0, 1.0, 2)
+    monkeypatch.setattr(robustness, "run_robustness", lambda *a, **kw: done)
+    argv = ["robustness", "--samples", "3", "--json", "--out", str(tmp_path)]
+    monkeypatch.setattr(sys, "argv", ["/x/bin/kneesea", *argv])
+    r = CliRunner().invoke(build_app(), argv)
+    assert r.exit_code == 0, r.output
+    data = json.loads(r.output)
+    assert data["provenance"] == kernel_run_provenance(2, None, argv)
+    assert data["provenance"]["argv"] == ["kneesea", *argv] and data["workers"] == 2
+    assert json.loads((tmp_path / "robustness.json").read_text()) == data

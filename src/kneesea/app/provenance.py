@@ -1,9 +1,9 @@
 """What made a result: the one record of its commit, its source and its command line.
 
-``kneesea calibrate``, ``kneesea sensitivity`` and ``kneesea compare`` write it into every
-result they ship (``provenance`` of ``calibration.*.json``, ``reach.*.json``, ``sobol.json``,
-``sensitivity.json``, ``comparison.json``); :func:`current_provenance` takes it once per
-command, :func:`made_by` says it in the report's words.
+``kneesea calibrate``, ``sensitivity``, ``compare`` and ``robustness`` write it into every
+result they write (``provenance`` of ``calibration.*.json``, ``reach.*.json``, ``sobol.json``,
+``sensitivity.json``, ``comparison.json``, ``robustness.json``); :func:`current_provenance`
+takes it once per command, :func:`made_by` says it in the report's words.
 
 *Is the source the commit's?* asks git about the **package's source only** (the directory of
 ``kneesea``, tracked files and untracked ones that are not ignored): a changed notebook or a

@@ -7,7 +7,9 @@ Examples (shell)::
     kneesea robustness --scheduler tcp://10.0.0.5:8786 --samples 10000
 
 The ranges and the measures are in :mod:`kneesea.experiments.robustness` and
-``docs/robustness.md``.
+``docs/robustness.md``. The JSON (printed and ``robustness.json``) carries the run's
+provenance (:func:`kneesea.app.provenance.kernel_run_provenance`: the command line, the
+commit, whether the package's source was the commit's, the workers and the scheduler).
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ def register(app: typer.Typer) -> None:
         as_json: bool = typer.Option(False, "--json", help="Print JSON."),
     ) -> None:
         """P(stable), bandwidth and Z-width distributions per controller; linear margins beside."""
+        from kneesea.app.provenance import kernel_run_provenance
         from kneesea.cluster import dask_client
         from kneesea.experiments.config import ExperimentConfig
         from kneesea.experiments.controller_comparison import controller_set
@@ -77,16 +80,18 @@ def register(app: typer.Typer) -> None:
         cfg = ExperimentConfig()
         tcs = [tc for tc, _ in controller_set(cfg, spring, rate, kinds)]
         with dask_client(workers=workers, scheduler=scheduler) as client:
+            n = len(client.scheduler_info().get("workers", {}))
+            provenance = kernel_run_provenance(n, scheduler)  # the source as the run began
             result = run_robustness(
                 client, tcs, config=cfg, spring=spring, samples=samples, seed=seed, out_dir=out
             )
-        _emit(result, as_json, out)
+        _emit(result, provenance, as_json, out)
 
 
-def _emit(result: Any, as_json: bool, out: Path | None) -> None:
+def _emit(result: Any, provenance: dict[str, Any], as_json: bool, out: Path | None) -> None:
     from kneesea.model.files import dumps_json
 
-    text = dumps_json(result.to_dict(), indent=1)
+    text = dumps_json({"provenance": provenance, **result.to_dict()}, indent=1)
     if out is not None:
         from kneesea.model.files import output_dir, write_text_atomic
 
