@@ -64,8 +64,11 @@ class _Traffic:
     """The frames in flight on one channel (:func:`wait_until_settled`), under one lock."""
 
     def __init__(self) -> None:
-        self.cond = threading.Condition()
+        self.lock = threading.Lock()
+        self.cond = threading.Condition(self.lock)
         self.in_flight = 0
+        self.waiting = 0
+        """Threads in :func:`wait_until_settled` (notified when nothing is in flight)."""
         self.buses = 0
         """FastVirtualBus instances on the channel (the entry goes with the last)."""
 
@@ -79,18 +82,20 @@ class _Counted:
     """A receive queue whose frames count as in flight on their channel until handled."""
 
     _traffic: _Traffic
+    _base_put: Any
+    """The queue class's own ``put``."""
     pending = 0
     """Frames put here and not yet handled (including the one its reader holds)."""
     closed = False
 
     def put(self, item: Any, block: bool = True, timeout: float | None = None) -> None:
         traffic = self._traffic
-        with traffic.cond:  # before the frame can be taken: never a moment "settled" early
+        with traffic.lock:  # before the frame can be taken: never a moment "settled" early
             if not self.closed:
                 self.pending += 1
                 traffic.in_flight += 1
         try:
-            super().put(item, block, timeout)  # type: ignore[misc]
+            self._base_put(item, block, timeout)
         except BaseException:
             self.handled()
             raise
@@ -98,11 +103,11 @@ class _Counted:
     def handled(self, frames: int = 1) -> None:
         """``frames`` of the frames put here are done with (taken and handled, or dropped)."""
         traffic = self._traffic
-        with traffic.cond:
+        with traffic.lock:
             frames = min(frames, self.pending)
             self.pending -= frames
             traffic.in_flight -= frames
-            if traffic.in_flight == 0:
+            if traffic.in_flight == 0 and traffic.waiting:
                 traffic.cond.notify_all()
 
     def close(self) -> None:
@@ -112,11 +117,15 @@ class _Counted:
 
 
 class _CountedSimpleQueue(_Counted, queue.SimpleQueue[Message]):
+    _base_put = queue.SimpleQueue.put
+
     def __init__(self, traffic: _Traffic) -> None:
         self._traffic = traffic
 
 
 class _CountedQueue(_Counted, queue.Queue[Message]):
+    _base_put = queue.Queue.put
+
     def __init__(self, traffic: _Traffic, maxsize: int) -> None:
         queue.Queue.__init__(self, maxsize)
         self._traffic = traffic
@@ -131,10 +140,14 @@ def wait_until_settled(channel: Any, timeout_s: float) -> bool:
     """
     with channels_lock:
         traffic = _traffic.get(channel)
-    if traffic is None:
+    if traffic is None or traffic.in_flight <= 0:  # one read of an int (under the GIL)
         return True
     with traffic.cond:
-        return traffic.cond.wait_for(lambda: traffic.in_flight <= 0, timeout=timeout_s)
+        traffic.waiting += 1
+        try:
+            return traffic.cond.wait_for(lambda: traffic.in_flight <= 0, timeout=timeout_s)
+        finally:
+            traffic.waiting -= 1
 
 
 class FastVirtualBus(VirtualBus):
@@ -199,9 +212,15 @@ class FastVirtualBus(VirtualBus):
         if not self._open:
             raise CanOperationError("Cannot operate on a closed bus")
         rx = self._rx
-        if self._holding:
+        if self._holding:  # rx.handled(), inline: once per frame
             self._holding = False
-            rx.handled()
+            traffic = rx._traffic
+            with traffic.lock:
+                if rx.pending:
+                    rx.pending -= 1
+                    traffic.in_flight -= 1
+                    if traffic.in_flight == 0 and traffic.waiting:
+                        traffic.cond.notify_all()
         try:
             msg: Message = rx.get(True, timeout)
         except queue.Empty:
