@@ -172,16 +172,16 @@ def _calibration(results: Sequence[tuple[Any, str]]) -> ReportSection:
     rows: list[tuple[str, ...]] = [
         ("variant", "half", "number", "paper", "default", "Δ", "calibrated", "Δ")
     ]
-    names = ", ".join(f"'{preset_name(res.variant)}' ({res.variant.value})" for res, _ in results)
+    names = ", ".join(f"'{preset_name(res.variant)}' for {res.variant.value}" for res, _ in results)
     paragraphs: list[str] = [
         "The split is by experiment, fixed before fitting (docs/calibration.md): training = "
         "Fig. 14's torque bandwidths and Fig. 16's damping experiment; held out = γ, Table 5, "
         "Figs. 18–19. The fit varies the unpublished parameters that enter the training "
         "experiments, jointly within their ranges; the held-out numbers are computed once at "
-        "the fitted point. Each variant's calibrated set is a named preset beside "
-        f"'default': {names} (`kneesea reproduce --preset NAME`; a set of one's own: "
-        "`kneesea reproduce --config` with the TOML written by `kneesea calibrate --paper "
-        "--out`)."
+        f"the fitted point. Each variant's calibrated set is a named preset beside 'default' "
+        f"— {names} — run by `kneesea reproduce --preset NAME`; a set of one's own is run by "
+        "`kneesea reproduce --config FILE.toml` with the TOML written by `kneesea calibrate "
+        "--paper --out FILE.toml`."
     ]
     for res, where in results:
         v = res.variant.value
