@@ -107,7 +107,9 @@ def test_compare_json_lists_every_controller_with_bandwidths_and_z_width(tmp_pat
     from kneesea.experiments.controller_comparison import Comparison
     from kneesea.model.files import dumps_json
 
-    assert json.loads(dumps_json(Comparison.from_dict(data).to_dict())) == data
+    assert "commit" in data["provenance"]  # what made it, beside what it is:
+    result = {k: v for k, v in data.items() if k != "provenance"}
+    assert json.loads(dumps_json(Comparison.from_dict(data).to_dict())) == result
     out = tmp_path / "reproduce"
     (out / "comparison").mkdir(parents=True)
     (out / "comparison" / "comparison.json").write_text(r.output)
@@ -181,8 +183,25 @@ def test_reproduces_report_shows_the_shipped_comparison():
     rows = sec.table[1:]
     assert {r[0].split()[0] for r in rows} == {k.value for k in ControllerKind}
     assert len(rows) == len(ControllerKind) * 3 * 2  # springs 1-3, 200 Hz and 1 kHz
-    assert "made by `kneesea compare --out DIR` at commit" in sec.paragraphs[-1]
+    assert "made by `kneesea compare --out " in sec.paragraphs[-1]
+    assert "at commit " in sec.paragraphs[-1] and "(source: " in sec.paragraphs[-1]
     assert {f.key for f in rep.figures} >= {"cmp-bandwidth", "cmp-zwidth", "cmp-damping"}
+
+
+def test_a_comparison_written_before_its_provenance_is_said_by_its_note(tmp_path, monkeypatch):
+    """A comparison.json of an earlier kneesea (a typed ``made_by`` note, no provenance) is
+    still shown, with what its note says."""
+    import kneesea.app.report_comparison as report_comparison
+    from kneesea.app.report_calibration import shipped
+
+    data = json.loads(shipped("comparison.json").read_text())
+    del data["provenance"]
+    data["made_by"] = {"command": "kneesea compare --out DIR", "commit": "0d77963", "date": "d"}
+    (tmp_path / "comparison").mkdir()
+    (tmp_path / "comparison" / "comparison.json").write_text(json.dumps(data))
+    monkeypatch.setattr(report_comparison, "comparison_figures", lambda c: [])
+    (sec,) = report_comparison.comparison_report(tmp_path).sections
+    assert "made by `kneesea compare --out DIR` at commit 0d77963 (d);" in sec.paragraphs[-1]
 
 
 def test_compare_records_its_provenance_in_the_json_and_the_report(tmp_path, monkeypatch):
