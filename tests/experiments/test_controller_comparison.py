@@ -208,6 +208,7 @@ def test_compare_records_its_provenance_in_the_json_and_the_report(tmp_path, mon
     """``kneesea compare`` writes the command line, the commit and the source's state (the
     one record of :mod:`kneesea.app.provenance`) into its JSON and its report, and
     reproduce's report says them (the comparison itself: the shipped one, not recomputed)."""
+    import html
     import sys
 
     import kneesea.app.report_comparison as report_comparison
@@ -229,6 +230,7 @@ def test_compare_records_its_provenance_in_the_json_and_the_report(tmp_path, mon
     assert prov["commit"] not in ("", "?") and prov["source"]
     assert json.loads((out / "comparison.json").read_text())["provenance"] == prov
     said = f"`kneesea compare --spring 3 --json --out {out}` at commit {prov['commit']}"
-    assert f"Made by {said} (source: {prov['source']})." in (out / "index.html").read_text()
+    page = (out / "index.html").read_text()  # the text escaped as the report escapes it
+    assert html.escape(f"Made by {said} (source: {prov['source']}).") in page
     (sec,) = report_comparison.comparison_report(tmp_path / "reproduce").sections
     assert f"made by {said} (source: {prov['source']})" in sec.paragraphs[-1]
