@@ -122,8 +122,11 @@ def _legends_off_the_axes(fig: object) -> int:
     """Lay ``fig`` out as the report does (the layout is in inches: a low dpi is enough) and
     check that every legend, of an axes or of the figure, lies inside the figure and overlaps
     no axes (so no plotted point); the number of legends."""
+    from kneesea.app.minor_ticks import minor_ticks_as_lines
+
     fig.set_dpi(30)  # type: ignore[attr-defined]
-    png_bytes(fig, dpi=30)  # type: ignore[arg-type]
+    minor_ticks_as_lines(fig)  # type: ignore[arg-type]  # as png_bytes does, without the pixels
+    fig.draw_without_rendering()  # type: ignore[attr-defined]
     renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
     legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None]  # type: ignore[attr-defined]
     legends += list(fig.legends)  # type: ignore[attr-defined]
@@ -224,8 +227,9 @@ def test_paper_figures_legends_lie_off_the_data(
 
 
 def test_comparison_figures_legends_lie_off_the_data(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The controller comparison's figures (the shipped run's spring 3): the bandwidth panels share one
-    legend, each bar chart of several series has its own beside it; symbols as mathtext."""
+    """The controller comparison's figures (the shipped run's spring 3 at 200 Hz and one entry
+    at 1 kHz): the bandwidth panels share one legend, each bar chart of several series has its
+    own beside it; symbols as mathtext."""
     import json
 
     from kneesea.app import figures, report_comparison
@@ -235,7 +239,8 @@ def test_comparison_figures_legends_lie_off_the_data(monkeypatch: pytest.MonkeyP
     drawn: list[object] = []
     monkeypatch.setattr(figures, "png_base64", lambda fig: drawn.append(fig) or "")
     full = Comparison.from_dict(json.loads(shipped("comparison.json").read_text()))
-    c = Comparison(tuple(e for e in full.entries if e.spring == 3), full.settings)  # 2 panels
+    s3 = [e for e in full.entries if e.spring == 3]  # 200 Hz (walked) and one at 1 kHz
+    c = Comparison((*(e for e in s3 if e.rate_hz == 200), s3[-1]), full.settings)
     keys = [f.key for f in report_comparison.comparison_figures(c)]
     assert keys == ["cmp-bandwidth", "cmp-zwidth", "cmp-damping", "cmp-margins", "cmp-walking"]
     assert [_legends_off_the_axes(fig) for fig in drawn] == [1, 1, 0, 1, 1]

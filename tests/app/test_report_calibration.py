@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from pathlib import Path
 
+import pytest
+
 from kneesea.app.report import render_report
 from kneesea.app.report_calibration import calibration_report, shipped
 from kneesea.experiments.calibration import Half, calibrate, ids_of
@@ -59,13 +61,17 @@ def test_without_results_the_shipped_runs_are_used_or_nothing(tmp_path: Path) ->
         assert any("shipped with kneesea" in " ".join(s.paragraphs) for s in rep.sections)
 
 
-def test_the_calibration_section_names_the_presets_reproduce_takes(tmp_path: Path) -> None:
+def test_the_calibration_section_names_the_presets_reproduce_takes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The shipped calibrations' section names each variant's preset as ``--preset`` spells
-    it, and reproduce accepts every name it gives."""
+    it, and reproduce accepts every name it gives (the figures are not rendered)."""
     import re
 
+    from kneesea.app import figures
     from kneesea.experiments.presets import PRESETS, preset_overrides
 
+    monkeypatch.setattr(figures, "png_base64", lambda fig: "")
     rep = calibration_report(tmp_path)
     cal = next(s for s in rep.sections if s.title.startswith("Joint calibration"))
     names = re.findall(r"'(calibrated[^']*)'", cal.paragraphs[0])
