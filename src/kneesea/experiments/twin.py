@@ -81,6 +81,7 @@ from kneesea.experiments.unpublished import (
 from kneesea.model.validation import NO_VALUE, InputError
 
 __all__ = [
+    "BRACKET_SD",
     "DECIMATE",
     "MIN_COHERENCE",
     "MIN_FRF_SAMPLES",
@@ -143,6 +144,31 @@ MIN_FRF_SAMPLES = 512
 """The shortest reproducible stretch (samples; 2.56 s at 200 Hz, four segments of 128) a
 session's frequency response is estimated from when its replay is not reproducible
 throughout."""
+
+BRACKET_SD = 3.0
+"""The time-series residuals are the samples a replay reproduces throughout the fit's
+± 3 σ along each parameter (see :func:`fit_twin`)."""
+
+PROFILE_Z = 2.0
+"""The profile interval is where the quasi-likelihood ratio is at most PROFILE_Z² (± 2 σ,
+95 % for a normal estimate); :attr:`TwinFit.std` is a quarter of its width."""
+
+PROFILE_SD = 6.0
+"""The profile's grid spans ± 6 sandwich σ of each parameter, and at least
+:data:`PROFILE_FLOOR`."""
+
+PROFILE_FLOOR = 0.01
+"""The profile's smallest half-width, in the unit cube (1 % of the admissible range)."""
+
+PROFILE_POINTS = 25
+"""Points of each parameter's profile grid."""
+
+_PROFILE_MASK_EVERY = 4
+"""Every 4th profile point's replay (and the solution's) decides the samples the profile is
+a cost of."""
+
+_PROFILE_ROUNDS = 4
+"""Profiles at most: again after a lower point was found or a widened grid was needed."""
 
 _MASK_PASSES = 5
 """Refits from the solution with the samples reproducible there, at most."""
@@ -606,11 +632,11 @@ def reproducible_samples(
     return np.asarray(near < 0.5)
 
 
-def _target(session: Session, config: ExperimentConfig, design: Any) -> _Target:
+def _target(session: Session, ok: NDArray[np.bool_]) -> _Target:
+    """The residuals' targets of ``session`` with ``ok`` its reproducible samples."""
     tau = session.torque_measured_nm
     skip = int(_SKIP_S * session.rate_hz)
     scale = float(np.sqrt(np.mean(np.square(tau[skip:])))) or 1.0
-    ok = reproducible_samples(session, config, design)
     samples = np.arange(skip, len(tau), DECIMATE)
     span = _frf_span(ok)
     if span is None:
@@ -702,6 +728,8 @@ class TwinFit:
     bandwidths: dict[str, int] = field(default_factory=dict)
     reproducible: dict[str, float] = field(default_factory=dict)
     between_sessions: dict[str, dict[str, float]] = field(default_factory=dict)
+    std_sandwich: dict[str, float] = field(default_factory=dict)
+    profile: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -711,6 +739,9 @@ class TwinFit:
             "uncertainty": {
                 "estimator": UNCERTAINTY_ESTIMATOR,
                 "std_gauss_newton": self.std_gauss_newton,
+                "std_sandwich": self.std_sandwich,
+                "profile_interval": {n: list(b) for n, b in self.profile.items()},
+                "profile_level_sd": PROFILE_Z,
                 "bandwidths": self.bandwidths,
                 "between_sessions": self.between_sessions,
             },
@@ -801,6 +832,62 @@ def _between_sessions(
     return out
 
 
+def _profile_lines(
+    u: NDArray[np.float64], cov: NDArray[np.float64], half_width: NDArray[np.float64]
+) -> list[list[NDArray[np.float64]]]:
+    """Per parameter i, the grid of :data:`PROFILE_POINTS` unit-cube points from u_i − w_i to
+    u_i + w_i (clipped to the cube); the other parameters move along the covariance's
+    conditional line u_j + Σ_ji / Σ_ii (g − u_i) — the profile's path where the cost is
+    quadratic — so a profile of correlated parameters is not a slice."""
+    lines = []
+    for i in range(len(u)):
+        grid = np.clip(
+            np.linspace(u[i] - half_width[i], u[i] + half_width[i], PROFILE_POINTS), 0, 1
+        )
+        slope = cov[:, i] / cov[i, i] if cov[i, i] > 0 else np.zeros(len(u))
+        slope = np.where(np.isfinite(slope), slope, 0.0)
+        slope[i] = 1.0
+        lines.append([np.clip(u + slope * (g - u[i]), 0.0, 1.0) for g in np.unique(grid)])
+    return lines
+
+
+def _profile_bounds(
+    grid: NDArray[np.float64], deviance: NDArray[np.float64]
+) -> tuple[float, float, bool]:
+    """(lo, hi, closed): the extent of the grid points where ``deviance`` ≤ PROFILE_Z², each
+    end interpolated linearly to the crossing; ``closed`` when the deviance crosses the level
+    on both sides inside the grid (or the grid ends on a bound of the cube).
+
+    >>> g = np.linspace(-3, 3, 13)
+    >>> [round(float(x), 2) for x in _profile_bounds(g, g**2)[:2]]
+    [-2.0, 2.0]
+    """
+    level = PROFILE_Z**2
+    inside = np.flatnonzero(deviance <= level)
+    if not len(inside):
+        k = int(np.argmin(deviance))
+        return float(grid[k]), float(grid[k]), True
+    a, b = int(inside[0]), int(inside[-1])
+    closed = True
+
+    def cross(i: int, j: int) -> float:
+        di, dj = deviance[i], deviance[j]
+        f = (level - di) / (dj - di) if dj != di else 0.0
+        return float(grid[i] + f * (grid[j] - grid[i]))
+
+    if a > 0:
+        lo = cross(a, a - 1)
+    else:
+        lo = float(grid[0])
+        closed = closed and grid[0] <= 0.0
+    if b < len(grid) - 1:
+        hi = cross(b, b + 1)
+    else:
+        hi = float(grid[-1])
+        closed = closed and grid[-1] >= 1.0
+    return lo, hi, closed
+
+
 def fit_twin(
     sessions: Sequence[Session],
     *,
@@ -851,21 +938,24 @@ def fit_twin(
         )
     ps = [unpublished(n) for n in parameters]
     u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)
-    cfg_start = apply_unpublished(cfg0, from_unit(u_start, ps))
-    targets = _checked([_target(s, cfg_start, _loop_for(cfg_start, s)) for s in sessions])
     n_eval = 0
 
-    def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
-        nonlocal n_eval
-        n_eval += 1
+    def config_at(u: NDArray[np.float64], delay: int | None) -> ExperimentConfig:
         vals = from_unit(u, ps)
         if delay is not None:
             vals["delay"] = float(delay)
-        cfg = apply_unpublished(cfg0, vals)
-        parts = []
-        for s, tg in zip(sessions, targets, strict=True):
-            parts.append(_session_residual(s, tg, simulate_session(s, cfg, _loop_for(cfg, s))))
-        return np.concatenate(parts)
+        return apply_unpublished(cfg0, vals)
+
+    def reproducible_at(
+        points: Sequence[NDArray[np.float64]], delay: int | None
+    ) -> list[NDArray[np.bool_]]:
+        """Per session, the samples its replay reproduces at every one of ``points``."""
+        masks = [np.ones(len(s.torque_measured_nm), dtype=bool) for s in sessions]
+        for point in points:
+            cfg = config_at(point, delay)
+            for k, s in enumerate(sessions):
+                masks[k] &= reproducible_samples(s, cfg, _loop_for(cfg, s))
+        return masks
 
     n_search = 2 * len(ps) + 2 if search is None else int(search)
     if n_search < 0:
@@ -875,6 +965,26 @@ def fit_twin(
         from scipy.stats import qmc
 
         candidates += list(qmc.LatinHypercube(d=len(ps), seed=seed).random(n_search))
+    # The search compares the costs of its candidates, so they are costs of the same samples:
+    # those every candidate's replay reproduces, at every delay (else, when none is, those
+    # of the start's).
+    every = [m.copy() for m in reproducible_at(candidates, None if delays is None else delays[0])]
+    for delay in list(delays or ())[1:]:
+        for k, m in enumerate(reproducible_at(candidates, delay)):
+            every[k] &= m
+    targets = [_target(s, ok) for s, ok in zip(sessions, every, strict=True)]
+    if not any(len(t.samples) or len(t.bins) for t in targets):
+        first = reproducible_at([u_start], None if delays is None else delays[0])
+        targets = _checked([_target(s, ok) for s, ok in zip(sessions, first, strict=True)])
+
+    def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
+        nonlocal n_eval
+        n_eval += 1
+        cfg = config_at(u, delay)
+        parts = []
+        for s, tg in zip(sessions, targets, strict=True):
+            parts.append(_session_residual(s, tg, simulate_session(s, cfg, _loop_for(cfg, s))))
+        return np.concatenate(parts)
 
     def solve(starts: Sequence[NDArray[np.float64]]) -> dict[int | None, Any]:
         out: dict[int | None, Any] = {}
@@ -892,34 +1002,112 @@ def fit_twin(
             )
         return out
 
+    def groups_of(tgs: Sequence[_Target]) -> list[int]:
+        return [n for tg in tgs for n in (len(tg.samples), len(tg.bins))]
+
     fits = solve(candidates)
     for _ in range(_MASK_PASSES):
-        # where the replay is reproducible depends on the parameters (a lower current limit
-        # saturates more): the samples left out are those of the solution's replay
+        # Where a replay is reproducible depends on the parameters (a lower current limit
+        # saturates more), and a sample reproducible at the solution need not be at the
+        # truth: the residuals are the samples reproducible throughout the interval the fit
+        # reports (± BRACKET_SD σ along each parameter), so that the cost the interval reads
+        # is one smooth function of the parameters there, not a different set of samples at
+        # each of its points.
         best_delay = min(fits, key=lambda d: fits[d].cost)
-        at = from_unit(np.asarray(fits[best_delay].x), ps)
-        if best_delay is not None:
-            at["delay"] = float(best_delay)
-        cfg_at = apply_unpublished(cfg0, at)
-        again = [_target(s, cfg_at, _loop_for(cfg_at, s)) for s in sessions]
-        if all(
-            np.array_equal(a.reproducible, b.reproducible)
-            for a, b in zip(again, targets, strict=True)
-        ):
+        sol = fits[best_delay]
+        u_at = np.asarray(sol.x)
+        sd_at = np.sqrt(
+            np.clip(
+                np.diag(hac_covariance(sol.jac, sol.fun, groups_of(targets)).covariance), 0, None
+            )
+        )
+        points = [u_at]
+        for i, sd_i in enumerate(sd_at):
+            if math.isfinite(sd_i) and sd_i > 0:
+                for sign in (-1.0, 1.0):
+                    v = u_at.copy()
+                    v[i] = min(max(u_at[i] + sign * BRACKET_SD * sd_i, 0.0), 1.0)
+                    points.append(v)
+        masks = reproducible_at(points, best_delay)
+        if all(np.array_equal(ok, tg.reproducible) for ok, tg in zip(masks, targets, strict=True)):
             break
-        targets = _checked(again)
-        fits = solve([np.asarray(fits[best_delay].x)])
+        again = [_target(s, ok) for s, ok in zip(sessions, masks, strict=True)]
+        if not any(len(t.samples) or len(t.bins) for t in again):
+            break
+        targets = again
+        fits = solve([u_at])
     best_delay = min(fits, key=lambda d: fits[d].cost)
     sol = fits[best_delay]
+
+    def polish(u0: NDArray[np.float64]) -> Any:
+        return least_squares(
+            residual,
+            u0,
+            args=(best_delay,),
+            bounds=(np.zeros(len(ps)), np.ones(len(ps))),
+            method="trf",
+            diff_step=diff_step,
+            max_nfev=max_iterations,
+            x_scale=1.0,
+        )
+
+    # The profile: the cost along each parameter over a grid, on samples every grid point's
+    # replay reproduces; a lower point than the local fit's is fitted from, and the interval
+    # is where the quasi-likelihood ratio stays below PROFILE_Z² (see _profile_bounds).
+    profile: dict[int, tuple[float, float, bool]] = {}
+    width = np.full(len(ps), PROFILE_FLOOR)
+    for _ in range(_PROFILE_ROUNDS):
+        u_at = np.asarray(sol.x)
+        cov_at = hac_covariance(sol.jac, sol.fun, groups_of(targets))
+        sd_at = np.sqrt(np.clip(np.diag(cov_at.covariance), 0.0, None))
+        lines = _profile_lines(u_at, cov_at.covariance, np.maximum(width, PROFILE_SD * sd_at))
+        coarse = [u_at] + [g for line in lines for g in line[::_PROFILE_MASK_EVERY]]
+        masks = reproducible_at(coarse, best_delay)
+        again = [_target(s, ok) for s, ok in zip(sessions, masks, strict=True)]
+        if any(len(t.samples) or len(t.bins) for t in again) and not all(
+            np.array_equal(ok, tg.reproducible) for ok, tg in zip(masks, targets, strict=True)
+        ):
+            targets = again
+            sol = polish(u_at)
+            u_at = np.asarray(sol.x)
+            cov_at = hac_covariance(sol.jac, sol.fun, groups_of(targets))
+        r_at = np.asarray(sol.fun)
+        s2_at = float(r_at @ r_at) / max(len(r_at) - len(ps), 1)
+        best_cost, best_u = float(sol.cost), u_at
+        profile = {}
+        moved = False
+        for i, line in enumerate(lines):
+            costs = np.array(
+                [0.5 * float(np.sum(np.square(residual(g, best_delay)))) for g in line]
+            )
+            k = int(np.argmin(costs))
+            if costs[k] < best_cost * (1 - 1e-6):
+                best_cost, best_u, moved = float(costs[k]), line[k], True
+            var_gn = float(cov_at.gauss_newton[i, i])
+            phi = float(cov_at.covariance[i, i]) / var_gn if var_gn > 0 else 1.0
+            if not (math.isfinite(phi) and phi > 0 and s2_at > 0):
+                continue
+            dev = 2.0 * (costs - min(float(sol.cost), float(costs.min()))) / (s2_at * phi)
+            profile[i] = _profile_bounds(np.array([g[i] for g in line]), dev)
+            import os
+            if os.environ.get("TWIN_DEBUG"):
+                print("ROUND sol", from_unit(u_at, ps), sol.cost, "s2", s2_at, "phi", phi, "repro", [float(t.reproducible.mean()) for t in targets])
+                for g, c, dv in zip(line, costs, dev):
+                    print(f"   {from_unit(g, ps)[ps[i].name]:.4f} {c:.4e} {dv:.2f}")
+                print("   bounds", [ps[i].from_unit(x) for x in profile[i][:2]], profile[i][2])
+        if moved:
+            sol = polish(best_u)
+            continue
+        edge = [i for i, (_, _, closed) in profile.items() if not closed]
+        if not edge:
+            break
+        width[edge] = np.maximum(width[edge], PROFILE_SD * sd_at[edge]) * 4.0
     u = np.asarray(sol.x)
     J = np.asarray(sol.jac)
     r = np.asarray(sol.fun)
     m, p = len(r), len(ps)
-    groups: list[int] = []
-    group_names: list[str] = []
-    for sess, tg in zip(sessions, targets, strict=True):
-        groups += [len(tg.samples), len(tg.bins)]
-        group_names += [f"{sess.name}:time", f"{sess.name}:frf"]
+    groups = groups_of(targets)
+    group_names = [f"{sess.name}:{g}" for sess in sessions for g in ("time", "frf")]
     s2 = float(r @ r) / max(m - p, 1)
     notes: list[str] = []
     hac = hac_covariance(J, r, groups)
@@ -937,10 +1125,24 @@ def fit_twin(
     sd_u = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
     sd_gn = np.sqrt(np.clip(np.diag(cov_gn), 0.0, None))
     singular = np.linalg.matrix_rank(J) < p
+    std_sandwich: dict[str, float] = {}
+    bounds: dict[str, tuple[float, float]] = {}
     for i, q in enumerate(ps):
         col = np.abs(J[:, i]).max() if len(J) else 0.0
-        std[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
+        std_sandwich[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
         std_gn[q.name] = float(sd_gn[i] * scale[i]) if col > 0 else math.nan
+        std[q.name] = std_sandwich[q.name]
+        if i in profile and col > 0:
+            lo_u, hi_u, closed = profile[i]
+            lo_v, hi_v = q.from_unit(lo_u), q.from_unit(hi_u)
+            bounds[q.name] = (lo_v, hi_v)
+            std[q.name] = max(std_sandwich[q.name], (hi_v - lo_v) / (2 * PROFILE_Z))
+            if not closed:
+                notes.append(
+                    f"{q.name}: the cost does not rise by the interval's level within "
+                    f"[{lo_v:.4g}, {hi_v:.4g}] (the widest profile searched): the recordings "
+                    "determine it to no better than that"
+                )
     if singular:
         notes.append("the recordings do not determine every parameter (J is rank-deficient)")
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -995,6 +1197,8 @@ def fit_twin(
         elapsed_s=time.perf_counter() - t0,
         notes=tuple(notes),
         std_gauss_newton=std_gn,
+        std_sandwich=std_sandwich,
+        profile=bounds,
         reproducible=reproducible,
         between_sessions={
             n: {"tau": b.tau, "std": b.std, "q": b.q, "n": float(b.n)} for n, b in between.items()
