@@ -211,28 +211,64 @@ def test_an_impedance_session_recovers_the_hidden_velocity_filter(tmp_path: Path
     assert abs(fit.values["velocity_filter"] - 8.0) <= 3 * sd
 
 
-def test_run_reads_the_config_the_twin_writes(tmp_path: Path) -> None:
-    """``kneesea run --config``: the simulated actuator of the run is the configured one — a
-    drive limited to 0.5 A cannot give the 6 N m sine its 2.4 A (lock-step, simulated clock)."""
+@pytest.fixture(scope="module")
+def saturated_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, list[str]]:
+    """(log, config, what the run said): ``kneesea run --torque-chirp 20 --torque-amplitude 5``
+    for 7 s (lock-step, simulated clock; the simulated person walking) with the drive's peak
+    current 8 A in its ``--config``: the drive sits at its limit from the session's second
+    second on, and the replay is not reproducible from about its fourth."""
     from kneesea.app.run_backend import ModeChoice, RunOptions, execute_run
-    from kneesea.runtime import read_log
 
-    cfg = tmp_path / "weak.toml"
-    cfg.write_text(
-        "[sea.drive]\ncontinuous_current_a = 0.5\npeak_current_a = 0.5\n[loop]\ndelay_samples = 2\n"
+    d = tmp_path_factory.mktemp("saturated")
+    cfg = d / "hidden.toml"
+    cfg.write_text("[sea.drive]\npeak_current_a = 8.0\n[loop]\ndelay_samples = 2\n")
+    log = d / "recordings" / "chirp"
+    opts = RunOptions(
+        mode=ModeChoice.TORQUE,
+        duration_s=7.0,
+        log=log,
+        config=cfg,
+        torque_chirp_hz=20.0,
+        torque_amplitude_nm=5.0,
     )
-    log = tmp_path / "log"
-    opts = RunOptions(mode=ModeChoice.TORQUE, duration_s=6.0, log=log, config=cfg)
     said: list[str] = []
     execute_run(opts, lock_step=True, echo=said.append)
+    return log, cfg, said
+
+
+def test_run_reads_the_config_the_twin_writes(saturated_run: tuple[Path, Path, list[str]]) -> None:
+    """``kneesea run --config``: the simulated actuator of the run is the configured one — a
+    drive limited to 8 A holds a 5 N m chirp against the walking person at 8 A, not at the
+    EPOS 24/5's 10 A (lock-step, simulated clock)."""
+    from kneesea.runtime import read_log
+
+    log, cfg, said = saturated_run
     # the drive's delay is its own one period: the file's 2 is said not to be applied
     assert [s for s in said if "not applied" in s] == [
         f"note: {cfg}: loop.delay_samples = 2 is not applied: the drive acts one period "
         "after the set-point"
     ]
     current = read_log(log)["current_a"].to_numpy()
-    assert np.nanmax(np.abs(current)) <= 0.5 + 1e-6
-    assert np.nanmax(np.abs(current)) > 0.45  # it is at the limit, not idle
+    assert np.nanmax(np.abs(current)) <= 8.0 + 1e-6
+    assert np.nanmax(np.abs(current)) > 7.99  # it is at the limit
+
+
+def test_the_peak_current_of_a_saturated_run_log_is_within_its_interval(
+    saturated_run: tuple[Path, Path, list[str]],
+) -> None:
+    """The drive's peak current hidden at 8 A in a chirp of ``kneesea run`` that holds the
+    drive at its limit (the EPOS node's plant, another simulator than the twin's kernel): the
+    interval covers 8 A at 2 σ and is at most 1 % of it. Where a replay is not reproducible
+    throughout, the linearised sandwich is not the spread of the estimate — here it would miss
+    8 A by more than 2 of its σ — and the interval is the block jackknife's."""
+    log, _, _ = saturated_run
+    fit = fit_twin(read_sessions(log.parent), parameters=("peak_current",), delays=(1,))
+    value, sd = fit.values["peak_current"], fit.std["peak_current"]
+    assert fit.reproducible["chirp"] < 0.9  # the case in point: not reproducible throughout
+    assert abs(value - 8.0) <= 2 * sd
+    assert sd <= 0.01 * 8.0
+    assert sd == fit.std_jackknife["peak_current"]
+    assert abs(value - 8.0) > 2 * fit.std_sandwich["peak_current"]
 
 
 def test_calibrate_fits_a_log_of_kneesea_run_itself(tmp_path: Path) -> None:

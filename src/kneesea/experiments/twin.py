@@ -128,7 +128,7 @@ UNCERTAINTY_ESTIMATOR = (
 )
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
 
-PERTURBATION_RAD = 1e-6
+PERTURBATION_RAD = 1e-5
 """rms of the white output-angle noise of :func:`reproducible_samples` (rad; an output count
 is 3·10⁻³ rad)."""
 
@@ -149,26 +149,9 @@ BRACKET_SD = 3.0
 """The time-series residuals are the samples a replay reproduces throughout the fit's
 ± 3 σ along each parameter (see :func:`fit_twin`)."""
 
-PROFILE_Z = 2.0
-"""The profile interval is where the quasi-likelihood ratio is at most PROFILE_Z² (± 2 σ,
-95 % for a normal estimate); :attr:`TwinFit.std` is a quarter of its width."""
-
-PROFILE_SD = 6.0
-"""The profile's grid spans ± 6 sandwich σ of each parameter, and at least
-:data:`PROFILE_FLOOR`."""
-
-PROFILE_FLOOR = 0.01
-"""The profile's smallest half-width, in the unit cube (1 % of the admissible range)."""
-
-PROFILE_POINTS = 25
-"""Points of each parameter's profile grid."""
-
-_PROFILE_MASK_EVERY = 4
-"""Every 4th profile point's replay (and the solution's) decides the samples the profile is
-a cost of."""
-
-_PROFILE_ROUNDS = 4
-"""Profiles at most: again after a lower point was found or a widened grid was needed."""
+JACKKNIFE_BLOCKS = 8
+"""A session whose replay is not reproducible throughout is cut into 8 stretches of equal
+duration for the block jackknife of :func:`fit_twin`."""
 
 _MASK_PASSES = 5
 """Refits from the solution with the samples reproducible there, at most."""
@@ -729,7 +712,7 @@ class TwinFit:
     reproducible: dict[str, float] = field(default_factory=dict)
     between_sessions: dict[str, dict[str, float]] = field(default_factory=dict)
     std_sandwich: dict[str, float] = field(default_factory=dict)
-    profile: dict[str, tuple[float, float]] = field(default_factory=dict)
+    std_jackknife: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -740,8 +723,7 @@ class TwinFit:
                 "estimator": UNCERTAINTY_ESTIMATOR,
                 "std_gauss_newton": self.std_gauss_newton,
                 "std_sandwich": self.std_sandwich,
-                "profile_interval": {n: list(b) for n, b in self.profile.items()},
-                "profile_level_sd": PROFILE_Z,
+                "std_block_jackknife": self.std_jackknife,
                 "bandwidths": self.bandwidths,
                 "between_sessions": self.between_sessions,
             },
@@ -832,60 +814,31 @@ def _between_sessions(
     return out
 
 
-def _profile_lines(
-    u: NDArray[np.float64], cov: NDArray[np.float64], half_width: NDArray[np.float64]
-) -> list[list[NDArray[np.float64]]]:
-    """Per parameter i, the grid of :data:`PROFILE_POINTS` unit-cube points from u_i − w_i to
-    u_i + w_i (clipped to the cube); the other parameters move along the covariance's
-    conditional line u_j + Σ_ji / Σ_ii (g − u_i) — the profile's path where the cost is
-    quadratic — so a profile of correlated parameters is not a slice."""
-    lines = []
-    for i in range(len(u)):
-        grid = np.clip(
-            np.linspace(u[i] - half_width[i], u[i] + half_width[i], PROFILE_POINTS), 0, 1
-        )
-        slope = cov[:, i] / cov[i, i] if cov[i, i] > 0 else np.zeros(len(u))
-        slope = np.where(np.isfinite(slope), slope, 0.0)
-        slope[i] = 1.0
-        lines.append([np.clip(u + slope * (g - u[i]), 0.0, 1.0) for g in np.unique(grid)])
-    return lines
+def _block_jackknife(
+    sessions: Sequence[Session],
+    targets: Sequence[_Target],
+    u: NDArray[np.float64],
+    refit: Any,
+) -> NDArray[np.float64] | None:
+    """The block jackknife's estimates (one row per stretch left out; ``None`` when every
+    replay is reproducible throughout).
 
-
-def _profile_bounds(
-    grid: NDArray[np.float64], deviance: NDArray[np.float64]
-) -> tuple[float, float, bool]:
-    """(lo, hi, closed): the extent of the grid points where ``deviance`` ≤ PROFILE_Z², each
-    end interpolated linearly to the crossing; ``closed`` when the deviance crosses the level
-    on both sides inside the grid (or the grid ends on a bound of the cube).
-
-    >>> g = np.linspace(-3, 3, 13)
-    >>> [round(float(x), 2) for x in _profile_bounds(g, g**2)[:2]]
-    [-2.0, 2.0]
+    Each session is cut into :data:`JACKKNIFE_BLOCKS` stretches of equal duration; the fit is
+    repeated from ``u`` ``refit(targets, u)`` without the time-series samples of stretch b of
+    every session, for each b that holds any (Künsch 1989; Carlstein 1986).
     """
-    level = PROFILE_Z**2
-    inside = np.flatnonzero(deviance <= level)
-    if not len(inside):
-        k = int(np.argmin(deviance))
-        return float(grid[k]), float(grid[k]), True
-    a, b = int(inside[0]), int(inside[-1])
-    closed = True
-
-    def cross(i: int, j: int) -> float:
-        di, dj = deviance[i], deviance[j]
-        f = (level - di) / (dj - di) if dj != di else 0.0
-        return float(grid[i] + f * (grid[j] - grid[i]))
-
-    if a > 0:
-        lo = cross(a, a - 1)
-    else:
-        lo = float(grid[0])
-        closed = closed and grid[0] <= 0.0
-    if b < len(grid) - 1:
-        hi = cross(b, b + 1)
-    else:
-        hi = float(grid[-1])
-        closed = closed and grid[-1] >= 1.0
-    return lo, hi, closed
+    if all(tg.reproducible.all() for tg in targets):
+        return None
+    rows = []
+    for b in range(JACKKNIFE_BLOCKS):
+        cut = []
+        for s, tg in zip(sessions, targets, strict=True):
+            block = np.arange(len(tg.samples)) * JACKKNIFE_BLOCKS // max(len(tg.samples), 1)
+            cut.append(dataclasses.replace(tg, samples=tg.samples[block != b]))
+        if all(len(c.samples) == len(t.samples) for c, t in zip(cut, targets, strict=True)):
+            continue
+        rows.append(refit(cut, u))
+    return np.array(rows) if len(rows) >= 2 else None
 
 
 def fit_twin(
@@ -925,6 +878,8 @@ def fit_twin(
         ``2 p + 2`` for p parameters; 0: the local fit alone.
     """
     from scipy.optimize import least_squares
+    from scipy.stats import norm
+    from scipy.stats import t as student_t
 
     from kneesea.identification import hac_covariance
 
@@ -1039,6 +994,14 @@ def fit_twin(
     best_delay = min(fits, key=lambda d: fits[d].cost)
     sol = fits[best_delay]
 
+    def fit_from(tgs: list[_Target], u0: NDArray[np.float64]) -> NDArray[np.float64]:
+        nonlocal targets
+        kept, targets = targets, tgs
+        try:
+            return np.asarray(polish(u0).x)
+        finally:
+            targets = kept
+
     def polish(u0: NDArray[np.float64]) -> Any:
         return least_squares(
             residual,
@@ -1051,57 +1014,6 @@ def fit_twin(
             x_scale=1.0,
         )
 
-    # The profile: the cost along each parameter over a grid, on samples every grid point's
-    # replay reproduces; a lower point than the local fit's is fitted from, and the interval
-    # is where the quasi-likelihood ratio stays below PROFILE_Z² (see _profile_bounds).
-    profile: dict[int, tuple[float, float, bool]] = {}
-    width = np.full(len(ps), PROFILE_FLOOR)
-    for _ in range(_PROFILE_ROUNDS):
-        u_at = np.asarray(sol.x)
-        cov_at = hac_covariance(sol.jac, sol.fun, groups_of(targets))
-        sd_at = np.sqrt(np.clip(np.diag(cov_at.covariance), 0.0, None))
-        lines = _profile_lines(u_at, cov_at.covariance, np.maximum(width, PROFILE_SD * sd_at))
-        coarse = [u_at] + [g for line in lines for g in line[::_PROFILE_MASK_EVERY]]
-        masks = reproducible_at(coarse, best_delay)
-        again = [_target(s, ok) for s, ok in zip(sessions, masks, strict=True)]
-        if any(len(t.samples) or len(t.bins) for t in again) and not all(
-            np.array_equal(ok, tg.reproducible) for ok, tg in zip(masks, targets, strict=True)
-        ):
-            targets = again
-            sol = polish(u_at)
-            u_at = np.asarray(sol.x)
-            cov_at = hac_covariance(sol.jac, sol.fun, groups_of(targets))
-        r_at = np.asarray(sol.fun)
-        s2_at = float(r_at @ r_at) / max(len(r_at) - len(ps), 1)
-        best_cost, best_u = float(sol.cost), u_at
-        profile = {}
-        moved = False
-        for i, line in enumerate(lines):
-            costs = np.array(
-                [0.5 * float(np.sum(np.square(residual(g, best_delay)))) for g in line]
-            )
-            k = int(np.argmin(costs))
-            if costs[k] < best_cost * (1 - 1e-6):
-                best_cost, best_u, moved = float(costs[k]), line[k], True
-            var_gn = float(cov_at.gauss_newton[i, i])
-            phi = float(cov_at.covariance[i, i]) / var_gn if var_gn > 0 else 1.0
-            if not (math.isfinite(phi) and phi > 0 and s2_at > 0):
-                continue
-            dev = 2.0 * (costs - min(float(sol.cost), float(costs.min()))) / (s2_at * phi)
-            profile[i] = _profile_bounds(np.array([g[i] for g in line]), dev)
-            import os
-            if os.environ.get("TWIN_DEBUG"):
-                print("ROUND sol", from_unit(u_at, ps), sol.cost, "s2", s2_at, "phi", phi, "repro", [float(t.reproducible.mean()) for t in targets])
-                for g, c, dv in zip(line, costs, dev):
-                    print(f"   {from_unit(g, ps)[ps[i].name]:.4f} {c:.4e} {dv:.2f}")
-                print("   bounds", [ps[i].from_unit(x) for x in profile[i][:2]], profile[i][2])
-        if moved:
-            sol = polish(best_u)
-            continue
-        edge = [i for i, (_, _, closed) in profile.items() if not closed]
-        if not edge:
-            break
-        width[edge] = np.maximum(width[edge], PROFILE_SD * sd_at[edge]) * 4.0
     u = np.asarray(sol.x)
     J = np.asarray(sol.jac)
     r = np.asarray(sol.fun)
@@ -1126,23 +1038,27 @@ def fit_twin(
     sd_gn = np.sqrt(np.clip(np.diag(cov_gn), 0.0, None))
     singular = np.linalg.matrix_rank(J) < p
     std_sandwich: dict[str, float] = {}
-    bounds: dict[str, tuple[float, float]] = {}
     for i, q in enumerate(ps):
         col = np.abs(J[:, i]).max() if len(J) else 0.0
         std_sandwich[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
         std_gn[q.name] = float(sd_gn[i] * scale[i]) if col > 0 else math.nan
         std[q.name] = std_sandwich[q.name]
-        if i in profile and col > 0:
-            lo_u, hi_u, closed = profile[i]
-            lo_v, hi_v = q.from_unit(lo_u), q.from_unit(hi_u)
-            bounds[q.name] = (lo_v, hi_v)
-            std[q.name] = max(std_sandwich[q.name], (hi_v - lo_v) / (2 * PROFILE_Z))
-            if not closed:
-                notes.append(
-                    f"{q.name}: the cost does not rise by the interval's level within "
-                    f"[{lo_v:.4g}, {hi_v:.4g}] (the widest profile searched): the recordings "
-                    "determine it to no better than that"
-                )
+    jack = _block_jackknife(sessions, targets, u, lambda tgs, u0: fit_from(tgs, u0))
+    std_jack: dict[str, float] = {}
+    if jack is not None:
+        factor = float(student_t.ppf(0.975, jack.shape[0] - 1) / norm.ppf(0.975))
+        spread = np.sqrt(
+            (jack.shape[0] - 1) / jack.shape[0] * np.sum(np.square(jack - jack.mean(0)), axis=0)
+        )
+        for i, q in enumerate(ps):
+            std_jack[q.name] = float(spread[i] * scale[i] * factor)
+            if math.isfinite(std[q.name]) and std_jack[q.name] > std[q.name]:
+                std[q.name] = std_jack[q.name]
+        notes.append(
+            "a replay not reproducible throughout: the interval is the block jackknife's "
+            f"({jack.shape[0]} stretches of the recordings left out in turn, Student's t with "
+            f"{jack.shape[0] - 1} degrees of freedom) where it is wider than the sandwich's"
+        )
     if singular:
         notes.append("the recordings do not determine every parameter (J is rank-deficient)")
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -1198,7 +1114,7 @@ def fit_twin(
         notes=tuple(notes),
         std_gauss_newton=std_gn,
         std_sandwich=std_sandwich,
-        profile=bounds,
+        std_jackknife=std_jack,
         reproducible=reproducible,
         between_sessions={
             n: {"tau": b.tau, "std": b.std, "q": b.q, "n": float(b.n)} for n, b in between.items()
