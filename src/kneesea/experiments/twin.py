@@ -832,7 +832,7 @@ def _block_jackknife(
     rows = []
     for b in range(JACKKNIFE_BLOCKS):
         cut = []
-        for s, tg in zip(sessions, targets, strict=True):
+        for tg in targets:
             block = np.arange(len(tg.samples)) * JACKKNIFE_BLOCKS // max(len(tg.samples), 1)
             cut.append(dataclasses.replace(tg, samples=tg.samples[block != b]))
         if all(len(c.samples) == len(t.samples) for c, t in zip(cut, targets, strict=True)):
@@ -923,10 +923,10 @@ def fit_twin(
     # The search compares the costs of its candidates, so they are costs of the same samples:
     # those every candidate's replay reproduces, at every delay (else, when none is, those
     # of the start's).
-    every = [m.copy() for m in reproducible_at(candidates, None if delays is None else delays[0])]
+    every = [ok.copy() for ok in reproducible_at(candidates, None if delays is None else delays[0])]
     for delay in list(delays or ())[1:]:
-        for k, m in enumerate(reproducible_at(candidates, delay)):
-            every[k] &= m
+        for k, ok_d in enumerate(reproducible_at(candidates, delay)):
+            every[k] &= ok_d
     targets = [_target(s, ok) for s, ok in zip(sessions, every, strict=True)]
     if not any(len(t.samples) or len(t.bins) for t in targets):
         first = reproducible_at([u_start], None if delays is None else delays[0])
