@@ -258,16 +258,23 @@ def test_the_peak_current_of_a_saturated_run_log_is_within_its_interval(
 ) -> None:
     """The drive's peak current hidden at 8 A in a chirp of ``kneesea run`` that holds the
     drive at its limit (the EPOS node's plant, another simulator than the twin's kernel): the
-    interval covers 8 A at 2 σ and is at most 1 % of it. Where a replay is not reproducible
-    throughout, the linearised sandwich is not the spread of the estimate — here it would miss
-    8 A by more than 2 of its σ — and the interval is the block jackknife's."""
+    interval covers 8 A at 2 σ and is at most 1 % of it (before: 7.991 ± 0.002 A on a 12 s
+    chirp, 4 σ short). Where a replay is not reproducible throughout, the linearised sandwich
+    is not the spread of the estimate — here it would miss 8 A by more than 2 of its σ — and
+    the interval is the block jackknife's, with the twin's resolution at the limit."""
+    import math
+
+    from kneesea.experiments.twin import AT_LIMIT_RESOLUTION
+
     log, _, _ = saturated_run
     fit = fit_twin(read_sessions(log.parent), parameters=("peak_current",), delays=(1,))
     value, sd = fit.values["peak_current"], fit.std["peak_current"]
     assert fit.reproducible["chirp"] < 0.9  # the case in point: not reproducible throughout
     assert abs(value - 8.0) <= 2 * sd
     assert sd <= 0.01 * 8.0
-    assert sd == fit.std_jackknife["peak_current"]
+    jackknife = fit.std_jackknife["peak_current"]
+    assert jackknife > fit.std_sandwich["peak_current"]
+    assert sd == pytest.approx(math.hypot(jackknife, AT_LIMIT_RESOLUTION * value))
     assert abs(value - 8.0) > 2 * fit.std_sandwich["peak_current"]
 
 

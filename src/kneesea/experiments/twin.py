@@ -81,8 +81,11 @@ from kneesea.experiments.unpublished import (
 from kneesea.model.validation import NO_VALUE, InputError
 
 __all__ = [
+    "AT_LIMIT_PARAMETERS",
+    "AT_LIMIT_RESOLUTION",
     "BRACKET_SD",
     "DECIMATE",
+    "JACKKNIFE_BLOCKS",
     "MIN_COHERENCE",
     "MIN_FRF_SAMPLES",
     "PERTURBATION_RAD",
@@ -124,7 +127,11 @@ UNCERTAINTY_ESTIMATOR = (
     "weights, Andrews (1991) AR(1) bandwidth per residual group (each session's time series "
     "and frequency response); linearised at the solution; with two sessions or more, widened "
     "to the DerSimonian-Laird random-effects interval of the sessions fitted one by one where "
-    "they disagree beyond their own intervals"
+    "they disagree beyond their own intervals; where a replay is not reproducible throughout "
+    "(the loop at its current limit), the block jackknife's (8 stretches left out in turn, "
+    "Student's t with 7 degrees of freedom) where it is wider, and the current limits and "
+    "gear efficiency widened in quadrature by 0.1 % of their value (the twin's resolution at "
+    "the limit, measured)"
 )
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
 
@@ -152,6 +159,19 @@ BRACKET_SD = 3.0
 JACKKNIFE_BLOCKS = 8
 """A session whose replay is not reproducible throughout is cut into 8 stretches of equal
 duration for the block jackknife of :func:`fit_twin`."""
+
+AT_LIMIT_RESOLUTION = 1e-3
+"""The twin's resolution of a parameter that scales the torque at the current limit (relative):
+on 11 lock-step ``kneesea run`` chirps held at their limit (peak current hidden at 7.2–9.2 A,
+4.5 and 5.5 N m; the EPOS node's plant, not the twin's kernel) the fitted peak current missed
+by 0.09 % rms (at most 0.18 %, mean −0.01 %), on recordings whose block jackknife can be
+ten times smaller: a difference between device and model that acts like a change of the
+limit in every stretch alike, which no spread within a recording shows (docs/calibration.md,
+"The interval at the current limit"). Added in quadrature where a replay is not
+reproducible throughout."""
+
+AT_LIMIT_PARAMETERS: tuple[str, ...] = ("peak_current", "continuous_current", "gear_efficiency")
+"""The parameters the torque at the current limit is proportional to (k_t I η)."""
 
 _MASK_PASSES = 5
 """Refits from the solution with the samples reproducible there, at most."""
@@ -815,17 +835,21 @@ def _between_sessions(
 
 
 def _block_jackknife(
-    sessions: Sequence[Session],
     targets: Sequence[_Target],
     u: NDArray[np.float64],
     refit: Any,
 ) -> NDArray[np.float64] | None:
-    """The block jackknife's estimates (one row per stretch left out; ``None`` when every
-    replay is reproducible throughout).
+    """The block jackknife's estimates in the unit cube (one row per stretch left out;
+    ``None`` when every replay is reproducible throughout).
 
-    Each session is cut into :data:`JACKKNIFE_BLOCKS` stretches of equal duration; the fit is
-    repeated from ``u`` ``refit(targets, u)`` without the time-series samples of stretch b of
-    every session, for each b that holds any (Künsch 1989; Carlstein 1986).
+    Each session's time-series residuals are cut into :data:`JACKKNIFE_BLOCKS` stretches of
+    as many samples, consecutive in time; the fit is repeated from ``u``
+    (``refit(targets, u)``) without stretch b of every session, for each b. The spread of
+    those fits is the spread of the estimate itself — of the local fit a replay at its
+    current limit makes, however rough its cost — where the sandwich is that of the fit's
+    linearisation; stretches of a few tenths of a second are longer than the residual's
+    correlation (Künsch 1989, *Ann. Statist.* 17, 1217; Shao & Wu 1989 for a non-smooth
+    estimate).
     """
     if all(tg.reproducible.all() for tg in targets):
         return None
@@ -1043,7 +1067,7 @@ def fit_twin(
         std_sandwich[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
         std_gn[q.name] = float(sd_gn[i] * scale[i]) if col > 0 else math.nan
         std[q.name] = std_sandwich[q.name]
-    jack = _block_jackknife(sessions, targets, u, lambda tgs, u0: fit_from(tgs, u0))
+    jack = _block_jackknife(targets, u, lambda tgs, u0: fit_from(tgs, u0))
     std_jack: dict[str, float] = {}
     if jack is not None:
         factor = float(student_t.ppf(0.975, jack.shape[0] - 1) / norm.ppf(0.975))
@@ -1054,10 +1078,20 @@ def fit_twin(
             std_jack[q.name] = float(spread[i] * scale[i] * factor)
             if math.isfinite(std[q.name]) and std_jack[q.name] > std[q.name]:
                 std[q.name] = std_jack[q.name]
+            if q.name in AT_LIMIT_PARAMETERS and math.isfinite(std[q.name]):
+                std[q.name] = math.hypot(std[q.name], AT_LIMIT_RESOLUTION * values[q.name])
+        widened = [n for n in parameters if n in AT_LIMIT_PARAMETERS]
         notes.append(
-            "a replay not reproducible throughout: the interval is the block jackknife's "
+            "a replay not reproducible throughout (the loop at its current limit): each "
+            "interval is the block jackknife's where it is wider than the sandwich's "
             f"({jack.shape[0]} stretches of the recordings left out in turn, Student's t with "
-            f"{jack.shape[0] - 1} degrees of freedom) where it is wider than the sandwich's"
+            f"{jack.shape[0] - 1} degrees of freedom)"
+            + (
+                f"; {', '.join(widened)} widened by the twin's resolution at the limit, "
+                f"{AT_LIMIT_RESOLUTION:.1%} of the value"
+                if widened
+                else ""
+            )
         )
     if singular:
         notes.append("the recordings do not determine every parameter (J is rank-deficient)")
