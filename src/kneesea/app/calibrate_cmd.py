@@ -16,7 +16,9 @@ filter, delay) fitted by replaying every session of DIR (telemetry logs of ``kne
 torque and impedance sessions) on the simulator and matching the measured torque's time series
 and frequency response, with a standard deviation for each from the Newey–West sandwich
 covariance (robust to the residual's correlation in time, which a recording the model did not
-make has; the JSON output names the estimator and gives Gauss–Newton's beside it).
+make has; the JSON output names the estimator and gives Gauss–Newton's beside it), and, where
+the loop sat at its current limit, from a block jackknife and the twin's measured resolution
+there.
 
 ``--paper``: the joint calibration of :mod:`kneesea.experiments.calibration` on the training
 half of the paper's section-4–5 numbers (Figs. 14 and 16), reporting the held-out half (γ,
@@ -105,7 +107,8 @@ def _twin(recordings: Path, parameters: str | None, json_out: bool, out: Path | 
         pm = "" if sd is None else ("  (not determined)" if sd != sd else f" ± {sd:.3g}")
         typer.echo(f"  {n:24s} {v:.4g}{pm} {p.unit}   [{p.path}]")
     typer.echo(
-        "  (± one standard deviation: Newey–West sandwich, linearised; the sessions' "
+        "  (± one standard deviation: Newey–West sandwich, linearised; at the current limit "
+        "the block jackknife's and the twin's resolution there; the sessions' "
         "random-effects interval where they disagree, see the notes)"
     )
     for note in fit.notes:

@@ -23,7 +23,10 @@ parameters on two kinds of residual per session: the time series of the measured
 the recording's torque rms, where the replay is reproducible: :func:`reproducible_samples` —
 a loop held at its current limit amplifies a 10⁻⁴ N m difference to a newton-metre, and no
 replay matches it there sample by sample), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
-the bins where the recording's coherence is at least :data:`MIN_COHERENCE`.
+the bins where the recording's coherence is at least :data:`MIN_COHERENCE` — of the whole
+record where the replay is reproducible throughout, else of its longest reproducible stretch
+(:func:`_frf_span`: a frequency response averaged over samples no replay reproduces is not a
+function of the parameters).
 
 The replay's encoders are **not quantised** (:func:`replay_config`). With them, the loop feeds
 back whole counts, and a change of a parameter flips counts here and there along the whole
@@ -49,6 +52,20 @@ as much as the scores are correlated; on white residuals (a synthetic recording 
 noise) it equals Gauss–Newton's. What no interval from one fit can show is a difference
 between model and device that looks exactly like a change of the parameter (it moves the
 minimum and leaves no residual); it is local and linearised, one-sided at a bound.
+
+At the current limit a replay is a rough function of the parameters (the loop amplifies any
+difference, more the nearer a stretch is to where it stops being reproducible), and the
+sandwich of the fit's linearisation is not the spread of the estimate: on a ``kneesea run``
+chirp held at 8 A it gives ± 0.0008 A for an estimate 0.003 A off. Where a replay is not
+reproducible throughout, the interval is therefore the block jackknife's where it is wider
+(:func:`_block_jackknife`), and the parameters the torque at the limit is proportional to are
+widened by the twin's measured resolution there (:data:`AT_LIMIT_RESOLUTION`). Which samples
+are residuals is decided at points the fit compares, not at the solution alone: the search's
+candidates share their samples, and the final fit's are those reproducible throughout its
+± :data:`BRACKET_SD` σ (a sample reproducible at a wrong solution need not be at the truth,
+and a fit that chose its samples at its own solution could stop there). Coverage, measured
+(docs/calibration.md, "The interval at the current limit"): the truth within 2 σ on 11 of 11
+saturated run logs (on 6 of 12 before).
 
 :func:`write_recording` writes a simulated session in the same format: the synthetic
 recordings of the tests, made with hidden parameter values.
@@ -136,12 +153,14 @@ UNCERTAINTY_ESTIMATOR = (
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
 
 PERTURBATION_RAD = 1e-5
-"""rms of the white output-angle noise of :func:`reproducible_samples` (rad; an output count
-is 3·10⁻³ rad)."""
+"""rms of the white output-angle noise of :func:`reproducible_samples` (rad; ≈ 10⁻³ N m of
+spring torque, a motor count: the recording's own resolution, below which no replay of a
+device matches it; an output count is 3·10⁻³ rad). 10⁻⁶ rad (10⁻⁴ N m, the difference of
+two simulators of one device) kept samples whose replay amplifies a count tenfold and more."""
 
 SENSITIVE_NM = 1e-2
 """A replay that moves by more than this (N m) under :data:`PERTURBATION_RAD` is not
-reproducible there (100 × the perturbation's direct effect)."""
+reproducible there (10 × the perturbation's direct effect)."""
 
 SENSITIVE_MARGIN_S = 0.25
 """Samples this close (s) to one that is not reproducible are not either (the difference of
@@ -611,11 +630,11 @@ def reproducible_samples(
     """Where the replay of ``session`` is reproducible.
 
     The replay is run again with white noise of :data:`PERTURBATION_RAD` rms (seeded) added to
-    the recorded angle — a direct effect on the torque of k_s × 10⁻⁶ rad ≈ 10⁻⁴ N m a sample,
-    the size of the difference between two simulators of the same device (the EPOS node's
-    whole-rpm set-point, the encoders' counts). Where the two replays differ by more than
-    :data:`SENSITIVE_NM`, and within :data:`SENSITIVE_MARGIN_S` of such a sample, the loop
-    amplifies the difference a hundredfold and more: a loop held at its current limit does
+    the recorded angle — a direct effect on the torque of k_s × 10⁻⁵ rad ≈ 10⁻³ N m a sample,
+    a motor count, the recording's own resolution (two simulators of the same device differ
+    by a tenth of it: the EPOS node's whole-rpm set-point). Where the two replays differ by
+    more than :data:`SENSITIVE_NM`, and within :data:`SENSITIVE_MARGIN_S` of such a sample,
+    the loop amplifies the difference tenfold and more: a loop held at its current limit does
     (docs/calibration.md, "Why a saturated chirp replays poorly"), and there no replay matches
     a recording sample by sample, whatever its parameters. Those samples are not time-series
     residuals.
@@ -676,9 +695,17 @@ class TwinFit:
     values
         Name → fitted value (with ``delay`` when it was profiled).
     std
-        Name → one standard deviation, in the parameter's unit, from the Newey–West sandwich
-        (:data:`UNCERTAINTY_ESTIMATOR`); NaN where the recordings do not determine it (a
-        singular direction), absent for the delay.
+        Name → one standard deviation, in the parameter's unit (:data:`UNCERTAINTY_ESTIMATOR`):
+        the Newey–West sandwich's; where a replay is not reproducible throughout, the block
+        jackknife's where wider, and for :data:`AT_LIMIT_PARAMETERS` with the twin's
+        resolution at the limit in quadrature; the random-effects one where sessions
+        disagree. NaN where the recordings do not determine it (a singular direction), absent
+        for the delay.
+    std_sandwich
+        Name → the Newey–West sandwich's standard deviation alone.
+    std_jackknife
+        Name → the block jackknife's (× t₀.₉₇₅ of its degrees of freedom / z₀.₉₇₅), where a
+        replay is not reproducible throughout.
     std_gauss_newton
         Name → s (JᵀJ)⁻¹ᐟ² of the same J and r: the interval of independent, equal-variance
         residuals, for comparison.
@@ -710,7 +737,8 @@ class TwinFit:
         which :attr:`std` takes when it is wider; ``q``, ``n``); with two sessions or more.
     reproducible
         Session → the fraction of its samples where its replay is reproducible
-        (:func:`reproducible_samples`, at the start values); only those are time-series
+        (:func:`reproducible_samples`, at every point the fit compares: the search's
+        candidates, then the final fit's ± :data:`BRACKET_SD` σ); only those are time-series
         residuals.
     """
 
