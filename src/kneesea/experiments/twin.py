@@ -65,7 +65,7 @@ candidates share their samples, and the final fit's are those reproducible throu
 ± :data:`BRACKET_SD` σ (a sample reproducible at a wrong solution need not be at the truth,
 and a fit that chose its samples at its own solution could stop there). Coverage, measured
 (docs/calibration.md, "The interval at the current limit"): the truth within 2 σ on 11 of 11
-saturated run logs (on 6 of 12 before).
+saturated run logs, those :data:`AT_LIMIT_RESOLUTION` was measured on (on 5 of 11 before).
 
 :func:`write_recording` writes a simulated session in the same format: the synthetic
 recordings of the tests, made with hidden parameter values.
@@ -183,7 +183,7 @@ AT_LIMIT_RESOLUTION = 1e-3
 """The twin's resolution of a parameter that scales the torque at the current limit (relative):
 on 11 lock-step ``kneesea run`` chirps held at their limit (peak current hidden at 7.2–9.2 A,
 4.5 and 5.5 N m; the EPOS node's plant, not the twin's kernel) the fitted peak current missed
-by 0.09 % rms (at most 0.18 %, mean −0.01 %), on recordings whose block jackknife can be
+by 0.09 % rms (at most 0.19 %, mean −0.01 % ± 0.03 %), on recordings whose block jackknife can be
 ten times smaller: a difference between device and model that acts like a change of the
 limit in every stretch alike, which no spread within a recording shows (docs/calibration.md,
 "The interval at the current limit"). Added in quadrature where a replay is not
