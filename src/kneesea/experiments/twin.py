@@ -65,7 +65,8 @@ candidates share their samples, and the final fit's are those reproducible throu
 ± :data:`BRACKET_SD` σ (a sample reproducible at a wrong solution need not be at the truth,
 and a fit that chose its samples at its own solution could stop there). Coverage, measured
 (docs/calibration.md, "The interval at the current limit"): the truth within 2 σ on 11 of 11
-saturated run logs, those :data:`AT_LIMIT_RESOLUTION` was measured on (on 5 of 11 before).
+saturated run logs, those :data:`AT_LIMIT_RESOLUTION` was measured on (on 5 of 11 before), and
+on 6 of 6 made afterwards (on 2 of 6 before).
 
 :func:`write_recording` writes a simulated session in the same format: the synthetic
 recordings of the tests, made with hidden parameter values.
