@@ -23,7 +23,10 @@ parameters on two kinds of residual per session: the time series of the measured
 the recording's torque rms, where the replay is reproducible: :func:`reproducible_samples` —
 a loop held at its current limit amplifies a 10⁻⁴ N m difference to a newton-metre, and no
 replay matches it there sample by sample), and the log magnitude of the frequency response (τ/τ_d or τ/θ) at
-the bins where the recording's coherence is at least :data:`MIN_COHERENCE`.
+the bins where the recording's coherence is at least :data:`MIN_COHERENCE` — of the whole
+record where the replay is reproducible throughout, else of its longest reproducible stretch
+(:func:`_frf_span`: a frequency response averaged over samples no replay reproduces is not a
+function of the parameters).
 
 The replay's encoders are **not quantised** (:func:`replay_config`). With them, the loop feeds
 back whole counts, and a change of a parameter flips counts here and there along the whole
@@ -49,6 +52,21 @@ as much as the scores are correlated; on white residuals (a synthetic recording 
 noise) it equals Gauss–Newton's. What no interval from one fit can show is a difference
 between model and device that looks exactly like a change of the parameter (it moves the
 minimum and leaves no residual); it is local and linearised, one-sided at a bound.
+
+At the current limit a replay is a rough function of the parameters (the loop amplifies any
+difference, more the nearer a stretch is to where it stops being reproducible), and the
+sandwich of the fit's linearisation is not the spread of the estimate: on a ``kneesea run``
+chirp held at 8 A it gives ± 0.0008 A for an estimate 0.003 A off. Where a replay is not
+reproducible throughout, the interval is therefore the block jackknife's where it is wider
+(:func:`_block_jackknife`), and the parameters the torque at the limit is proportional to are
+widened by the twin's measured resolution there (:data:`AT_LIMIT_RESOLUTION`). Which samples
+are residuals is decided at points the fit compares, not at the solution alone: the search's
+candidates share their samples, and the final fit's are those reproducible throughout its
+± :data:`BRACKET_SD` σ (a sample reproducible at a wrong solution need not be at the truth,
+and a fit that chose its samples at its own solution could stop there). Coverage, measured
+(docs/calibration.md, "The interval at the current limit"): the truth within 2 σ on 11 of 11
+saturated run logs, those :data:`AT_LIMIT_RESOLUTION` was measured on (on 5 of 11 before), and
+on 6 of 6 made afterwards (on 2 of 6 before).
 
 :func:`write_recording` writes a simulated session in the same format: the synthetic
 recordings of the tests, made with hidden parameter values.
@@ -81,7 +99,11 @@ from kneesea.experiments.unpublished import (
 from kneesea.model.validation import NO_VALUE, InputError
 
 __all__ = [
+    "AT_LIMIT_PARAMETERS",
+    "AT_LIMIT_RESOLUTION",
+    "BRACKET_SD",
     "DECIMATE",
+    "JACKKNIFE_BLOCKS",
     "MIN_COHERENCE",
     "MIN_FRF_SAMPLES",
     "PERTURBATION_RAD",
@@ -123,17 +145,23 @@ UNCERTAINTY_ESTIMATOR = (
     "weights, Andrews (1991) AR(1) bandwidth per residual group (each session's time series "
     "and frequency response); linearised at the solution; with two sessions or more, widened "
     "to the DerSimonian-Laird random-effects interval of the sessions fitted one by one where "
-    "they disagree beyond their own intervals"
+    "they disagree beyond their own intervals; where a replay is not reproducible throughout "
+    "(the loop at its current limit), the block jackknife's (8 stretches left out in turn, "
+    "Student's t with 7 degrees of freedom) where it is wider, and the current limits and "
+    "gear efficiency widened in quadrature by 0.1 % of their value (the twin's resolution at "
+    "the limit, measured)"
 )
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
 
-PERTURBATION_RAD = 1e-6
-"""rms of the white output-angle noise of :func:`reproducible_samples` (rad; an output count
-is 3·10⁻³ rad)."""
+PERTURBATION_RAD = 1e-5
+"""rms of the white output-angle noise of :func:`reproducible_samples` (rad; ≈ 10⁻³ N m of
+spring torque, a motor count: the recording's own resolution, below which no replay of a
+device matches it; an output count is 3·10⁻³ rad). 10⁻⁶ rad (10⁻⁴ N m, the difference of
+two simulators of one device) kept samples whose replay amplifies a count tenfold and more."""
 
 SENSITIVE_NM = 1e-2
 """A replay that moves by more than this (N m) under :data:`PERTURBATION_RAD` is not
-reproducible there (100 × the perturbation's direct effect)."""
+reproducible there (10 × the perturbation's direct effect)."""
 
 SENSITIVE_MARGIN_S = 0.25
 """Samples this close (s) to one that is not reproducible are not either (the difference of
@@ -143,6 +171,27 @@ MIN_FRF_SAMPLES = 512
 """The shortest reproducible stretch (samples; 2.56 s at 200 Hz, four segments of 128) a
 session's frequency response is estimated from when its replay is not reproducible
 throughout."""
+
+BRACKET_SD = 3.0
+"""The time-series residuals are the samples a replay reproduces throughout the fit's
+± 3 σ along each parameter (see :func:`fit_twin`)."""
+
+JACKKNIFE_BLOCKS = 8
+"""A session whose replay is not reproducible throughout is cut into 8 stretches of equal
+duration for the block jackknife of :func:`fit_twin`."""
+
+AT_LIMIT_RESOLUTION = 1e-3
+"""The twin's resolution of a parameter that scales the torque at the current limit (relative):
+on 11 lock-step ``kneesea run`` chirps held at their limit (peak current hidden at 7.2–9.2 A,
+4.5 and 5.5 N m; the EPOS node's plant, not the twin's kernel) the fitted peak current missed
+by 0.09 % rms (at most 0.19 %, mean −0.01 % ± 0.03 %), on recordings whose block jackknife can be
+ten times smaller: a difference between device and model that acts like a change of the
+limit in every stretch alike, which no spread within a recording shows (docs/calibration.md,
+"The interval at the current limit"). Added in quadrature where a replay is not
+reproducible throughout."""
+
+AT_LIMIT_PARAMETERS: tuple[str, ...] = ("peak_current", "continuous_current", "gear_efficiency")
+"""The parameters the torque at the current limit is proportional to (k_t I η)."""
 
 _MASK_PASSES = 5
 """Refits from the solution with the samples reproducible there, at most."""
@@ -582,11 +631,11 @@ def reproducible_samples(
     """Where the replay of ``session`` is reproducible.
 
     The replay is run again with white noise of :data:`PERTURBATION_RAD` rms (seeded) added to
-    the recorded angle — a direct effect on the torque of k_s × 10⁻⁶ rad ≈ 10⁻⁴ N m a sample,
-    the size of the difference between two simulators of the same device (the EPOS node's
-    whole-rpm set-point, the encoders' counts). Where the two replays differ by more than
-    :data:`SENSITIVE_NM`, and within :data:`SENSITIVE_MARGIN_S` of such a sample, the loop
-    amplifies the difference a hundredfold and more: a loop held at its current limit does
+    the recorded angle — a direct effect on the torque of k_s × 10⁻⁵ rad ≈ 10⁻³ N m a sample,
+    a motor count, the recording's own resolution (two simulators of the same device differ
+    by a tenth of it: the EPOS node's whole-rpm set-point). Where the two replays differ by
+    more than :data:`SENSITIVE_NM`, and within :data:`SENSITIVE_MARGIN_S` of such a sample,
+    the loop amplifies the difference tenfold and more: a loop held at its current limit does
     (docs/calibration.md, "Why a saturated chirp replays poorly"), and there no replay matches
     a recording sample by sample, whatever its parameters. Those samples are not time-series
     residuals.
@@ -606,11 +655,11 @@ def reproducible_samples(
     return np.asarray(near < 0.5)
 
 
-def _target(session: Session, config: ExperimentConfig, design: Any) -> _Target:
+def _target(session: Session, ok: NDArray[np.bool_]) -> _Target:
+    """The residuals' targets of ``session`` with ``ok`` its reproducible samples."""
     tau = session.torque_measured_nm
     skip = int(_SKIP_S * session.rate_hz)
     scale = float(np.sqrt(np.mean(np.square(tau[skip:])))) or 1.0
-    ok = reproducible_samples(session, config, design)
     samples = np.arange(skip, len(tau), DECIMATE)
     span = _frf_span(ok)
     if span is None:
@@ -647,9 +696,17 @@ class TwinFit:
     values
         Name → fitted value (with ``delay`` when it was profiled).
     std
-        Name → one standard deviation, in the parameter's unit, from the Newey–West sandwich
-        (:data:`UNCERTAINTY_ESTIMATOR`); NaN where the recordings do not determine it (a
-        singular direction), absent for the delay.
+        Name → one standard deviation, in the parameter's unit (:data:`UNCERTAINTY_ESTIMATOR`):
+        the Newey–West sandwich's; where a replay is not reproducible throughout, the block
+        jackknife's where wider, and for :data:`AT_LIMIT_PARAMETERS` with the twin's
+        resolution at the limit in quadrature; the random-effects one where sessions
+        disagree. NaN where the recordings do not determine it (a singular direction), absent
+        for the delay.
+    std_sandwich
+        Name → the Newey–West sandwich's standard deviation alone.
+    std_jackknife
+        Name → the block jackknife's (× t₀.₉₇₅ of its degrees of freedom / z₀.₉₇₅), where a
+        replay is not reproducible throughout.
     std_gauss_newton
         Name → s (JᵀJ)⁻¹ᐟ² of the same J and r: the interval of independent, equal-variance
         residuals, for comparison.
@@ -681,7 +738,8 @@ class TwinFit:
         which :attr:`std` takes when it is wider; ``q``, ``n``); with two sessions or more.
     reproducible
         Session → the fraction of its samples where its replay is reproducible
-        (:func:`reproducible_samples`, at the start values); only those are time-series
+        (:func:`reproducible_samples`, at every point the fit compares: the search's
+        candidates, then the final fit's ± :data:`BRACKET_SD` σ); only those are time-series
         residuals.
     """
 
@@ -702,6 +760,8 @@ class TwinFit:
     bandwidths: dict[str, int] = field(default_factory=dict)
     reproducible: dict[str, float] = field(default_factory=dict)
     between_sessions: dict[str, dict[str, float]] = field(default_factory=dict)
+    std_sandwich: dict[str, float] = field(default_factory=dict)
+    std_jackknife: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -711,6 +771,8 @@ class TwinFit:
             "uncertainty": {
                 "estimator": UNCERTAINTY_ESTIMATOR,
                 "std_gauss_newton": self.std_gauss_newton,
+                "std_sandwich": self.std_sandwich,
+                "std_block_jackknife": self.std_jackknife,
                 "bandwidths": self.bandwidths,
                 "between_sessions": self.between_sessions,
             },
@@ -801,6 +863,37 @@ def _between_sessions(
     return out
 
 
+def _block_jackknife(
+    targets: Sequence[_Target],
+    u: NDArray[np.float64],
+    refit: Any,
+) -> NDArray[np.float64] | None:
+    """The block jackknife's estimates in the unit cube (one row per stretch left out;
+    ``None`` when every replay is reproducible throughout).
+
+    Each session's time-series residuals are cut into :data:`JACKKNIFE_BLOCKS` stretches of
+    as many samples, consecutive in time; the fit is repeated from ``u``
+    (``refit(targets, u)``) without stretch b of every session, for each b. The spread of
+    those fits is the spread of the estimate itself — of the local fit a replay at its
+    current limit makes, however rough its cost — where the sandwich is that of the fit's
+    linearisation; stretches of a few tenths of a second are longer than the residual's
+    correlation (Künsch 1989, *Ann. Statist.* 17, 1217; Shao & Wu 1989 for a non-smooth
+    estimate).
+    """
+    if all(tg.reproducible.all() for tg in targets):
+        return None
+    rows = []
+    for b in range(JACKKNIFE_BLOCKS):
+        cut = []
+        for tg in targets:
+            block = np.arange(len(tg.samples)) * JACKKNIFE_BLOCKS // max(len(tg.samples), 1)
+            cut.append(dataclasses.replace(tg, samples=tg.samples[block != b]))
+        if all(len(c.samples) == len(t.samples) for c, t in zip(cut, targets, strict=True)):
+            continue
+        rows.append(refit(cut, u))
+    return np.array(rows) if len(rows) >= 2 else None
+
+
 def fit_twin(
     sessions: Sequence[Session],
     *,
@@ -838,6 +931,8 @@ def fit_twin(
         ``2 p + 2`` for p parameters; 0: the local fit alone.
     """
     from scipy.optimize import least_squares
+    from scipy.stats import norm
+    from scipy.stats import t as student_t
 
     from kneesea.identification import hac_covariance
 
@@ -851,21 +946,24 @@ def fit_twin(
         )
     ps = [unpublished(n) for n in parameters]
     u_start = to_unit({**default_values(cfg0, ps), **dict(start or {})}, ps)
-    cfg_start = apply_unpublished(cfg0, from_unit(u_start, ps))
-    targets = _checked([_target(s, cfg_start, _loop_for(cfg_start, s)) for s in sessions])
     n_eval = 0
 
-    def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
-        nonlocal n_eval
-        n_eval += 1
+    def config_at(u: NDArray[np.float64], delay: int | None) -> ExperimentConfig:
         vals = from_unit(u, ps)
         if delay is not None:
             vals["delay"] = float(delay)
-        cfg = apply_unpublished(cfg0, vals)
-        parts = []
-        for s, tg in zip(sessions, targets, strict=True):
-            parts.append(_session_residual(s, tg, simulate_session(s, cfg, _loop_for(cfg, s))))
-        return np.concatenate(parts)
+        return apply_unpublished(cfg0, vals)
+
+    def reproducible_at(
+        points: Sequence[NDArray[np.float64]], delay: int | None
+    ) -> list[NDArray[np.bool_]]:
+        """Per session, the samples its replay reproduces at every one of ``points``."""
+        masks = [np.ones(len(s.torque_measured_nm), dtype=bool) for s in sessions]
+        for point in points:
+            cfg = config_at(point, delay)
+            for k, s in enumerate(sessions):
+                masks[k] &= reproducible_samples(s, cfg, _loop_for(cfg, s))
+        return masks
 
     n_search = 2 * len(ps) + 2 if search is None else int(search)
     if n_search < 0:
@@ -875,6 +973,26 @@ def fit_twin(
         from scipy.stats import qmc
 
         candidates += list(qmc.LatinHypercube(d=len(ps), seed=seed).random(n_search))
+    # The search compares the costs of its candidates, so they are costs of the same samples:
+    # those every candidate's replay reproduces, at every delay (else, when none is, those
+    # of the start's).
+    every = [ok.copy() for ok in reproducible_at(candidates, None if delays is None else delays[0])]
+    for delay in list(delays or ())[1:]:
+        for k, ok_d in enumerate(reproducible_at(candidates, delay)):
+            every[k] &= ok_d
+    targets = [_target(s, ok) for s, ok in zip(sessions, every, strict=True)]
+    if not any(len(t.samples) or len(t.bins) for t in targets):
+        first = reproducible_at([u_start], None if delays is None else delays[0])
+        targets = _checked([_target(s, ok) for s, ok in zip(sessions, first, strict=True)])
+
+    def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
+        nonlocal n_eval
+        n_eval += 1
+        cfg = config_at(u, delay)
+        parts = []
+        for s, tg in zip(sessions, targets, strict=True):
+            parts.append(_session_residual(s, tg, simulate_session(s, cfg, _loop_for(cfg, s))))
+        return np.concatenate(parts)
 
     def solve(starts: Sequence[NDArray[np.float64]]) -> dict[int | None, Any]:
         out: dict[int | None, Any] = {}
@@ -892,34 +1010,69 @@ def fit_twin(
             )
         return out
 
+    def groups_of(tgs: Sequence[_Target]) -> list[int]:
+        return [n for tg in tgs for n in (len(tg.samples), len(tg.bins))]
+
     fits = solve(candidates)
     for _ in range(_MASK_PASSES):
-        # where the replay is reproducible depends on the parameters (a lower current limit
-        # saturates more): the samples left out are those of the solution's replay
+        # Where a replay is reproducible depends on the parameters (a lower current limit
+        # saturates more), and a sample reproducible at the solution need not be at the
+        # truth: the residuals are the samples reproducible throughout the interval the fit
+        # reports (± BRACKET_SD σ along each parameter), so that the cost the interval reads
+        # is one smooth function of the parameters there, not a different set of samples at
+        # each of its points.
         best_delay = min(fits, key=lambda d: fits[d].cost)
-        at = from_unit(np.asarray(fits[best_delay].x), ps)
-        if best_delay is not None:
-            at["delay"] = float(best_delay)
-        cfg_at = apply_unpublished(cfg0, at)
-        again = [_target(s, cfg_at, _loop_for(cfg_at, s)) for s in sessions]
-        if all(
-            np.array_equal(a.reproducible, b.reproducible)
-            for a, b in zip(again, targets, strict=True)
-        ):
+        sol = fits[best_delay]
+        u_at = np.asarray(sol.x)
+        sd_at = np.sqrt(
+            np.clip(
+                np.diag(hac_covariance(sol.jac, sol.fun, groups_of(targets)).covariance), 0, None
+            )
+        )
+        points = [u_at]
+        for i, sd_i in enumerate(sd_at):
+            if math.isfinite(sd_i) and sd_i > 0:
+                for sign in (-1.0, 1.0):
+                    v = u_at.copy()
+                    v[i] = min(max(u_at[i] + sign * BRACKET_SD * sd_i, 0.0), 1.0)
+                    points.append(v)
+        masks = reproducible_at(points, best_delay)
+        if all(np.array_equal(ok, tg.reproducible) for ok, tg in zip(masks, targets, strict=True)):
             break
-        targets = _checked(again)
-        fits = solve([np.asarray(fits[best_delay].x)])
+        again = [_target(s, ok) for s, ok in zip(sessions, masks, strict=True)]
+        if not any(len(t.samples) or len(t.bins) for t in again):
+            break
+        targets = again
+        fits = solve([u_at])
     best_delay = min(fits, key=lambda d: fits[d].cost)
     sol = fits[best_delay]
+
+    def fit_from(tgs: list[_Target], u0: NDArray[np.float64]) -> NDArray[np.float64]:
+        nonlocal targets
+        kept, targets = targets, tgs
+        try:
+            return np.asarray(polish(u0).x)
+        finally:
+            targets = kept
+
+    def polish(u0: NDArray[np.float64]) -> Any:
+        return least_squares(
+            residual,
+            u0,
+            args=(best_delay,),
+            bounds=(np.zeros(len(ps)), np.ones(len(ps))),
+            method="trf",
+            diff_step=diff_step,
+            max_nfev=max_iterations,
+            x_scale=1.0,
+        )
+
     u = np.asarray(sol.x)
     J = np.asarray(sol.jac)
     r = np.asarray(sol.fun)
     m, p = len(r), len(ps)
-    groups: list[int] = []
-    group_names: list[str] = []
-    for sess, tg in zip(sessions, targets, strict=True):
-        groups += [len(tg.samples), len(tg.bins)]
-        group_names += [f"{sess.name}:time", f"{sess.name}:frf"]
+    groups = groups_of(targets)
+    group_names = [f"{sess.name}:{g}" for sess in sessions for g in ("time", "frf")]
     s2 = float(r @ r) / max(m - p, 1)
     notes: list[str] = []
     hac = hac_covariance(J, r, groups)
@@ -937,10 +1090,38 @@ def fit_twin(
     sd_u = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
     sd_gn = np.sqrt(np.clip(np.diag(cov_gn), 0.0, None))
     singular = np.linalg.matrix_rank(J) < p
+    std_sandwich: dict[str, float] = {}
     for i, q in enumerate(ps):
         col = np.abs(J[:, i]).max() if len(J) else 0.0
-        std[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
+        std_sandwich[q.name] = float(sd_u[i] * scale[i]) if col > 0 else math.nan
         std_gn[q.name] = float(sd_gn[i] * scale[i]) if col > 0 else math.nan
+        std[q.name] = std_sandwich[q.name]
+    jack = _block_jackknife(targets, u, lambda tgs, u0: fit_from(tgs, u0))
+    std_jack: dict[str, float] = {}
+    if jack is not None:
+        factor = float(student_t.ppf(0.975, jack.shape[0] - 1) / norm.ppf(0.975))
+        spread = np.sqrt(
+            (jack.shape[0] - 1) / jack.shape[0] * np.sum(np.square(jack - jack.mean(0)), axis=0)
+        )
+        for i, q in enumerate(ps):
+            std_jack[q.name] = float(spread[i] * scale[i] * factor)
+            if math.isfinite(std[q.name]) and std_jack[q.name] > std[q.name]:
+                std[q.name] = std_jack[q.name]
+            if q.name in AT_LIMIT_PARAMETERS and math.isfinite(std[q.name]):
+                std[q.name] = math.hypot(std[q.name], AT_LIMIT_RESOLUTION * values[q.name])
+        widened = [n for n in parameters if n in AT_LIMIT_PARAMETERS]
+        notes.append(
+            "a replay not reproducible throughout (the loop at its current limit): each "
+            "interval is the block jackknife's where it is wider than the sandwich's "
+            f"({jack.shape[0]} stretches of the recordings left out in turn, Student's t with "
+            f"{jack.shape[0] - 1} degrees of freedom)"
+            + (
+                f"; {', '.join(widened)} widened by the twin's resolution at the limit, "
+                f"{AT_LIMIT_RESOLUTION:.1%} of the value"
+                if widened
+                else ""
+            )
+        )
     if singular:
         notes.append("the recordings do not determine every parameter (J is rank-deficient)")
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -995,6 +1176,8 @@ def fit_twin(
         elapsed_s=time.perf_counter() - t0,
         notes=tuple(notes),
         std_gauss_newton=std_gn,
+        std_sandwich=std_sandwich,
+        std_jackknife=std_jack,
         reproducible=reproducible,
         between_sessions={
             n: {"tau": b.tau, "std": b.std, "q": b.q, "n": float(b.n)} for n, b in between.items()
