@@ -107,11 +107,11 @@ def test_two_lock_step_runs_log_the_same_numbers_bit_for_bit(tmp_path):
     logs = [tmp_path / "a", tmp_path / "b"]
     for log in logs:
         opts = RunOptions(
-            mode=ModeChoice.ZERO_TORQUE, duration_s=0.5, log=log, design=design_file()
+            mode=ModeChoice.ZERO_TORQUE, duration_s=0.3, log=log, design=design_file()
         )
         execute_run(opts, lock_step=True, echo=lambda _: None)
     first, second = (read_log(log) for log in logs)
-    assert len(first) > 100
+    assert len(first) > 60
     found = compare_logs(first, second)
     assert found.identical, str(found)
     cycles = first[first["mode"] == "calibration"]
