@@ -13,13 +13,17 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import pytest
 from node_support import PERIOD_S, lock_step_drive_config, unique_channel
 
-from kneesea.hal.epos.emcy import HEARTBEAT_CONSUMER_EMCY
+from kneesea.hal import DriveFeedback
+from kneesea.hal.epos.emcy import HEARTBEAT_CONSUMER_EMCY, EmcyMessage
 from kneesea.hardware import CanBusConfig, CycleMode, EposDrive
+from kneesea.hardware.faults import FEEDBACK_LATE
 from kneesea.runtime import SimulatedClock
+from kneesea.sim.epos_faults import FrameKind, SimFault
 from kneesea.sim.epos_loopback_plant import LoopbackPlant
 from kneesea.sim.epos_node import SimulatedEpos, SimulatedEposConfig, TimingMode
 from kneesea.sim.virtual_can import INTERFACE, wait_until_settled
@@ -51,7 +55,29 @@ class _AnswersAtTheLastMoment(LoopbackPlant):
         super().advance(duration_s)
 
 
-def test_samples_and_emcy_are_dated_at_their_sync_when_the_node_answers_last() -> None:
+@dataclass
+class _Session:
+    """What a pipelined lock-step session of :func:`_pipelined` saw."""
+
+    syncs: list[float]
+    """Host time of each cycle's pipelined SYNC (s)."""
+    feedbacks: list[DriveFeedback]
+    """Each cycle's read (of the SYNC sent the cycle before)."""
+    node_start_s: float
+    """The node's time before the first of these SYNCs; each adds a period (s)."""
+    emcy_log: tuple[tuple[float, EmcyMessage], ...]
+    """The driver's EMCY log (host time s)."""
+    node_emcy: tuple[tuple[float, int], ...]
+    """The node's (node time s)."""
+    plant: _AnswersAtTheLastMoment
+
+
+def _pipelined(
+    cycles: int, before: dict[int, Callable[[SimulatedEpos, EposDrive], object]], **config: float
+) -> _Session:
+    """``cycles`` runtime-like cycles (read, set-point and the next SYNC, sleep to the next
+    period) on a SimulatedClock whose barrier waits for the bus to settle; ``before[k]`` acts
+    at the start of cycle k; ``config``: driver settings."""
     channel = unique_channel()
     clock = SimulatedClock(start_ns=10 * PERIOD_NS)
     at_barrier = threading.Event()
@@ -70,35 +96,65 @@ def test_samples_and_emcy_are_dated_at_their_sync_when_the_node_answers_last() -
     )
     drive = EposDrive(
         CanBusConfig(interface=INTERFACE, channel=channel),
-        lock_step_drive_config(cycle_mode=CycleMode.PIPELINED),
+        lock_step_drive_config(cycle_mode=CycleMode.PIPELINED, **config),
         clock=lambda: clock.now_ns() * 1e-9,
     )
-    syncs: list[float] = []  # host time of each pipelined SYNC
+    syncs: list[float] = []
     feedbacks = []
     with node, drive:
         drive.enable()
         drive.read_feedback()  # its own SYNC, answered at once
-        node_s = node.time_s  # the node's time; each SYNC below adds a period
+        node_s = node.time_s
         sync_ns = [clock.now_ns()]
         # From here on the node answers a SYNC only once the loop is at the clock's barrier
         # (without the barrier: once the clock has moved on).
         plant.may_go = lambda: at_barrier.is_set() or clock.now_ns() > sync_ns[0]
-        for k in range(60):
-            if k == 20:
-                drive.stop_heartbeat()  # the node's consumer times out 150 ms later: EMCY
+        for k in range(cycles):
+            if k in before:
+                before[k](node, drive)
             sync_ns[0] = clock.now_ns()
             syncs.append(sync_ns[0] * 1e-9)
             drive.send_velocity(50.0)  # RPDO, then the next SYNC (pipelined)
             clock.sleep_until_ns(sync_ns[0] + PERIOD_NS)
             feedbacks.append(drive.read_feedback())
-        emcy_log = drive.emcy_log
-        node_emcy = node.emcy_log
-    assert plant.steps_let_go == 60 * 5  # every SYNC answered at the last moment (5 steps)
-    for k, fb in enumerate(feedbacks):  # each read collects the SYNC sent a period earlier
-        assert fb.timestamp_s == syncs[k], k
+        return _Session(syncs, feedbacks, node_s, drive.emcy_log, node.emcy_log, plant)
+
+
+def test_samples_and_emcy_are_dated_at_their_sync_when_the_node_answers_last() -> None:
+    # the node's heartbeat consumer times out 150 ms after the host stops its heartbeat: EMCY
+    run = _pipelined(60, {20: lambda node, drive: drive.stop_heartbeat()})
+    assert run.plant.steps_let_go == 60 * 5  # every SYNC answered at the last moment (5 steps)
+    for k, fb in enumerate(run.feedbacks):  # each read collects the SYNC sent a period earlier
+        assert fb.timestamp_s == run.syncs[k], k
         assert fb.sample_age_s == pytest.approx(PERIOD_S, abs=1e-12)
-    (t_node,) = [t for t, code in node_emcy if code == HEARTBEAT_CONSUMER_EMCY]
-    j = round((t_node - node_s) / PERIOD_S) - 1  # the SYNC whose step raised it
+    (t_node,) = [t for t, code in run.node_emcy if code == HEARTBEAT_CONSUMER_EMCY]
+    j = round((t_node - run.node_start_s) / PERIOD_S) - 1  # the SYNC whose step raised it
     assert 20 < j < 60
-    dated = [t for t, msg in emcy_log if msg.code == HEARTBEAT_CONSUMER_EMCY]
-    assert dated == [syncs[j]]
+    dated = [t for t, msg in run.emcy_log if msg.code == HEARTBEAT_CONSUMER_EMCY]
+    assert dated == [run.syncs[j]]
+
+
+def test_a_late_pair_is_dated_when_it_comes_and_aged_from_its_own_sync() -> None:
+    """TPDOs held back two periods: the pair of SYNC k comes with the step of SYNC k + 2 and is
+    dated then (its arrival), while its age counts from SYNC k: late, as it is."""
+    late = frozenset({FrameKind.TPDO})
+    run = _pipelined(
+        8,
+        {
+            3: lambda node, drive: node.inject(
+                SimFault.LATE_FRAMES, delay_s=2 * PERIOD_S, kinds=late
+            )
+        },
+        feedback_timeout_s=0.02,
+    )
+    fbs, syncs = run.feedbacks, run.syncs
+    for k in range(3):
+        assert fbs[k].timestamp_s == syncs[k] and FEEDBACK_LATE not in fbs[k].faults
+    for k in (3, 4):  # nothing came: the last sample again, older by a period each time
+        assert FEEDBACK_LATE in fbs[k].faults
+        assert fbs[k].timestamp_s == syncs[2]
+        assert fbs[k].sample_age_s == pytest.approx((k - 1) * PERIOD_S, abs=1e-12)
+    for k in (5, 6, 7):  # the pair of SYNC k - 2 (sent in cycle k - 3), dated at SYNC k
+        assert FEEDBACK_LATE in fbs[k].faults
+        assert fbs[k].timestamp_s == syncs[k]
+        assert fbs[k].sample_age_s == pytest.approx(3 * PERIOD_S, abs=1e-12)
