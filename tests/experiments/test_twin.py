@@ -274,7 +274,9 @@ def test_the_peak_current_of_a_saturated_run_log_is_within_its_interval(
     assert sd <= 0.01 * 8.0
     jackknife = fit.std_jackknife["peak_current"]
     assert jackknife > fit.std_sandwich["peak_current"]
-    assert sd == pytest.approx(math.hypot(jackknife, AT_LIMIT_RESOLUTION * value))
+    # a fitted peak current takes up all of a difference in the limit
+    assert fit.std_at_limit["peak_current"] == pytest.approx(AT_LIMIT_RESOLUTION * value, rel=0.2)
+    assert sd == pytest.approx(math.hypot(jackknife, fit.std_at_limit["peak_current"]))
     assert abs(value - 8.0) > 2 * fit.std_sandwich["peak_current"]
 
 

@@ -59,7 +59,8 @@ sandwich of the fit's linearisation is not the spread of the estimate: on a ``kn
 chirp held at 8 A it gives ± 0.0008 A for an estimate 0.003 A off. Where a replay is not
 reproducible throughout, the interval is therefore the block jackknife's where it is wider
 (:func:`_block_jackknife`), and the parameters the torque at the limit is proportional to are
-widened by the twin's measured resolution there (:data:`AT_LIMIT_RESOLUTION`). Which samples
+widened by the twin's measured resolution there (:data:`AT_LIMIT_RESOLUTION` of the current
+limit, as the fit takes it up). Which samples
 are residuals is decided at points the fit compares, not at the solution alone: the search's
 candidates share their samples, and the final fit's are those reproducible throughout its
 ± :data:`BRACKET_SD` σ (a sample reproducible at a wrong solution need not be at the truth,
@@ -99,7 +100,6 @@ from kneesea.experiments.unpublished import (
 from kneesea.model.validation import NO_VALUE, InputError
 
 __all__ = [
-    "AT_LIMIT_PARAMETERS",
     "AT_LIMIT_RESOLUTION",
     "BRACKET_SD",
     "DECIMATE",
@@ -147,9 +147,9 @@ UNCERTAINTY_ESTIMATOR = (
     "to the DerSimonian-Laird random-effects interval of the sessions fitted one by one where "
     "they disagree beyond their own intervals; where a replay is not reproducible throughout "
     "(the loop at its current limit), the block jackknife's (8 stretches left out in turn, "
-    "Student's t with 7 degrees of freedom) where it is wider, and the current limits and "
-    "gear efficiency widened in quadrature by 0.1 % of their value (the twin's resolution at "
-    "the limit, measured)"
+    "Student's t with 7 degrees of freedom) where it is wider, and in quadrature what the fit "
+    "takes up of a 0.1 % difference in the current limit (the twin's resolution at the "
+    "limit, measured)"
 )
 """Which estimator :attr:`TwinFit.std` comes from (also in the JSON output)."""
 
@@ -187,11 +187,10 @@ on 11 lock-step ``kneesea run`` chirps held at their limit (peak current hidden 
 by 0.09 % rms (at most 0.19 %, mean −0.01 % ± 0.03 %), on recordings whose block jackknife can be
 ten times smaller: a difference between device and model that acts like a change of the
 limit in every stretch alike, which no spread within a recording shows (docs/calibration.md,
-"The interval at the current limit"). Added in quadrature where a replay is not
-reproducible throughout."""
+"The interval at the current limit"). Where a replay is not reproducible throughout, that
+change of the current limit, as the fit takes it up (:func:`_taken_up_at_limit`), is added in
+quadrature."""
 
-AT_LIMIT_PARAMETERS: tuple[str, ...] = ("peak_current", "continuous_current", "gear_efficiency")
-"""The parameters the torque at the current limit is proportional to (k_t I η)."""
 
 _MASK_PASSES = 5
 """Refits from the solution with the samples reproducible there, at most."""
@@ -698,8 +697,7 @@ class TwinFit:
     std
         Name → one standard deviation, in the parameter's unit (:data:`UNCERTAINTY_ESTIMATOR`):
         the Newey–West sandwich's; where a replay is not reproducible throughout, the block
-        jackknife's where wider, and for :data:`AT_LIMIT_PARAMETERS` with the twin's
-        resolution at the limit in quadrature; the random-effects one where sessions
+        jackknife's where wider, with :attr:`std_at_limit` in quadrature; the random-effects one where sessions
         disagree. NaN where the recordings do not determine it (a singular direction), absent
         for the delay.
     std_sandwich
@@ -707,6 +705,10 @@ class TwinFit:
     std_jackknife
         Name → the block jackknife's (× t₀.₉₇₅ of its degrees of freedom / z₀.₉₇₅), where a
         replay is not reproducible throughout.
+    std_at_limit
+        Name → how far the fit moves it for a difference of :data:`AT_LIMIT_RESOLUTION` in the
+        current limit (:func:`_taken_up_at_limit`), where a replay is not reproducible
+        throughout.
     std_gauss_newton
         Name → s (JᵀJ)⁻¹ᐟ² of the same J and r: the interval of independent, equal-variance
         residuals, for comparison.
@@ -762,6 +764,7 @@ class TwinFit:
     between_sessions: dict[str, dict[str, float]] = field(default_factory=dict)
     std_sandwich: dict[str, float] = field(default_factory=dict)
     std_jackknife: dict[str, float] = field(default_factory=dict)
+    std_at_limit: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
@@ -773,6 +776,7 @@ class TwinFit:
                 "std_gauss_newton": self.std_gauss_newton,
                 "std_sandwich": self.std_sandwich,
                 "std_block_jackknife": self.std_jackknife,
+                "std_resolution_at_limit": self.std_at_limit,
                 "bandwidths": self.bandwidths,
                 "between_sessions": self.between_sessions,
             },
@@ -861,6 +865,26 @@ def _between_sessions(
         if len(got) >= 2:
             out[name] = random_effects([g[0] for g in got], [g[1] for g in got])
     return out
+
+
+def _taken_up_at_limit(
+    jac: NDArray[np.float64], config: ExperimentConfig, residual_of: Any
+) -> NDArray[np.float64]:
+    """How far (unit cube) the fit moves each parameter for a device–model difference of
+    :data:`AT_LIMIT_RESOLUTION` in the current limit: the residual's change b under that change
+    of the peak current (a central difference over ten times it, scaled back), projected by the
+    fit's least squares, J⁺ b. A fitted peak current takes it all up; a fit without it moves
+    whatever the torque at the limit depends on (the gear's efficiency, its friction) by as
+    much as it mimics that change."""
+    peak = config.sea.drive.peak_current_a
+    step = 10 * AT_LIMIT_RESOLUTION
+    try:
+        up = residual_of(apply_unpublished(config, {"peak_current": peak * (1 + step)}))
+        down = residual_of(apply_unpublished(config, {"peak_current": peak * (1 - step)}))
+    except (InputError, ValueError):
+        return np.zeros(jac.shape[1])
+    b = (up - down) / (2 * step) * AT_LIMIT_RESOLUTION
+    return np.asarray(np.linalg.pinv(jac) @ b)
 
 
 def _block_jackknife(
@@ -985,14 +1009,16 @@ def fit_twin(
         first = reproducible_at([u_start], None if delays is None else delays[0])
         targets = _checked([_target(s, ok) for s, ok in zip(sessions, first, strict=True)])
 
-    def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
+    def residual_of(cfg: ExperimentConfig) -> NDArray[np.float64]:
         nonlocal n_eval
         n_eval += 1
-        cfg = config_at(u, delay)
         parts = []
         for s, tg in zip(sessions, targets, strict=True):
             parts.append(_session_residual(s, tg, simulate_session(s, cfg, _loop_for(cfg, s))))
         return np.concatenate(parts)
+
+    def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
+        return residual_of(config_at(u, delay))
 
     def solve(starts: Sequence[NDArray[np.float64]]) -> dict[int | None, Any]:
         out: dict[int | None, Any] = {}
@@ -1098,6 +1124,7 @@ def fit_twin(
         std[q.name] = std_sandwich[q.name]
     jack = _block_jackknife(targets, u, lambda tgs, u0: fit_from(tgs, u0))
     std_jack: dict[str, float] = {}
+    std_limit: dict[str, float] = {}
     if jack is not None:
         factor = float(student_t.ppf(0.975, jack.shape[0] - 1) / norm.ppf(0.975))
         spread = np.sqrt(
@@ -1107,20 +1134,18 @@ def fit_twin(
             std_jack[q.name] = float(spread[i] * scale[i] * factor)
             if math.isfinite(std[q.name]) and std_jack[q.name] > std[q.name]:
                 std[q.name] = std_jack[q.name]
-            if q.name in AT_LIMIT_PARAMETERS and math.isfinite(std[q.name]):
-                std[q.name] = math.hypot(std[q.name], AT_LIMIT_RESOLUTION * values[q.name])
-        widened = [n for n in parameters if n in AT_LIMIT_PARAMETERS]
+        taken = _taken_up_at_limit(J, config_at(u, best_delay), residual_of)
+        for i, q in enumerate(ps):
+            std_limit[q.name] = float(abs(taken[i]) * scale[i])
+            if math.isfinite(std[q.name]):
+                std[q.name] = math.hypot(std[q.name], std_limit[q.name])
         notes.append(
             "a replay not reproducible throughout (the loop at its current limit): each "
             "interval is the block jackknife's where it is wider than the sandwich's "
             f"({jack.shape[0]} stretches of the recordings left out in turn, Student's t with "
-            f"{jack.shape[0] - 1} degrees of freedom)"
-            + (
-                f"; {', '.join(widened)} widened by the twin's resolution at the limit, "
-                f"{AT_LIMIT_RESOLUTION:.1%} of the value"
-                if widened
-                else ""
-            )
+            f"{jack.shape[0] - 1} degrees of freedom), with the twin's resolution at the limit "
+            f"({AT_LIMIT_RESOLUTION:.1%} of the current limit, as the fit takes it up) in "
+            "quadrature"
         )
     if singular:
         notes.append("the recordings do not determine every parameter (J is rank-deficient)")
@@ -1178,6 +1203,7 @@ def fit_twin(
         std_gauss_newton=std_gn,
         std_sandwich=std_sandwich,
         std_jackknife=std_jack,
+        std_at_limit=std_limit,
         reproducible=reproducible,
         between_sessions={
             n: {"tau": b.tau, "std": b.std, "q": b.q, "n": float(b.n)} for n, b in between.items()
