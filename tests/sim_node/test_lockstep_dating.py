@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import can
 import pytest
 from node_support import PERIOD_S, lock_step_drive_config, unique_channel
 
@@ -158,3 +159,21 @@ def test_a_late_pair_is_dated_when_it_comes_and_aged_from_its_own_sync() -> None
         assert FEEDBACK_LATE in fbs[k].faults
         assert fbs[k].timestamp_s == syncs[k]
         assert fbs[k].sample_age_s == pytest.approx(3 * PERIOD_S, abs=1e-12)
+
+
+def test_a_bus_that_does_not_settle_is_counted_and_said(monkeypatch, caplog) -> None:
+    """SimSession.settle gives up after SETTLE_LIMIT_S (a receiver that stopped reading):
+    counted, and said (execute_run puts it in the run's notes)."""
+    from kneesea.rig import session as rig_session
+    from kneesea.sim.virtual_can import FastVirtualBus
+
+    channel = unique_channel()
+    monkeypatch.setattr(rig_session, "SETTLE_LIMIT_S", 0.01)
+    sess = rig_session.SimSession(None, None, None, None, channel, True)  # type: ignore[arg-type]
+    with FastVirtualBus(channel) as sender, FastVirtualBus(channel):  # the second never reads
+        sess.settle()
+        assert sess.unsettled == 0
+        sender.send(can.Message(arbitration_id=0x80, data=b"", is_extended_id=False))
+        sess.settle()
+    assert sess.unsettled == 1
+    assert "not settled" in caplog.text

@@ -45,7 +45,13 @@ from kneesea.app.run_options import (
 from kneesea.app.run_sessions import make_torque_loop, open_canopen_drive
 from kneesea.model.params import paper_control_loop
 from kneesea.model.validation import one_line
-from kneesea.rig.session import SimSession, drive_config, open_sim_session, wearer_leg
+from kneesea.rig.session import (
+    SETTLE_LIMIT_S,
+    SimSession,
+    drive_config,
+    open_sim_session,
+    wearer_leg,
+)
 from kneesea.runtime import Runtime, StopCause
 from kneesea.safety import Reason
 from kneesea.sim.walk import Walk
@@ -428,6 +434,11 @@ def execute_run(
         if served is not None:  # console (issue 12): how the run ended, for the page
             served.close(_console_summary(result))
             served = None
+        if session is not None and session.unsettled:
+            notes.append(
+                f"lock-step: the bus did not settle within {SETTLE_LIMIT_S:g} s (wall) "
+                f"{session.unsettled} times (a starved thread): this run is not deterministic"
+            )
         report = RunReport(result, design_name, opts.log, tuple(notes))
     finally:
         if runtime is not None and not host_killed:
