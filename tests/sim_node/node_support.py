@@ -90,13 +90,19 @@ def lock_step_rig(
     cfg = dataclasses.replace(
         node_config or SimulatedEposConfig(), timing=TimingMode.LOCK_STEP, sync_period_s=PERIOD_S
     )
-    # Both ends on kneesea's virtual bus, whose frames in flight the clock waits for.
-    clock = ManualClock(barrier=lambda: wait_until_settled(channel, 5.0))
+
+    # Both ends on kneesea's virtual bus, whose frames in flight the clock waits for, and the
+    # driver's reads too (a lock-step session's SettledBus, in short).
+    def settle() -> bool:
+        return wait_until_settled(channel, 5.0)
+
+    clock = ManualClock(barrier=settle)
     node = SimulatedEpos(plant, cfg, channel=channel, seed=seed)
     drive = EposDrive(
         CanBusConfig(interface=INTERFACE, channel=channel),
         drive_config or lock_step_drive_config(),
         clock=clock,
+        settle=settle,
     )
     node.start()
     try:

@@ -151,6 +151,13 @@ class EposDrive:
         loop period per cycle against a lock-step node (with ``HeartbeatMode.CYCLE``).
     eds
         Object dictionary file; the shipped EPOS 24/5 EDS by default.
+    settle
+        Against a lock-step simulated drive only: ``settle()`` returns once every frame sent
+        on the bus has been handled, the answers included (True; False if it gave up), and
+        such a drive sends nothing more until the host's next frame. A read of the feedback
+        then ends as soon as the bus has settled, whether the answers came or not, instead
+        of waiting for them up to its time-outs. ``None`` (hardware, a real-time node): the
+        reads wait for the frames, bounded by ``config``'s time-outs.
 
     Notes
     -----
@@ -166,6 +173,7 @@ class EposDrive:
         *,
         clock: Clock = time.monotonic,
         eds: str | Path | None = None,
+        settle: Callable[[], bool] | None = None,
     ) -> None:
         if not isinstance(bus, CanBusConfig | canopen.Network):
             raise TypeError(
@@ -176,6 +184,7 @@ class EposDrive:
         self._shared_network = bus if isinstance(bus, canopen.Network) else None
         self._config = config if config is not None else EposConfig()
         self._clock = clock
+        self._settle = settle
         self._eds = Path(eds) if eds is not None else eds_path()
         self._converter = VelocityConverter(
             self._config.velocity_unit, self._config.motor.max_speed_rpm
@@ -496,7 +505,9 @@ class EposDrive:
             number, sync_s, sync_wall_s = self._sync()
         else:
             number, sync_s, sync_wall_s = pending
-        left_s = sync_wall_s + cfg.effective_feedback_timeout_s - _wall_clock()
+        # A settled lock-step bus has brought all there is: no wait (the constructor's settle).
+        settled = self._settle is not None and self._settle()
+        left_s = 0.0 if settled else sync_wall_s + cfg.effective_feedback_timeout_s - _wall_clock()
         complete = link.wait_sample(number, max(0.0, left_s))
         silent_s = link.heartbeat_silence_s()
         heard = link.snapshot()
@@ -507,7 +518,7 @@ class EposDrive:
                 f"(timeout {cfg.drive_heartbeat_timeout_s:.3f} s){hint}"
             )
         if complete and cfg.output_position_wait_s > 0.0:
-            output.wait_answer_after(sync_s, cfg.output_position_wait_s)
+            output.wait_answer_after(sync_s, 0.0 if settled else cfg.output_position_wait_s)
         sample = output.latest()
         assert sample is not None
         faults: list[DriveFault] = list(heard.active_emcy)

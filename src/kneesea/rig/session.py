@@ -34,6 +34,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "SETTLE_LIMIT_S",
+    "SettledBus",
     "SimOrthosis",
     "SimSession",
     "build_sim_orthosis",
@@ -112,6 +113,33 @@ def build_sim_orthosis(
 
 
 @dataclass
+class SettledBus:
+    """A lock-step session's virtual bus, waited for until nothing is in flight on it."""
+
+    channel: str
+    unsettled: int = 0
+    """Times :meth:`settle` gave up after :data:`SETTLE_LIMIT_S`."""
+
+    def settle(self) -> bool:
+        """Wait (wall, at most :data:`SETTLE_LIMIT_S`) until every frame sent on the channel
+        has been handled, answers included (:func:`kneesea.sim.virtual_can.wait_until_settled`);
+        True if so. The lock-step node sends nothing more until the host's next frame, so the
+        clock may move on and the driver's read need not wait any longer
+        (``EposDrive(settle=...)``)."""
+        from kneesea.sim.virtual_can import wait_until_settled
+
+        if wait_until_settled(self.channel, SETTLE_LIMIT_S):
+            return True
+        self.unsettled += 1
+        logger.warning(
+            "lock-step bus %r not settled after %g s (wall): frames may be dated late",
+            self.channel,
+            SETTLE_LIMIT_S,
+        )
+        return False
+
+
+@dataclass
 class SimSession:
     """The simulated orthosis on a virtual CAN bus (close it when done)."""
 
@@ -123,18 +151,27 @@ class SimSession:
     lock_step: bool
     network: Any = None
     """A bus the session opened itself (the multi-process session), closed last."""
+    bus: SettledBus | None = None
+    """The virtual bus waited for by :meth:`settle` (one on the session's channel if None)."""
 
-    unsettled: int = 0
-    """Times :meth:`settle` gave up after :data:`SETTLE_LIMIT_S`."""
+    def __post_init__(self) -> None:
+        if self.bus is None:
+            self.bus = SettledBus(self.channel)
 
     @property
     def plant_time_s(self) -> float:
         """The node's (plant's) time (s)."""
         return float(self.node.time_s)
 
-    def settle(self) -> None:
+    @property
+    def unsettled(self) -> int:
+        """Times :meth:`settle` (here or in the driver) gave up after :data:`SETTLE_LIMIT_S`."""
+        assert self.bus is not None
+        return self.bus.unsettled
+
+    def settle(self) -> bool:
         """Return once every frame sent on the session's bus has been handled, the answers
-        to it included (:func:`kneesea.sim.virtual_can.wait_until_settled`).
+        to it included (:meth:`SettledBus.settle`); True if so.
 
         The barrier of a lock-step session's simulated clock
         (:meth:`~kneesea.runtime.SimulatedClock.add_barrier`): the node answers a frame at
@@ -143,15 +180,8 @@ class SimSession:
         scheduling. On hardware and in real time there is no such barrier: the driver dates
         a frame by the host clock when it arrives.
         """
-        from kneesea.sim.virtual_can import wait_until_settled
-
-        if not wait_until_settled(self.channel, SETTLE_LIMIT_S):
-            self.unsettled += 1
-            logger.warning(
-                "lock-step bus %r not settled after %g s (wall): frames may be dated late",
-                self.channel,
-                SETTLE_LIMIT_S,
-            )
+        assert self.bus is not None
+        return self.bus.settle()
 
     def close(self) -> None:
         """Disconnect the driver (and its bus), stop the node."""
@@ -201,8 +231,10 @@ def open_sim_session(
     seed
         Seed of the node's fault injector.
     lock_step_wait_s
-        Lock-step: how long (wall time) the driver waits for the answers to a SYNC; a frame
-        the node drops or delays costs this much.
+        Lock-step: the driver's time-outs (wall) for the answers to a SYNC and for SDO.
+        A read of the feedback does not wait for them: it ends once the bus has settled
+        (``EposDrive(settle=...)``, :meth:`SettledBus.settle`), so a frame the node drops or
+        delays costs nothing; they bound a read only if the bus did not settle.
     cycle_mode
         Where the driver sends the SYNC (:class:`~kneesea.hardware.config.CycleMode`).
     """
@@ -231,14 +263,15 @@ def open_sim_session(
             sdo_timeout_s=max(lock_step_wait_s, 0.2),
         )
     bus = CanBusConfig(interface=VIRTUAL_CAN, channel=channel)  # python-can's, cheaper copies
-    drive = EposDrive(bus, drive_cfg, clock=clock_s)
+    settled = SettledBus(channel)
+    drive = EposDrive(bus, drive_cfg, clock=clock_s, settle=settled.settle if lock_step else None)
     node.start()
     try:
         drive.connect()
     except BaseException:
         node.stop()
         raise
-    return SimSession(plant, node, drive, walk, channel, lock_step)
+    return SimSession(plant, node, drive, walk, channel, lock_step, bus=settled)
 
 
 def drive_config(
