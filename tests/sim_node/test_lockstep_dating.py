@@ -71,14 +71,21 @@ class _Session:
     node_emcy: tuple[tuple[float, int], ...]
     """The node's (node time s)."""
     plant: _AnswersAtTheLastMoment
+    settled_reads: int
+    """Reads that ended on the driver's settle (``driver_settles``)."""
 
 
 def _pipelined(
-    cycles: int, before: dict[int, Callable[[SimulatedEpos, EposDrive], object]], **config: float
+    cycles: int,
+    before: dict[int, Callable[[SimulatedEpos, EposDrive], object]],
+    *,
+    driver_settles: bool = False,
+    **config: float,
 ) -> _Session:
     """``cycles`` runtime-like cycles (read, set-point and the next SYNC, sleep to the next
     period) on a SimulatedClock whose barrier waits for the bus to settle; ``before[k]`` acts
-    at the start of cycle k; ``config``: driver settings."""
+    at the start of cycle k; ``driver_settles``: the driver's reads end on the same settle
+    (``EposDrive(settle=...)``); ``config``: driver settings."""
     channel = unique_channel()
     clock = SimulatedClock(start_ns=10 * PERIOD_NS)
     at_barrier = threading.Event()
@@ -89,6 +96,12 @@ def _pipelined(
         at_barrier.clear()
 
     clock.add_barrier(barrier)
+    settled_reads = [0]
+
+    def settle() -> bool:
+        settled_reads[0] += 1
+        return wait_until_settled(channel, _HOLD_LIMIT_S)
+
     plant = _AnswersAtTheLastMoment()
     node = SimulatedEpos(
         plant,
@@ -99,6 +112,7 @@ def _pipelined(
         CanBusConfig(interface=INTERFACE, channel=channel),
         lock_step_drive_config(cycle_mode=CycleMode.PIPELINED, **config),
         clock=lambda: clock.now_ns() * 1e-9,
+        settle=settle if driver_settles else None,
     )
     syncs: list[float] = []
     feedbacks = []
@@ -118,7 +132,8 @@ def _pipelined(
             drive.send_velocity(50.0)  # RPDO, then the next SYNC (pipelined)
             clock.sleep_until_ns(sync_ns[0] + PERIOD_NS)
             feedbacks.append(drive.read_feedback())
-        return _Session(syncs, feedbacks, node_s, drive.emcy_log, node.emcy_log, plant)
+        reads = settled_reads[0]
+        return _Session(syncs, feedbacks, node_s, drive.emcy_log, node.emcy_log, plant, reads)
 
 
 def test_samples_and_emcy_are_dated_at_their_sync_when_the_node_answers_last() -> None:
@@ -159,6 +174,20 @@ def test_a_late_pair_is_dated_when_it_comes_and_aged_from_its_own_sync() -> None
         assert FEEDBACK_LATE in fbs[k].faults
         assert fbs[k].timestamp_s == syncs[k]
         assert fbs[k].sample_age_s == pytest.approx(3 * PERIOD_S, abs=1e-12)
+
+
+def test_a_read_ends_once_the_bus_has_settled_whether_the_answers_came_or_not() -> None:
+    """The driver's settle: TPDOs lost from cycle 3 on; each read ends on the settled bus, late,
+    not at its ten-second time-outs (lock_step_drive_config), and dates nothing new."""
+    lost = frozenset({FrameKind.TPDO})
+    drop = {3: lambda node, drive: node.inject(SimFault.DROP_FRAMES, probability=1.0, kinds=lost)}
+    run = _pipelined(8, drop, driver_settles=True)
+    assert run.settled_reads == 1 + 8  # the first read too
+    fbs, syncs = run.feedbacks, run.syncs
+    assert all(FEEDBACK_LATE not in fb.faults for fb in fbs[:3])
+    for k in range(3, 8):
+        assert FEEDBACK_LATE in fbs[k].faults and fbs[k].timestamp_s == syncs[2]
+        assert fbs[k].sample_age_s == pytest.approx((k - 1) * PERIOD_S, abs=1e-12)
 
 
 def test_a_bus_that_does_not_settle_is_counted_and_said(monkeypatch, caplog) -> None:
