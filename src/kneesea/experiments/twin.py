@@ -177,8 +177,9 @@ BRACKET_SD = 3.0
 ± 3 σ along each parameter (see :func:`fit_twin`)."""
 
 JACKKNIFE_BLOCKS = 8
-"""A session whose replay is not reproducible throughout is cut into 8 stretches of equal
-duration for the block jackknife of :func:`fit_twin`."""
+"""Where a replay is not reproducible throughout, each session's time-series residuals are cut
+into 8 stretches of as many samples, consecutive in time, for the block jackknife
+(:func:`_block_jackknife`)."""
 
 AT_LIMIT_RESOLUTION = 1e-3
 """The twin's resolution of a parameter that scales the torque at the current limit (relative):
