@@ -873,18 +873,24 @@ def _taken_up_at_limit(
 ) -> NDArray[np.float64]:
     """How far (unit cube) the fit moves each parameter for a device–model difference of
     :data:`AT_LIMIT_RESOLUTION` in the current limit: the residual's change b under that change
-    of the peak current (a central difference over ten times it, scaled back), projected by the
-    fit's least squares, J⁺ b. A fitted peak current takes it all up; a fit without it moves
-    whatever the torque at the limit depends on (the gear's efficiency, its friction) by as
-    much as it mimics that change."""
+    of the peak current (a difference over ten times it each side, one-sided at a bound of its
+    range, scaled back), projected by the fit's least squares, J⁺ b. A fitted peak current
+    takes it all up; a fit without it moves whatever the torque at the limit depends on (the
+    gear's efficiency, its friction) by as much as that mimics the change."""
+    limit = unpublished("peak_current")
     peak = config.sea.drive.peak_current_a
     step = 10 * AT_LIMIT_RESOLUTION
+    # one-sided within the admissible range (the EPOS 24/5's 10 A is its upper bound)
+    high = min(peak * (1 + step), limit.high)
+    low = max(peak * (1 - step), limit.low)
+    if not high > low:
+        return np.zeros(jac.shape[1])
     try:
-        up = residual_of(apply_unpublished(config, {"peak_current": peak * (1 + step)}))
-        down = residual_of(apply_unpublished(config, {"peak_current": peak * (1 - step)}))
+        up = residual_of(apply_unpublished(config, {"peak_current": high}))
+        down = residual_of(apply_unpublished(config, {"peak_current": low}))
     except (InputError, ValueError):
         return np.zeros(jac.shape[1])
-    b = (up - down) / (2 * step) * AT_LIMIT_RESOLUTION
+    b = (up - down) / ((high - low) / peak) * AT_LIMIT_RESOLUTION
     return np.asarray(np.linalg.pinv(jac) @ b)
 
 
