@@ -481,3 +481,17 @@ def test_the_frequency_response_is_a_residual_only_where_the_replay_is_reproduci
     assert _frf_span(ok) is None
     ok[1000 : 1000 + MIN_FRF_SAMPLES] = True
     assert _frf_span(ok) == slice(1000, 1000 + MIN_FRF_SAMPLES)
+
+
+def test_a_fitted_peak_current_takes_up_the_resolution_at_the_limit_also_on_its_bound() -> None:
+    """The twin's resolution at the limit, propagated through the fit (J⁺ b): on a residual
+    linear in the peak current, a fitted peak current takes up exactly 0.1 % of its value —
+    also at 10 A, the upper bound of its range, where the difference is one-sided."""
+    from kneesea.experiments.twin import AT_LIMIT_RESOLUTION, _taken_up_at_limit
+
+    a = np.linspace(-1.0, 1.0, 7)
+    for peak in (8.0, 10.0):
+        cfg = apply_unpublished(ExperimentConfig(), {"peak_current": peak})
+        jac = (5.0 * a)[:, None]  # dr/du, u = (I - 5 A) / 5 A
+        taken = _taken_up_at_limit(jac, cfg, lambda c: a * c.sea.drive.peak_current_a)
+        assert 5.0 * taken[0] == pytest.approx(AT_LIMIT_RESOLUTION * peak, rel=1e-9)
