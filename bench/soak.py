@@ -13,8 +13,10 @@ ends by itself; it is killed after the run in any case).
 
 The records go into a results JSON in the format of ``bench/run.py`` (merged by name):
 ``bench/results.local.json`` by default (untracked), ``bench/results.json`` with ``--update``.
-The load average at the start of each run is recorded beside it: numbers taken on a loaded
-machine are indicative only.
+The load average at the start of each run is recorded beside it, and the fraction of the
+machine's CPU time the hypervisor took (steal, ``/proc/stat``) during it: numbers taken on a
+loaded machine are indicative only, and SCHED_FIFO does not protect the loop from the host
+(``docs/runtime.md``, "What the runtime needs from the machine").
 
 Usage: ``python bench/soak.py [--runs 10] [--duration 60] [--burner] [--rate 200] [--update]``
 (``make soak`` runs the full ten 60 s sessions without, then with, the burner).
@@ -33,6 +35,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from run import LOCAL_RESULTS, record
+
+from kneesea.runtime.host import CpuTimes, parse_proc_stat, steal_fraction
 
 __all__ = ["SoakRun", "main", "soak"]
 
@@ -57,6 +61,9 @@ class SoakRun:
     compute_p99_s: float
     stops: tuple[str, ...]
     """The stops the log records other than the end's own (time and reasons)."""
+    steal: float = float("nan")
+    """Fraction of the machine's CPU time the hypervisor took during the run (``/proc/stat``;
+    nan where there is none): SCHED_FIFO does not protect against it (docs/runtime.md)."""
     error: str = ""
     """The last line of the run's output when it exited neither 0 nor 3."""
 
@@ -74,6 +81,13 @@ class SoakRun:
     def ok(self) -> bool:
         """Ended by its duration (exit 0) with at most 0.1 % of the deadlines skipped."""
         return self.exit_code == 0 and self.skipped_fraction <= SKIPPED_BOUND
+
+
+def _cpu_times() -> CpuTimes | None:
+    try:
+        return parse_proc_stat(Path("/proc/stat").read_text())
+    except (OSError, ValueError):  # not Linux
+        return None
 
 
 def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int) -> SoakRun:
@@ -97,6 +111,7 @@ def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int)
         str(log),
     ]
     load = os.getloadavg()[0]
+    cpu_before = _cpu_times()
     spinner = None
     if burner:
         spinner = subprocess.Popen([sys.executable, "-c", _BURNER, f"{duration_s + 60.0:g}"])
@@ -106,11 +121,17 @@ def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int)
         if spinner is not None:
             spinner.kill()
             spinner.wait()
+    cpu_after = _cpu_times()
+    steal = (
+        steal_fraction(cpu_before, cpu_after)
+        if cpu_before is not None and cpu_after is not None
+        else float("nan")
+    )
     tail = (proc.stderr.strip() or proc.stdout.strip()).splitlines()[-1:] or [""]
     error = tail[0] if proc.returncode not in (0, 3) else ""
     if not log.exists():
         nan = float("nan")
-        return SoakRun(proc.returncode, load, 0, 0, 0, 0, nan, nan, (), error or "no log")
+        return SoakRun(proc.returncode, load, 0, 0, 0, 0, nan, nan, (), steal, error or "no log")
     s = summarize_log(log)
     t = s.timing
     return SoakRun(
@@ -125,6 +146,7 @@ def _one(duration_s: float, rate_hz: float, burner: bool, workdir: Path, k: int)
         stops=tuple(
             f"{e.time_s:.3f} s: {e.reasons}" for e in s.stops if e.reasons != "operator-stop"
         ),
+        steal=steal,
         error=error,
     )
 
@@ -148,6 +170,7 @@ def soak(
             out.append(r)
             echo(
                 f"run {k + 1}/{runs}{' (burner)' if burner else ''}: load {r.load_1min:.2f}, "
+                f"steal {r.steal:.2%}, "
                 f"{r.cycles} cycles, {r.skipped} skipped ({r.skipped_fraction:.3%}), "
                 f"lateness p99 {r.lateness_p99_s * 1e3:.2f} ms, "
                 f"{'stop ' + '; '.join(r.stops) if r.stops else 'no stop'}, exit {r.exit_code}"
@@ -163,6 +186,7 @@ def soak(
         record(f"{tag}.skipped_fraction_max", max(r.skipped_fraction for r in out), "-"),
         record(f"{tag}.lateness_p99_max", max(r.lateness_p99_s for r in out), "s"),
         record(f"{tag}.load_1min_mean", sum(r.load_1min for r in out) / runs, "-"),
+        record(f"{tag}.steal_max", max(r.steal for r in out), "-"),
     ]
     records[0]["runs"] = [asdict(r) for r in out]
     return out, records
