@@ -91,3 +91,47 @@ def test_the_telemetry_writer_runs_below_the_loop():
             pytest.skip(f"this machine refuses SCHED_FIFO: {status.reason}")
         assert _policy() == (os.SCHED_FIFO, 20)
     assert seen == [rt.BACKGROUND_PRIORITY]
+
+
+@linux
+def test_every_thread_of_the_process_is_switched_the_writer_lower(monkeypatch):
+    """All threads that exist at the start, those started before the block included (the
+    watchdog, a CAN receive thread, the writer): each gets the policy, the writer the
+    background priority, and each gets the previous policy back at the end. The calls are
+    recorded, not made: the scheduling of this process does not change."""
+    go = threading.Event()
+    started = threading.Barrier(3)
+
+    def idle() -> None:
+        started.wait()
+        go.wait()
+
+    threads = [
+        threading.Thread(target=idle, name="kneesea-telemetry"),
+        threading.Thread(target=idle, name="can-receive"),
+    ]
+    for t in threads:
+        t.start()
+    started.wait()
+    calls: list[tuple[int, int, int]] = []
+    monkeypatch.setattr(
+        rt.os, "sched_setscheduler", lambda tid, pol, p: calls.append((tid, pol, p.sched_priority))
+    )
+    try:
+        tids = {int(p.name) for p in rt._TASKS.iterdir()}
+        before = _policy()
+        with realtime(20) as status:
+            assert status.granted and status.threads == len(tids)
+            entered = list(calls)
+        writer = threads[0].native_id
+        assert {c[0] for c in entered} == tids and len(entered) == len(tids)
+        assert {(tid, pol, p) for tid, pol, p in entered} == {
+            (tid, os.SCHED_FIFO, rt.BACKGROUND_PRIORITY if tid == writer else 20) for tid in tids
+        }
+        restored = calls[len(entered) :]
+        assert {c[0] for c in restored} == tids
+        assert {(pol, p) for _, pol, p in restored} == {before}
+    finally:
+        go.set()
+        for t in threads:
+            t.join()
