@@ -10,7 +10,10 @@ times compare with the telemetry log's), then analyse them::
 It prints the stretches in which a CPU (or both) recorded no event at all, i.e. the virtual
 CPU did not run (:func:`kneesea.runtime.host.vcpu_gaps`), and every wait of a real-time
 thread beyond the threshold with the part of it the guest did not account on the CPU the
-thread was queued on, i.e. the hypervisor's steal (:func:`kneesea.runtime.host.fifo_waits`).
+thread was queued on, i.e. the hypervisor's steal, and its likeliest cause
+(:func:`kneesea.runtime.host.fifo_waits`, :attr:`~kneesea.runtime.host.FifoWait.cause`):
+the virtual CPU stopped, the wake-up acted on only at that CPU's next tick, or other
+real-time threads ahead of it.
 A file ending in ``.txt`` is read as ``perf script -F time,cpu,event,trace`` output.
 Indicative only, like every real-time figure: note the load beside it.
 
@@ -22,6 +25,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 from kneesea.runtime.host import fifo_waits, parse_perf_script, vcpu_gaps
@@ -65,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
     for w in waits:
         print(
             f"{w.start_s:.6f} tid {w.tid} on cpu{w.cpu}: waited {w.wait_s * 1e3:6.2f} ms, "
-            f"stolen {w.stolen_s * 1e3:6.2f} ms"
+            f"stolen {w.stolen_s * 1e3:6.2f} ms, its CPU silent {w.silent_s * 1e3:5.2f} ms "
+            f"behind {w.behind}: {w.cause}"
         )
     waited = sum(w.wait_s for w in waits)
     stolen = sum(w.stolen_s for w in waits)
@@ -74,6 +79,14 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(waits)} real-time waits > {args.threshold_ms:g} ms: {waited * 1e3:.1f} ms, of it "
         f"{stolen * 1e3:.1f} ms stolen ({stolen / max(waited, 1e-12):.0%}); "
         f"{mostly} mostly stolen"
+    )
+    causes = Counter(w.cause for w in waits)
+    print(
+        "causes: "
+        + ", ".join(
+            f"{c} {n} ({sum(w.wait_s for w in waits if w.cause == c) * 1e3:.1f} ms)"
+            for c, n in causes.most_common()
+        )
     )
     return 0
 

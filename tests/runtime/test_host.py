@@ -78,6 +78,8 @@ def test_a_wait_on_a_cpu_that_did_not_run_is_stolen():
     assert w.wait_s == pytest.approx(13.0e-3)
     assert w.accounted_s == pytest.approx(1.2e-3)  # the one report, shorter than the wait
     assert w.stolen_s == pytest.approx(11.8e-3)
+    assert (w.behind, w.cause) == ("ordinary", "vcpu-stopped")
+    assert w.silent_s == pytest.approx(13.0e-3)
     gaps = vcpu_gaps(events, threshold_s=5e-3)
     assert gaps == [VcpuGap(10.0, pytest.approx(13.5e-3), 0)]  # cpu1 reports every 4 ms
 
@@ -96,7 +98,25 @@ def test_a_wait_behind_a_higher_real_time_thread_is_not_stolen():
     (w,) = fifo_waits(parse_perf_script(lines), threshold_s=2e-3)
     assert w.wait_s == pytest.approx(13.0e-3)
     assert w.stolen_s == pytest.approx(0.0, abs=1e-9)
+    assert (w.behind, w.cause) == ("rt", "real-time")
     assert vcpu_gaps(parse_perf_script(lines), threshold_s=5e-3) == []
+
+
+def test_a_wake_up_acted_on_only_at_the_tick_is_a_late_wakeup():
+    """cpu0 runs an ordinary task, is woken for the loop at 10.0005 s, records nothing until
+    its tick at 10.004 s, which accounts all 4 ms to the task: nothing stolen, the reschedule
+    came with the tick."""
+    lines = [
+        _switch(0, 10.000000, ("python", 50, 79, "S"), ("burner", 60, 120)),
+        _waking(1, 10.000500, 50, 79, 0),
+        _runtime(0, 10.004000, 60, 4_000_000),
+        _switch(0, 10.004000, ("burner", 60, 120, "R"), ("python", 50, 79)),
+    ]
+    (w,) = fifo_waits(parse_perf_script(lines), threshold_s=2e-3)
+    assert w.wait_s == pytest.approx(3.5e-3)
+    assert w.stolen_s == pytest.approx(0.0, abs=1e-9)
+    assert w.silent_s == pytest.approx(3.5e-3)
+    assert (w.behind, w.cause) == ("ordinary", "late-wakeup")
 
 
 def test_short_waits_ordinary_threads_and_wakeups_of_a_running_thread_are_not_waits():

@@ -158,6 +158,13 @@ class FifoWait:
         The CPU it was queued on (its last wake-up target or migration).
     accounted_s
         CPU time the guest accounted on that CPU over the wait (``sched_stat_runtime``).
+    behind
+        What that CPU ran when the wait began: ``"rt"`` (a real-time thread), ``"ordinary"``
+        or ``"idle"``.
+    silent_s
+        From the start of the wait to the first event that CPU recorded after it (s): a CPU
+        running an ordinary task that records nothing for milliseconds did not act on the
+        wake-up (its reschedule interrupt) until its next tick.
     """
 
     start_s: float
@@ -165,6 +172,8 @@ class FifoWait:
     tid: int
     cpu: int
     accounted_s: float
+    behind: str = "ordinary"
+    silent_s: float = 0.0
 
     @property
     def wait_s(self) -> float:
@@ -175,6 +184,18 @@ class FifoWait:
     def stolen_s(self) -> float:
         """Wall time of the wait the guest did not account on its CPU: the hypervisor's."""
         return max(self.wait_s - self.accounted_s, 0.0)
+
+    @property
+    def cause(self) -> str:
+        """The likeliest cause: ``"vcpu-stopped"`` (more than half of it stolen),
+        ``"late-wakeup"`` (its CPU ran an ordinary task and recorded nothing for over 1 ms:
+        the reschedule interrupt came with the tick), ``"real-time"`` (behind another
+        real-time thread) or ``"other"``."""
+        if self.stolen_s > 0.5 * self.wait_s:
+            return "vcpu-stopped"
+        if self.behind == "ordinary" and self.silent_s > 1e-3:
+            return "late-wakeup"
+        return "real-time" if self.behind == "rt" else "other"
 
 
 def _accounted(reports: list[tuple[float, float]], t0: float, t1: float) -> float:
@@ -196,12 +217,15 @@ def fifo_waits(events: list[SchedEvent], threshold_s: float) -> list[FifoWait]:
     """Every wait longer than ``threshold_s`` of a real-time thread (kernel priority < 100),
     with the CPU time the guest accounted meanwhile on the CPU it was queued on."""
     reports: dict[int, list[tuple[float, float]]] = {}
+    seen: dict[int, list[float]] = {}  # cpu -> event times
+    classes: dict[int, list[tuple[float, str]]] = {}  # cpu -> (from, class of what ran)
     running: dict[int, str] = {}  # cpu -> tid
     since: dict[str, float] = {}
     queued: dict[str, int] = {}
     found: list[tuple[float, float, str, int]] = []
     for e in events:
         f = e.fields
+        seen.setdefault(e.cpu, []).append(e.time_s)
         if e.name == "sched_stat_runtime":
             reports.setdefault(e.cpu, []).append((e.time_s, int(f["runtime"]) * 1e-9))
         elif e.name == "sched_waking" and int(f["prio"]) < _RT_PRIO_LIMIT:
@@ -223,7 +247,30 @@ def fifo_waits(events: list[SchedEvent], threshold_s: float) -> list[FifoWait]:
                 if e.time_s - t0 > threshold_s:
                     found.append((t0, e.time_s, nxt, queued.get(nxt, e.cpu)))
             running[e.cpu] = nxt
+            idle = f["next_comm"].startswith("swapper")
+            rt = int(f["next_prio"]) < _RT_PRIO_LIMIT
+            classes.setdefault(e.cpu, []).append(
+                (e.time_s, "idle" if idle else "rt" if rt else "ordinary")
+            )
     return [
-        FifoWait(t0, t1, int(tid), cpu, _accounted(reports.get(cpu, []), t0, t1))
+        FifoWait(
+            t0,
+            t1,
+            int(tid),
+            cpu,
+            _accounted(reports.get(cpu, []), t0, t1),
+            behind=_class_at(classes.get(cpu, []), t0),
+            silent_s=_silent(seen.get(cpu, []), t0, t1),
+        )
         for t0, t1, tid, cpu in found
     ]
+
+
+def _class_at(timeline: list[tuple[float, str]], t: float) -> str:
+    i = bisect.bisect_right([x for x, _ in timeline], t) - 1
+    return timeline[i][1] if i >= 0 else "ordinary"
+
+
+def _silent(times: list[float], t0: float, t1: float) -> float:
+    i = bisect.bisect_right(times, t0)
+    return (min(times[i], t1) if i < len(times) else t1) - t0
