@@ -184,3 +184,28 @@ def test_the_shipped_sobol_section_shows_both_variants_and_why_a_number_has_no_i
     for v in LoopVariant:
         assert v.value in sob.paragraphs[0]
     assert "sobol" in {f.key for f in rep.figures}
+
+
+def test_a_resumed_calibrations_generations_are_told_by_segment_not_as_a_summed_budget() -> None:
+    """A run resumed in segments, some stopped by hand, ran its generations in those
+    segments: the report says so (the sum of the segments' budgets was no budget of the run),
+    and a run of one segment says its budget."""
+    from kneesea.app.report_calibration import _convergence_text
+
+    trace = [{"best": 1.0, "spread": 0.1}, {"best": 0.5, "spread": 0.05}]
+    settings = {"trace": trace, "generations_run": 49, "generations": 65, "converged": False}
+    segs = [
+        {"generations": 25, "generations_run": 25},
+        {"generations": 40, "generations_run": 24, "reused_energies": False},
+        {"generations": 0, "generations_run": 0},
+    ]
+    text = _convergence_text("as_built", settings, {"segments": segs})
+    assert (
+        "49 generations in 3 segments (25 + 24† + 0), 1 of them stopped before their budget" in text
+    )
+    assert "at most" not in text
+    one = _convergence_text("as_built", {**settings, "generations_run": 49}, {"segments": segs[:1]})
+    assert "49 of at most 65 generations" in one
+    # the last segment ending early because it met the criterion was not stopped
+    done = {**settings, "converged": True}
+    assert "stopped" not in _convergence_text("as_built", done, {"segments": segs[:2]})

@@ -265,6 +265,36 @@ def _start_text(settings: dict[str, Any], provenance: dict[str, Any]) -> str:
     )
 
 
+def _segment_parts(segments: Sequence[dict[str, Any]]) -> str:
+    """The generations each segment ran, ``"25 + 24 + 0 + 51†"``: a segment that ran its
+    resumed population again (another model) is marked †."""
+    return " + ".join(
+        f"{g.get('generations_run', '?')}" + ("†" if g.get("reused_energies") is False else "")
+        for g in segments
+    )
+
+
+def _generations_text(settings: dict[str, Any], provenance: dict[str, Any]) -> str:
+    """How many generations ran, and how: by segment, and how many segments ended before
+    their budget (stopped, then resumed from a checkpoint), so that the sum of the segments'
+    budgets is not read as the run's budget."""
+    run = settings.get("generations_run")
+    segs = [g for g in provenance.get("segments", ()) if isinstance(g, dict)]
+    if len(segs) <= 1:
+        return f"{run} of at most {settings.get('generations')} generations"
+    last = len(segs) - 1
+    early = sum(
+        1
+        for i, g in enumerate(segs)
+        if int(g.get("generations") or 0) > int(g.get("generations_run") or 0)
+        and not (i == last and settings.get("converged"))
+    )
+    text = f"{run} generations in {len(segs)} segments ({_segment_parts(segs)})"
+    if early:
+        text += f", {early} of them stopped before their budget"
+    return text
+
+
 def _convergence_text(variant: str, settings: dict[str, Any], provenance: dict[str, Any]) -> str:
     trace = settings.get("trace") or []
     if not trace:
@@ -285,8 +315,7 @@ def _convergence_text(variant: str, settings: dict[str, Any], provenance: dict[s
     )
     return (
         f"{variant}: {settings.get('method')}, population {settings.get('population')}, "
-        f"{settings.get('generations_run')} of at most {settings.get('generations')} "
-        f"generations; criterion {settings.get('convergence_criterion')} with tol "
+        f"{_generations_text(settings, provenance)}; criterion {settings.get('convergence_criterion')} with tol "
         f"{settings.get('tol')}: {'met' if settings.get('converged') else 'not met'} "
         f"(final spread {trace[-1]['spread']:.3g}). Best cost {best[0]:.4g} after the first "
         f"generation → {best[-1]:.4g}{fall}. Started from: {_start_text(settings, provenance)}."
@@ -462,11 +491,7 @@ def convergence_markdown(results: Sequence[Any]) -> str:
         if not trace:
             continue
         segs = res.provenance.get("segments", ())
-        # a segment that ran its resumed population again (another model) is marked †
-        parts = " + ".join(
-            f"{g.get('generations_run', '?')}" + ("†" if g.get("reused_energies") is False else "")
-            for g in segs
-        )
+        parts = _segment_parts(segs)
         fall = s.get("stall", {}).get("relative_fall")
         wall = sum(float(g.get("elapsed_s", 0.0)) for g in segs) or res.elapsed_s
         lines.append(
