@@ -23,10 +23,10 @@ import json
 import platform
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
-__all__ = ["LOCAL_RESULTS", "main", "median_time", "record"]
+__all__ = ["LOCAL_RESULTS", "main", "median_time", "merge_results", "record"]
 
 LOCAL_RESULTS = "results.local.json"
 """The default output: untracked (``.gitignore``); ``bench/results.json`` is the tracked one."""
@@ -42,6 +42,26 @@ def record(name: str, value: float, unit: str, anchor_value: float | None = None
         "anchor_value": anchor_value,
         "ratio": ratio,
     }
+
+
+def merge_results(path: Path, records: Iterable[dict], *, machine: bool = False) -> None:
+    """Merge ``records`` into the results JSON at ``path`` by name, atomically (an
+    interrupted run leaves the old figures whole); ``machine`` stamps each new record with
+    :func:`platform.machine` where it has none."""
+    existing: list[dict] = []
+    if path.exists():
+        try:
+            existing = json.loads(path.read_text())
+        except json.JSONDecodeError:
+            existing = []
+    results = {r["name"]: r for r in existing if isinstance(r, dict) and "name" in r}
+    for r in records:
+        if machine:
+            r.setdefault("machine", platform.machine())
+        results[r["name"]] = r
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(list(results.values()), indent=2) + "\n")
+    tmp.replace(path)
 
 
 def median_time(fn: Callable[[], object], repeat: int = 15) -> float:
@@ -70,13 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     modules = sorted(here.glob("bench_*.py"))
     if args.only:
         modules = [m for m in modules if m.stem in args.only]
-    existing: list[dict] = []
-    if args.out.exists():
-        try:
-            existing = json.loads(args.out.read_text())
-        except json.JSONDecodeError:
-            existing = []
-    results = {r["name"]: r for r in existing if isinstance(r, dict) and "name" in r}
+    new: list[dict] = []
     for path in modules:
         spec = importlib.util.spec_from_file_location(path.stem, path)
         assert spec and spec.loader
@@ -87,13 +101,10 @@ def main(argv: list[str] | None = None) -> int:
         records = mod.run(full=args.full) if takes_full else mod.run()
         print(f"{path.stem}: {len(records)} records in {time.perf_counter() - t0:.1f} s")
         for r in records:
-            r.setdefault("machine", platform.machine())
-            results[r["name"]] = r
             anchor = "" if r.get("ratio") is None else f"  (ratio {r['ratio']:.3g})"
             print(f"  {r['name']}: {r['value']:.6g} {r['unit']}{anchor}")
-    tmp = args.out.with_name(f".{args.out.name}.tmp")
-    tmp.write_text(json.dumps(list(results.values()), indent=2) + "\n")
-    tmp.replace(args.out)  # atomically: an interrupted run leaves the old figures whole
+        new += records
+    merge_results(args.out, new, machine=True)
     print(f"wrote {args.out}")
     return 0
 

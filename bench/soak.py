@@ -25,7 +25,6 @@ Usage: ``python bench/soak.py [--runs 10] [--duration 60] [--burner] [--rate 200
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -34,7 +33,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from run import LOCAL_RESULTS, record
+from run import LOCAL_RESULTS, merge_results, record
 
 from kneesea.runtime.host import CpuTimes, parse_proc_stat, steal_fraction
 
@@ -211,18 +210,7 @@ def main(argv: list[str] | None = None) -> int:
     out_path = HERE / "results.json" if args.update else args.out
     t0 = time.monotonic()
     runs, records = soak(args.runs, args.duration, args.rate, args.burner, logs=args.logs)
-    existing: list[dict] = []
-    if out_path.exists():
-        try:
-            existing = json.loads(out_path.read_text())
-        except json.JSONDecodeError:
-            existing = []
-    merged = {r["name"]: r for r in existing if isinstance(r, dict) and "name" in r}
-    for r in records:
-        merged[r["name"]] = r
-    tmp = out_path.with_name(f".{out_path.name}.tmp")
-    tmp.write_text(json.dumps(list(merged.values()), indent=2) + "\n")
-    tmp.replace(out_path)
+    merge_results(out_path, records)
     n_ok = sum(r.ok for r in runs)
     print(
         f"{n_ok}/{len(runs)} runs ended by their duration with at most "

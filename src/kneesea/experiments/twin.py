@@ -1027,20 +1027,24 @@ def fit_twin(
     def residual(u: NDArray[np.float64], delay: int | None) -> NDArray[np.float64]:
         return residual_of(config_at(u, delay))
 
+    def local_fit(u0: NDArray[np.float64], delay: int | None) -> Any:
+        """The bounded trust-region fit from ``u0`` at ``delay`` (one set of options)."""
+        return least_squares(
+            residual,
+            u0,
+            args=(delay,),
+            bounds=(np.zeros(len(ps)), np.ones(len(ps))),
+            method="trf",
+            diff_step=diff_step,
+            max_nfev=max_iterations,
+            x_scale=1.0,
+        )
+
     def solve(starts: Sequence[NDArray[np.float64]]) -> dict[int | None, Any]:
         out: dict[int | None, Any] = {}
         for delay in delays if delays is not None else (None,):
             costs = [float(np.sum(np.square(residual(c, delay)))) for c in starts]
-            out[delay] = least_squares(
-                residual,
-                starts[int(np.argmin(costs))],
-                args=(delay,),
-                bounds=(np.zeros(len(ps)), np.ones(len(ps))),
-                method="trf",
-                diff_step=diff_step,
-                max_nfev=max_iterations,
-                x_scale=1.0,
-            )
+            out[delay] = local_fit(starts[int(np.argmin(costs))], delay)
         return out
 
     def groups_of(tgs: Sequence[_Target]) -> list[int]:
@@ -1089,16 +1093,7 @@ def fit_twin(
             targets = kept
 
     def polish(u0: NDArray[np.float64]) -> Any:
-        return least_squares(
-            residual,
-            u0,
-            args=(best_delay,),
-            bounds=(np.zeros(len(ps)), np.ones(len(ps))),
-            method="trf",
-            diff_step=diff_step,
-            max_nfev=max_iterations,
-            x_scale=1.0,
-        )
+        return local_fit(u0, best_delay)
 
     u = np.asarray(sol.x)
     J = np.asarray(sol.jac)
