@@ -176,7 +176,7 @@ def _paper(
         start_commit = started.provenance.get("commit", "unknown")
     settings = MorrisSettings(variants=(v,))
     full = bound_model(settings)
-    train = TrainingModel(v, ExperimentConfig.quick() if settings.quick else ExperimentConfig())
+    train = TrainingModel(v, ExperimentConfig.of_records(settings.quick))
     path = result or Path("out/calibration") / f"calibration.{v.value}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
     with dask_client(workers=workers, scheduler=scheduler) as client:

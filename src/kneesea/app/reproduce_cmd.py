@@ -372,7 +372,7 @@ def register(app: typer.Typer) -> None:
                     "", allowed=f"not valid TOML: {exc}", source=str(config_file)
                 ) from None
         overrides.update(parse_set(set_ or []))
-        base = ExperimentConfig.quick() if quick else ExperimentConfig()
+        base = ExperimentConfig.of_records(quick)
         config = apply_overrides(base, {"engine": chosen.value, **overrides})
         n = workers if workers is not None else max(1, min(4, os.cpu_count() or 1))
         summary = reproduce(

@@ -389,6 +389,11 @@ class ExperimentConfig(Validated):
         return dataclasses.replace(self.sea, spring=self.spring(n))
 
     @classmethod
+    def of_records(cls, quick: bool) -> ExperimentConfig:
+        """The quick records (:meth:`quick`) when ``quick``, else the default full ones."""
+        return cls.quick() if quick else cls()
+
+    @classmethod
     def quick(cls) -> ExperimentConfig:
         """Shorter records for CI (``kneesea reproduce --quick``): coarser FRFs, fewer cycles.
 

@@ -648,13 +648,13 @@ def task_model(ids: Sequence[str], quick: bool = True) -> Model:
     seen: dict[Task, None] = {}
     for rid in ids:
         seen.setdefault(result_spec(rid).task, None)
-    base = ExperimentConfig.quick() if quick else ExperimentConfig()
+    base = ExperimentConfig.of_records(quick)
     return _BoundModel(base, tuple(LoopVariant), tuple(seen))
 
 
 def bound_model(settings: MorrisSettings) -> Model:
     """The section-4–5 model of ``settings`` (quick or full records, its variants)."""
-    base = ExperimentConfig.quick() if settings.quick else ExperimentConfig()
+    base = ExperimentConfig.of_records(settings.quick)
     return _BoundModel(base, settings.variants)
 
 
